@@ -1,0 +1,14 @@
+"""crashval's reference: the model, its integrators, the trajectory type and the metrics.
+
+Imports nothing else of crashval's; every engine and comparison builds on it.
+"""
+
+from .integrators import METHODS, solve
+from .metrics import DEFINITIONS, Energies, compute, divergence_time, energies
+from .model import STANDARD_GRAVITY, Model, ModelError, natural_frequencies, stable_step
+from .scenario import load_file, load_preset, load_text, preset_names, preset_text
+from .trajectory import Trajectory
+
+__all__ = ["DEFINITIONS", "METHODS", "STANDARD_GRAVITY", "Energies", "Model", "ModelError",
+           "Trajectory", "compute", "divergence_time", "energies", "load_file", "load_preset",
+           "load_text", "natural_frequencies", "preset_names", "preset_text", "solve", "stable_step"]

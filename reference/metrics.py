@@ -1,0 +1,102 @@
+"""Energies and crash metrics of a trajectory: one code path for every engine.
+
+Nothing here knows which engine made the trajectory; it needs only the model's parameters.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .model import STANDARD_GRAVITY, Model
+from .trajectory import Trajectory
+
+# Pinned names (an interface) -> (unit, definition shown to users).
+DEFINITIONS: dict[str, tuple[str, str]] = {
+    "peak_contact_force_kN": ("kN", "largest wall force on the front mass"),
+    "peak_contact_force_time_s": ("s", "time of that largest wall force (the first sample that reaches it)"),
+    "max_front_penetration_mm": ("mm", "largest travel of the front mass into the wall, max(-x_front); "
+                                 "the seed's \"frontal crush depth\" (its Figure 5)"),
+    "max_crush_mm": ("mm", "dynamic crush as a crash test measures it: largest amount by which the "
+                     "wall-to-rear-mass distance falls below the undeformed length "
+                     "(the rear mass's displacement when gap = 0)"),
+    "max_shortening_mm": ("mm", "largest loss of front-to-rear length, max(L - (x_rear - x_front))"),
+    "peak_deceleration_g": ("g", "peak wall force / total mass / 9.80665 (the seed's figure)"),
+    "peak_front_deceleration_g": ("g", "largest acceleration of the front mass away from the wall / 9.80665"),
+    "initial_kinetic_energy_kJ": ("kJ", "kinetic energy at t = 0"),
+    "final_kinetic_energy_kJ": ("kJ", "kinetic energy at the last sample"),
+    "energy_absorbed_pct": ("%", "100 (1 - KE_end / KE_0), the seed's definition: elastic energy "
+                            "still stored counts as absorbed"),
+    "energy_dissipated_pct": ("%", "100 x damper work / KE_0 (heat, the energy really gone)"),
+    "energy_balance_error_pct": ("%", "100 x max over the run of |KE + spring PE + wall PE + damper work - KE_0| / KE_0"),
+    "wall_impulse_Ns": ("N s", "integral of the wall force over time (trapezoidal rule)"),
+    "final_com_velocity_m_per_s": ("m/s", "velocity of the centre of mass at the last sample "
+                                   "(> 0: moving away from the wall)"),
+}
+
+
+@dataclass(frozen=True, eq=False)
+class Energies:
+    """Energy histories, J, shape (N+1,): kinetic, spring (elastic), wall (penalty), and the
+    cumulative damper work (trapezoidal rule on the damper power sum c_i (dv_i)^2)."""
+
+    kinetic: np.ndarray
+    spring: np.ndarray
+    wall: np.ndarray
+    damper_work: np.ndarray
+
+    @property
+    def total(self) -> np.ndarray:
+        """KE + spring PE + wall PE + damper work, J: stays at KE_0 for an exact solution."""
+        return self.kinetic + self.spring + self.wall + self.damper_work
+
+
+def energies(model: Model, traj: Trajectory) -> Energies:
+    """Energy histories of `traj` under `model`'s parameters, J."""
+    m, k, c = model.mass, np.asarray(model.stiffness), np.asarray(model.damping)
+    stretch = np.diff(traj.x, axis=1) - model.rest_lengths
+    penetration = np.clip(-traj.x[:, 0], 0.0, None)
+    power = (np.diff(traj.v, axis=1) ** 2) @ c
+    work = np.concatenate(([0.0], np.cumsum(0.5 * (power[1:] + power[:-1]) * np.diff(traj.t))))
+    return Energies(kinetic=0.5 * (traj.v**2) @ m, spring=0.5 * (stretch**2) @ k,
+                    wall=0.5 * model.wall_stiffness * penetration**2, damper_work=work)
+
+
+DIVERGENCE_ENERGY_FACTOR = 10.0  # a run diverged when its mechanical energy exceeds this x KE_0
+
+
+def divergence_time(model: Model, traj: Trajectory) -> float | None:
+    """First time, s, at which the run is non-finite or its KE + PE exceeds
+    DIVERGENCE_ENERGY_FACTOR x KE_0 (a passive model can only lose energy); None if never."""
+    finite = np.isfinite(traj.x).all(axis=1) & np.isfinite(traj.v).all(axis=1)
+    with np.errstate(all="ignore"):
+        e = energies(model, traj)
+        mechanical = e.kinetic + e.spring + e.wall
+    bad = ~finite | ~(mechanical <= DIVERGENCE_ENERGY_FACTOR * model.initial_kinetic_energy)
+    return float(traj.t[np.argmax(bad)]) if bad.any() else None
+
+
+def compute(model: Model, traj: Trajectory) -> dict[str, float]:
+    """The pinned metrics of `traj` (see DEFINITIONS), in their stated units."""
+    e = energies(model, traj)
+    ke0 = e.kinetic[0]
+    force = traj.wall_force
+    peak = int(np.argmax(force))
+    x_front, x_rear = traj.x[:, 0], traj.x[:, -1]
+    return {
+        "peak_contact_force_kN": force[peak] / 1e3,
+        "peak_contact_force_time_s": float(traj.t[peak]),
+        "max_front_penetration_mm": max(0.0, float(np.max(-x_front))) * 1e3,
+        "max_crush_mm": max(0.0, float(np.max(model.length - x_rear))) * 1e3,
+        "max_shortening_mm": max(0.0, float(np.max(model.length - (x_rear - x_front)))) * 1e3,
+        "peak_deceleration_g": force[peak] / model.total_mass / STANDARD_GRAVITY,
+        "peak_front_deceleration_g": float(np.max(traj.a[:, 0])) / STANDARD_GRAVITY,
+        "initial_kinetic_energy_kJ": ke0 / 1e3,
+        "final_kinetic_energy_kJ": e.kinetic[-1] / 1e3,
+        "energy_absorbed_pct": 100.0 * (1.0 - e.kinetic[-1] / ke0),
+        "energy_dissipated_pct": 100.0 * e.damper_work[-1] / ke0,
+        "energy_balance_error_pct": 100.0 * float(np.max(np.abs(e.total - ke0))) / ke0,
+        "wall_impulse_Ns": float(np.trapezoid(force, traj.t)),
+        "final_com_velocity_m_per_s": float(traj.v[-1] @ model.mass) / model.total_mass,
+    }

@@ -1,0 +1,178 @@
+"""The lumped-mass crash model: a chain of point masses on a line meeting a penalty wall.
+
+Coordinates: x is the absolute position of each mass in m, the wall face at x = 0,
+the vehicle at x > 0, motion toward the wall negative. Index 0 is the front mass.
+
+Forces (N), for spring i between masses i and i+1 with rest length l_i:
+    s_i = x_{i+1} - x_i - l_i                      (stretch, m; < 0 in compression)
+    f_i = k_i s_i + c_i (v_{i+1} - v_i)            (pulls mass i rearward when > 0)
+    wall: p = max(0, -x_0), F_w = k_w p - c_w v_0  (when p > 0, clamped at >= 0; c_w = 0
+          in every scenario file, it exists to model an engine's contact damping)
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.linalg
+
+STANDARD_GRAVITY = 9.80665  # m/s^2, the g of "deceleration in g"
+
+# Histories of every mass at every step are stored; this caps their memory (4 float64
+# arrays of samples x masses: 5e7 cells is 1.6 GB).
+MAX_CELLS = 50_000_000
+
+
+class ModelError(ValueError):
+    """A model parameter outside its allowed range; the message starts with the field name."""
+
+    def __init__(self, field_name: str, message: str):
+        self.field = field_name
+        super().__init__(f"{field_name}: {message}")
+
+
+@dataclass(frozen=True)
+class Model:
+    """A validated crash model, SI units. Build it with `reference.scenario.load_*`.
+
+    masses: kg, front to rear; stiffness, damping: N/m and N s/m per segment (n - 1);
+    length: m, front to rear at rest, equal spacing; speed: m/s toward the wall;
+    moving: "all" (whole vehicle at speed) or "front" (front mass only);
+    wall_stiffness: N/m; gap: m from front mass to wall at t = 0; duration, step: s.
+    """
+
+    masses: tuple[float, ...]
+    length: float
+    stiffness: tuple[float, ...]
+    damping: tuple[float, ...]
+    speed: float
+    moving: str
+    wall_stiffness: float
+    gap: float
+    duration: float
+    step: float
+    name: str = "unnamed"
+    wall_damping: float = 0.0
+    description: str = field(default="", compare=False)
+
+    def __post_init__(self) -> None:
+        n = len(self.masses)
+        _check(n >= 1, "vehicle.masses", "at least one mass is needed")
+        for m in self.masses:
+            _positive("vehicle.masses", m, "kg")
+        if n > 1:
+            _positive("vehicle.length", self.length, "m")
+        for name, values in (("vehicle.stiffness", self.stiffness), ("vehicle.damping", self.damping)):
+            _check(len(values) == n - 1, name,
+                   f"has {len(values)} values, expected {n - 1} (one per segment, masses - 1)")
+        for k in self.stiffness:
+            _positive("vehicle.stiffness", k, "N/m")
+        for c in self.damping:
+            _non_negative("vehicle.damping", c, "N s/m")
+        _positive("impact.speed", self.speed, "m/s")
+        _check(self.moving in ("all", "front"), "impact.moving",
+               f"must be \"all\" or \"front\", got {self.moving!r}")
+        _positive("wall.stiffness", self.wall_stiffness, "N/m")
+        _non_negative("wall.gap", self.gap, "m")
+        _non_negative("wall_damping", self.wall_damping, "N s/m")
+        _positive("time.duration", self.duration, "s")
+        _positive("time.step", self.step, "s")
+        _check(self.step <= self.duration, "time.step",
+               f"must be <= time.duration ({self.duration:g} s), got {self.step:g} s")
+        smallest = self.duration * n / MAX_CELLS
+        _check(self.n_steps * n <= MAX_CELLS, "time.step",
+               f"must be >= {smallest:.3g} s for {n} masses over {self.duration:g} s "
+               f"(histories are capped at {MAX_CELLS:.0e} samples x masses), got {self.step:g} s")
+
+    # Derived quantities, all SI.
+    @property
+    def n(self) -> int:
+        return len(self.masses)
+
+    @property
+    def mass(self) -> np.ndarray:
+        """Masses, kg, shape (n,)."""
+        return np.asarray(self.masses, dtype=float)
+
+    @property
+    def total_mass(self) -> float:
+        return float(sum(self.masses))
+
+    @property
+    def rest_lengths(self) -> np.ndarray:
+        """Segment rest lengths, m, shape (n - 1,)."""
+        return np.full(self.n - 1, self.length / (self.n - 1) if self.n > 1 else 0.0)
+
+    @property
+    def x0(self) -> np.ndarray:
+        """Initial absolute positions, m: the front mass at the gap, the rest behind it."""
+        return self.gap + np.concatenate(([0.0], np.cumsum(self.rest_lengths)))
+
+    @property
+    def v0(self) -> np.ndarray:
+        """Initial velocities, m/s (negative: toward the wall)."""
+        v = np.zeros(self.n)
+        if self.moving == "all":
+            v[:] = -self.speed
+        else:
+            v[0] = -self.speed
+        return v
+
+    @property
+    def initial_kinetic_energy(self) -> float:
+        """J."""
+        return float(0.5 * np.sum(self.mass * self.v0**2))
+
+    @property
+    def n_steps(self) -> int:
+        """Steps of size `step` covering `duration` (the last one may end past it)."""
+        return max(1, math.ceil(self.duration / self.step - 1e-9))
+
+    @property
+    def end_time(self) -> float:
+        """s, n_steps * step."""
+        return self.n_steps * self.step
+
+
+def stiffness_matrix(model: Model, wall: bool = True) -> np.ndarray:
+    """Tangent stiffness K (N/m, n x n) of the chain, with the wall spring on the front mass if `wall`."""
+    n = model.n
+    K = np.zeros((n, n))
+    for i, k in enumerate(model.stiffness):
+        K[i, i] += k
+        K[i + 1, i + 1] += k
+        K[i, i + 1] -= k
+        K[i + 1, i] -= k
+    if wall:
+        K[0, 0] += model.wall_stiffness
+    return K
+
+
+def natural_frequencies(model: Model, wall: bool = True) -> np.ndarray:
+    """Undamped natural frequencies omega (rad/s, ascending) from K phi = omega^2 M phi."""
+    w2 = scipy.linalg.eigh(stiffness_matrix(model, wall), np.diag(model.mass), eigvals_only=True)
+    return np.sqrt(np.clip(w2, 0.0, None))
+
+
+def stable_step(model: Model) -> float:
+    """Stability limit of semi-implicit Euler, s: 2 / omega_max, the wall spring included.
+
+    This is the undamped limit; the seed's light damping lowers the true one by under 1 %,
+    which the divergence check after a run catches.
+    """
+    return 2.0 / float(natural_frequencies(model, wall=True)[-1])
+
+
+def _check(ok: bool, field_name: str, message: str) -> None:
+    if not ok:
+        raise ModelError(field_name, message)
+
+
+def _positive(field_name: str, value: float, unit: str) -> None:
+    _check(math.isfinite(value) and value > 0, field_name, f"must be > 0 {unit}, got {value!r}")
+
+
+def _non_negative(field_name: str, value: float, unit: str) -> None:
+    _check(math.isfinite(value) and value >= 0, field_name, f"must be >= 0 {unit}, got {value!r}")

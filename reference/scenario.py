@@ -1,0 +1,211 @@
+"""Scenario files (TOML) and presets -> a validated `Model`.
+
+The schema (an interface: extend it, don't rename it):
+
+    name = "seed"                 # optional, default the file's stem
+    description = "..."           # optional, free text
+    [vehicle]
+    masses = 15                   # int count of equal masses, or a list of kg front to rear
+    total_mass = 1400.0           # kg, only (and then required) with an int `masses`
+    length = 4.0                  # m, front mass to rear mass (may be left out with one mass)
+    stiffness = 8.0e5             # N/m: one value or a list of masses - 1, front to rear
+    damping = 400.0               # N s/m: one value or a list of masses - 1
+    [impact]
+    speed = 12.0                  # m/s toward the wall, > 0
+    moving = "all"                # "all" or "front"; optional, default "all"
+    [wall]
+    stiffness = 5.0e6             # N/m penalty on the front mass
+    gap = 0.0                     # m, >= 0; optional, default 0
+    [time]
+    duration = 0.15               # s
+    step = 1.0e-5                 # s
+
+Unknown keys and wrong types are errors (`ModelError`, whose message names the field).
+"""
+
+from __future__ import annotations
+
+import sys
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from .model import MAX_CELLS, Model, ModelError
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+MAX_MASSES = 1000
+
+_SCHEMA: dict[str, Any] = {
+    "name": str,
+    "description": str,
+    "vehicle": {"masses": "masses", "total_mass": float, "length": float,
+                "stiffness": "segments", "damping": "segments"},
+    "impact": {"speed": float, "moving": str},
+    "wall": {"stiffness": float, "gap": float},
+    "time": {"duration": float, "step": float},
+}
+_OPTIONAL = {"name", "description", "impact.moving", "wall.gap", "vehicle.total_mass", "vehicle.length"}
+
+
+def preset_names() -> list[str]:
+    """Names of the shipped presets, sorted."""
+    return sorted(p.name[:-5] for p in resources.files(__package__).joinpath("presets").iterdir()
+                  if p.name.endswith(".toml"))
+
+
+def load_preset(name: str) -> Model:
+    """The shipped preset `name` as a Model; ModelError if there is none."""
+    if name not in preset_names():
+        raise ModelError("--preset", f"unknown preset {name!r}; allowed: {', '.join(preset_names())}")
+    text = resources.files(__package__).joinpath("presets", f"{name}.toml").read_text()
+    return load_text(text, default_name=name)
+
+
+def preset_text(name: str) -> str:
+    """The TOML text of preset `name`."""
+    load_preset(name)  # validates the name
+    return resources.files(__package__).joinpath("presets", f"{name}.toml").read_text()
+
+
+def load_file(path: str | Path) -> Model:
+    """A scenario file as a Model; ModelError for a missing, unreadable or invalid file."""
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except FileNotFoundError:
+        raise ModelError(str(path), "no such scenario file") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ModelError(str(path), f"cannot read: {exc}") from None
+    return load_text(text, default_name=path.stem, source=str(path))
+
+
+def load_text(text: str, default_name: str = "scenario", source: str = "scenario") -> Model:
+    """TOML text as a Model (see the module docstring for the schema)."""
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ModelError(source, f"malformed TOML: {exc}") from None
+    return from_dict(data, default_name)
+
+
+def from_dict(data: dict[str, Any], default_name: str = "scenario") -> Model:
+    """A parsed scenario table as a Model."""
+    flat = _flatten(data, _SCHEMA, "")
+    for key in _required(_SCHEMA, ""):
+        if key not in flat and key not in _OPTIONAL:
+            raise ModelError(key, "missing")
+
+    masses_spec = flat["vehicle.masses"]
+    if isinstance(masses_spec, int):
+        if not 1 <= masses_spec <= MAX_MASSES:
+            raise ModelError("vehicle.masses", f"must be a count from 1 to {MAX_MASSES}, got {masses_spec}")
+        if "vehicle.total_mass" not in flat:
+            raise ModelError("vehicle.total_mass", "missing (required with an integer vehicle.masses)")
+        masses = (flat["vehicle.total_mass"] / masses_spec,) * masses_spec
+        if flat["vehicle.total_mass"] <= 0:
+            raise ModelError("vehicle.total_mass", f"must be > 0 kg, got {flat['vehicle.total_mass']!r}")
+    else:
+        if "vehicle.total_mass" in flat:
+            raise ModelError("vehicle.total_mass", "only allowed with an integer vehicle.masses "
+                             "(a list of masses fixes the total)")
+        if not 1 <= len(masses_spec) <= MAX_MASSES:
+            raise ModelError("vehicle.masses", f"list must have 1 to {MAX_MASSES} values, got {len(masses_spec)}")
+        masses = tuple(masses_spec)
+    n = len(masses)
+    if n > 1 and "vehicle.length" not in flat:
+        raise ModelError("vehicle.length", "missing (m, front mass to rear mass)")
+
+    return Model(
+        masses=masses,
+        length=flat.get("vehicle.length", 0.0),
+        stiffness=_per_segment(flat["vehicle.stiffness"], n, "vehicle.stiffness"),
+        damping=_per_segment(flat["vehicle.damping"], n, "vehicle.damping"),
+        speed=flat["impact.speed"],
+        moving=flat.get("impact.moving", "all"),
+        wall_stiffness=flat["wall.stiffness"],
+        gap=flat.get("wall.gap", 0.0),
+        duration=flat["time.duration"],
+        step=flat["time.step"],
+        name=flat.get("name", default_name),
+        description=flat.get("description", ""),
+    )
+
+
+def to_dict(model: Model) -> dict[str, Any]:
+    """The scenario table of a Model (lists written out), the inverse of `from_dict`."""
+    return {
+        "name": model.name,
+        "vehicle": {"masses": list(model.masses), "length": model.length,
+                    "stiffness": list(model.stiffness), "damping": list(model.damping)},
+        "impact": {"speed": model.speed, "moving": model.moving},
+        "wall": {"stiffness": model.wall_stiffness, "gap": model.gap},
+        "time": {"duration": model.duration, "step": model.step},
+    }
+
+
+def _flatten(data: dict[str, Any], schema: dict[str, Any], prefix: str) -> dict[str, Any]:
+    flat: dict[str, Any] = {}
+    for key, value in data.items():
+        where = f"{prefix}{key}"
+        if key not in schema:
+            allowed = ", ".join(f"{prefix}{k}" for k in schema)
+            raise ModelError(where, f"unknown key; allowed: {allowed}")
+        kind = schema[key]
+        if isinstance(kind, dict):
+            if not isinstance(value, dict):
+                raise ModelError(where, "must be a table [" + where + "]")
+            flat.update(_flatten(value, kind, where + "."))
+        else:
+            flat[where] = _typed(where, value, kind)
+    return flat
+
+
+def _required(schema: dict[str, Any], prefix: str) -> list[str]:
+    keys = []
+    for key, kind in schema.items():
+        keys += _required(kind, f"{prefix}{key}.") if isinstance(kind, dict) else [f"{prefix}{key}"]
+    return keys
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def _typed(where: str, value: Any, kind: Any) -> Any:
+    if kind is str:
+        if not isinstance(value, str):
+            raise ModelError(where, f"must be a string, got {value!r}")
+        return value
+    if kind is float:
+        if not _is_number(value):
+            raise ModelError(where, f"must be a number, got {value!r}")
+        return float(value)
+    if kind == "masses":
+        if isinstance(value, int) and not isinstance(value, bool):
+            return value
+        if isinstance(value, list) and all(_is_number(v) for v in value):
+            return [float(v) for v in value]
+        raise ModelError(where, f"must be an integer count or a list of kg, got {value!r}")
+    if kind == "segments":
+        if _is_number(value):
+            return float(value)
+        if isinstance(value, list) and all(_is_number(v) for v in value):
+            return [float(v) for v in value]
+        raise ModelError(where, f"must be a number or a list of numbers, got {value!r}")
+    raise AssertionError(kind)
+
+
+def _per_segment(value: float | list[float], n: int, where: str) -> tuple[float, ...]:
+    if isinstance(value, list):
+        if len(value) != n - 1:
+            raise ModelError(where, f"list has {len(value)} values, expected {n - 1} (masses - 1, front to rear)")
+        return tuple(value)
+    return (value,) * (n - 1)
+
+
+__all__ = ["MAX_CELLS", "MAX_MASSES", "ModelError", "from_dict", "load_file", "load_preset",
+           "load_text", "preset_names", "preset_text", "to_dict"]

@@ -1,0 +1,52 @@
+"""The one trajectory type every engine returns."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+
+@dataclass(frozen=True, eq=False)
+class Trajectory:
+    """Sampled state of every mass at every step, t_0 = 0 ... t_N = N dt.
+
+    t: s, shape (N+1,); x: absolute positions, m, (N+1, n), wall face at x = 0;
+    v: m/s and a: m/s^2, (N+1, n), negative toward the wall;
+    wall_force: N, (N+1,), the compressive force the wall exerts on the front mass (>= 0).
+    Each engine reports its own v, a and wall force at its sample times (for example
+    Exudyn's velocity Verlet velocities are not the semi-implicit Euler ones): no engine's
+    output is corrected to look like another's.
+    engine, variant: what produced it; versions: package -> version; settings: every
+    setting that changes results.
+    """
+
+    t: np.ndarray
+    x: np.ndarray
+    v: np.ndarray
+    a: np.ndarray
+    wall_force: np.ndarray
+    engine: str
+    variant: str = ""
+    versions: dict[str, str] = field(default_factory=dict)
+    settings: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        samples = self.t.shape[0]
+        for name in ("x", "v", "a"):
+            shape = getattr(self, name).shape
+            if len(shape) != 2 or shape[0] != samples:
+                raise ValueError(f"Trajectory.{name}: shape {shape}, expected ({samples}, n)")
+        if self.wall_force.shape != (samples,):
+            raise ValueError(f"Trajectory.wall_force: shape {self.wall_force.shape}, expected ({samples},)")
+
+    @property
+    def name(self) -> str:
+        """Run name: `engine` or `engine:variant`."""
+        return f"{self.engine}:{self.variant}" if self.variant else self.engine
+
+    @property
+    def dt(self) -> float:
+        """Sample spacing, s."""
+        return float(self.t[1] - self.t[0])
