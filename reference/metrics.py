@@ -84,7 +84,7 @@ def compute(model: Model, traj: Trajectory) -> dict[str, float]:
     force = traj.wall_force
     peak = int(np.argmax(force))
     x_front, x_rear = traj.x[:, 0], traj.x[:, -1]
-    return {
+    values = {
         "peak_contact_force_kN": force[peak] / 1e3,
         "peak_contact_force_time_s": float(traj.t[peak]),
         "max_front_penetration_mm": max(0.0, float(np.max(-x_front))) * 1e3,
@@ -100,3 +100,4 @@ def compute(model: Model, traj: Trajectory) -> dict[str, float]:
         "wall_impulse_Ns": float(np.trapezoid(force, traj.t)),
         "final_com_velocity_m_per_s": float(traj.v[-1] @ model.mass) / model.total_mass,
     }
+    return {key: float(value) for key, value in values.items()}

@@ -11,13 +11,14 @@ import numpy as np
 
 from ..model import Model
 from ..trajectory import Trajectory
-from . import semi_implicit_euler
+from . import semi_implicit_euler, velocity_verlet
 from .forces import parameters
 
-METHODS = {"semi-implicit-euler": semi_implicit_euler}
+METHODS = {"semi-implicit-euler": semi_implicit_euler, "velocity-verlet": velocity_verlet}
+DEFAULT_METHOD = "semi-implicit-euler"
 
 
-def solve(model: Model, method: str = "semi-implicit-euler") -> Trajectory:
+def solve(model: Model, method: str = DEFAULT_METHOD) -> Trajectory:
     """Integrate `model` over its duration with its fixed step; every step is recorded."""
     if method not in METHODS:
         raise ValueError(f"method: unknown {method!r}; allowed: {', '.join(METHODS)}")
@@ -27,6 +28,6 @@ def solve(model: Model, method: str = "semi-implicit-euler") -> Trajectory:
     METHODS[method].integrate(model.x0.copy(), model.v0.copy(), model.step, steps,
                               *parameters(model), X, V, A, W)
     return Trajectory(t=np.arange(steps + 1) * model.step, x=X, v=V, a=A, wall_force=W,
-                      engine="reference", variant="" if method == "semi-implicit-euler" else method,
+                      engine="reference", variant="" if method == DEFAULT_METHOD else method,
                       versions={"numba": numba.__version__, "numpy": np.__version__},
                       settings={"method": method, "dt": model.step})

@@ -1,0 +1,1 @@
+"""Runs, engine-vs-reference comparisons with derived tolerances, summaries and the CLI."""

@@ -1,0 +1,117 @@
+"""The `crashval` command.
+
+    crashval run [SCENARIO.toml | --preset NAME] [--engines NAME,...] [--out DIR] [--allow-unstable]
+    crashval presets
+
+Exit codes: 0 every run within tolerance, 1 a difference outside tolerance (or a run that
+diverged or failed), 2 bad input (one line on stderr naming the field, nothing written).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shlex
+import sys
+import tempfile
+from pathlib import Path
+
+import engines
+from reference import Model, ModelError, load_file, load_preset, preset_names, stable_step
+
+from . import summary
+from .runs import run_all, run_names
+
+
+class BadInput(Exception):
+    """Input that exits 2 with its one-line message."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str):  # one line, not argparse's usage block
+        raise BadInput(message)
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="crashval", description="Cross-engine verification of lumped-mass crash models.")
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    run = sub.add_parser("run", help="run a scenario on the reference and the engines, and compare")
+    run.add_argument("scenario", nargs="?", help="scenario TOML file (default: --preset seed)")
+    run.add_argument("--preset", help=f"a shipped scenario: {', '.join(preset_names())}")
+    run.add_argument("--engines", help=f"comma-separated runs (default: {','.join(engines.DEFAULT_RUNS)}); "
+                                       "the reference always runs")
+    run.add_argument("--out", help="output folder (default: reports/<scenario name>)")
+    run.add_argument("--allow-unstable", action="store_true",
+                     help="run a step above the stability limit anyway (for teaching): the divergence "
+                          "is detected and reported")
+    sub.add_parser("presets", help="list the shipped scenarios")
+    return p
+
+
+def _model(args: argparse.Namespace) -> Model:
+    if args.scenario and args.preset:
+        raise BadInput("give a scenario file or --preset, not both")
+    model = load_file(args.scenario) if args.scenario else load_preset(args.preset or "seed")
+    limit = stable_step(model)
+    if model.step > limit and not args.allow_unstable:
+        raise ModelError("time.step", f"{model.step:g} s is above the stability limit {limit:.6g} s of "
+                         "semi-implicit Euler (2 / omega_max, the wall spring included); allowed: "
+                         f"0 < step <= {limit:.6g} s, or pass --allow-unstable to watch it diverge")
+    return model
+
+
+def _write_atomically(folder: Path, files: dict[str, str]) -> None:
+    """Write every file or none: each goes to a temporary name first, then is renamed."""
+    folder.mkdir(parents=True, exist_ok=True)
+    staged = []
+    try:
+        for name, text in files.items():
+            fd, tmp = tempfile.mkstemp(dir=folder, prefix=f".{name}.")
+            with os.fdopen(fd, "w") as f:
+                f.write(text)
+            staged.append((tmp, folder / name))
+        for tmp, final in staged:
+            os.replace(tmp, final)
+    finally:
+        for tmp, _ in staged:
+            if os.path.exists(tmp):
+                os.unlink(tmp)
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    model = _model(args)
+    try:
+        names = run_names(args.engines.split(",") if args.engines else None)
+    except engines.UnknownRun as exc:
+        raise BadInput(f"--engines: {exc}") from None
+    out = Path(args.out) if args.out else Path("reports") / model.name
+    if out.exists() and not out.is_dir():
+        raise BadInput(f"--out: {out} exists and is not a folder")
+    results = run_all(model, names, progress=lambda s: print(s, file=sys.stderr, flush=True))
+    command = "crashval " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+    text = summary.markdown(results, command)
+    _write_atomically(out, {"results.json": json.dumps(results, indent=2) + "\n", "summary.md": text})
+    print(f"# crashval: {model.name}\n\n{summary.scenario_line(results)}\n")
+    print(summary.tables(results))
+    print(f"Wrote {out / 'results.json'} and {out / 'summary.md'}")
+    return 0 if results["ok"] else 1
+
+
+def cmd_presets(args: argparse.Namespace) -> int:
+    for name in preset_names():
+        print(f"{name:12s} {load_preset(name).description}")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    try:
+        args = _parser().parse_args(argv)
+        return {"run": cmd_run, "presets": cmd_presets}[args.command](args)
+    except (BadInput, ModelError) as exc:
+        print(f"crashval: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

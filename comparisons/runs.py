@@ -1,0 +1,98 @@
+"""Run a model on several engines, compute the metrics, compare each run with the reference.
+
+The result is the results.json document (an interface):
+{"scenario": {...}, "runs": {NAME: {"engine", "variant", "settings", "versions",
+"wall_time_s", "metrics": {METRIC: value}, ...}}, "comparison": {NAME: {METRIC: {"reference",
+"value", "abs_diff", "rel_diff", "tolerance", "ok", ...}}}, ...}
+Extra keys extend it: runs[NAME]["status"] ("ok", "diverged", "failed"), "diverged_at_s",
+"error", "tolerance_basis"; comparison entries "predicted" and "note"; top-level "ok",
+"stability", "crashval_version", "created".
+"""
+
+from __future__ import annotations
+
+import datetime
+import time
+from importlib.metadata import PackageNotFoundError, version
+from typing import Any, Callable
+
+import engines
+from reference import Model, compute, divergence_time, natural_frequencies, stable_step
+from reference.scenario import to_dict
+
+from .compare import compare
+from .tolerances import basis
+
+
+def crashval_version() -> str:
+    try:
+        return version("crashval")
+    except PackageNotFoundError:  # running from a source tree
+        return "0+unknown"
+
+
+def run_names(requested: list[str] | None) -> list[str]:
+    """Canonical, de-duplicated run names, the reference first (every comparison needs it);
+    engines.UnknownRun for a name no engine answers to."""
+    names = ["reference"] + [engines.canonical(n) for n in (requested or engines.DEFAULT_RUNS)]
+    return list(dict.fromkeys(names))
+
+
+def stability(model: Model) -> dict[str, float]:
+    """The seed integrator's stability facts for `model`."""
+    return {"omega_max_rad_per_s": float(natural_frequencies(model)[-1]),
+            "omega_max_without_wall_rad_per_s": float(natural_frequencies(model, wall=False)[-1]),
+            "stable_step_s": stable_step(model), "step_s": model.step}
+
+
+def run_all(model: Model, names: list[str], progress: Callable[[str], None] = lambda s: None) -> dict[str, Any]:
+    """Run every named run on `model` and compare each with `reference` (names[0])."""
+    runs: dict[str, Any] = {}
+    trajectories = {}
+    limit = stable_step(model)
+    for name in names:
+        engine, variant, config = engines.parse(name)
+        progress(f"running {name} ...")
+        start = time.perf_counter()
+        try:
+            traj = engine.run(model, config)
+        except Exception as exc:  # an engine's failure is a result to report, not a crash
+            runs[name] = {"engine": engine.name, "variant": variant, "status": "failed",
+                          "error": f"{type(exc).__name__}: {exc}", "metrics": {}}
+            progress(f"  {name}: FAILED ({runs[name]['error']})")
+            continue
+        wall_time = time.perf_counter() - start
+        entry = {"engine": traj.engine, "variant": traj.variant, "settings": traj.settings,
+                 "versions": traj.versions, "wall_time_s": wall_time}
+        diverged = divergence_time(model, traj)
+        if diverged is not None:
+            entry.update(status="diverged", diverged_at_s=diverged, metrics={},
+                         error=f"diverged at t = {diverged:.6g} s: step {model.step:g} s exceeds the "
+                               f"stability limit {limit:.6g} s of semi-implicit Euler (2 / omega_max)"
+                               if model.step > limit else f"diverged at t = {diverged:.6g} s")
+            progress(f"  {name}: DIVERGED ({entry['error']})")
+        else:
+            entry.update(status="ok", metrics=compute(model, traj))
+            trajectories[name] = traj
+            progress(f"  {name}: {wall_time:.3f} s")
+        if name != "reference":
+            b = basis(name)
+            entry["tolerance_basis"] = {"kind": b.kind, "reason": b.reason, "safety": b.safety}
+        runs[name] = entry
+
+    comparison: dict[str, Any] = {}
+    ref = runs["reference"]
+    for name in names[1:]:
+        if name in trajectories and "reference" in trajectories:
+            comparison[name] = compare(model, name, ref["metrics"], runs[name]["metrics"],
+                                       trajectories["reference"], trajectories[name])
+        else:
+            comparison[name] = {}
+    ok = all(r["status"] == "ok" for r in runs.values()) and all(
+        e["ok"] for c in comparison.values() for e in c.values())
+    scenario = to_dict(model)
+    scenario["description"] = model.description
+    return {"crashval_version": crashval_version(),
+            "created": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+            "scenario": scenario, "stability": stability(model), "ok": ok,
+            "runs": runs, "comparison": comparison}

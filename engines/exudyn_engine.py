@@ -1,0 +1,113 @@
+"""The model in Exudyn: one Node1D + ObjectMass1D per mass, coordinate spring-dampers
+between neighbours, and the wall as a limit stop on the front mass's coordinate.
+
+Exudyn's coordinates are displacements from the reference (rest) positions, so a spring
+offset of 0 means rest length = initial spacing, and the front mass meets the wall when its
+displacement reaches -gap: the limit stop's lower bound.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from reference import Model, Trajectory
+
+# Exudyn solver names accepted as variants (lower case) -> exudyn.DynamicSolverType name.
+SOLVERS = {s.lower(): s for s in ("VelocityVerlet", "ExplicitEuler", "ExplicitMidpoint", "RK33", "RK44",
+                                  "RK67", "GeneralizedAlpha", "TrapezoidalIndex2")}
+DEFAULT_SOLVER = "velocityverlet"
+
+
+@dataclass(frozen=True)
+class ExudynSettings:
+    """solver: a key of SOLVERS; discontinuous_iterations: contact-switch iterations per
+    step (1 for ExplicitEuler, 2 otherwise: the wrong value costs newtons of peak force)."""
+
+    solver: str = DEFAULT_SOLVER
+    discontinuous_iterations: int | None = None
+
+    @property
+    def iterations(self) -> int:
+        if self.discontinuous_iterations is not None:
+            return self.discontinuous_iterations
+        return 1 if self.solver == "expliciteuler" else 2
+
+
+def settings(variant: str) -> ExudynSettings:
+    """Settings of run `exudyn` ("") or `exudyn:SOLVER`."""
+    solver = variant or DEFAULT_SOLVER
+    if solver not in SOLVERS:
+        raise ValueError(f"unknown Exudyn solver {variant!r}; allowed: {', '.join(SOLVERS)}")
+    return ExudynSettings(solver=solver)
+
+
+def run(model: Model, config: ExudynSettings) -> Trajectory:
+    """Simulate `model` with fixed steps of model.step s, every step recorded."""
+    import exudyn as exu
+    from exudyn import itemInterface as ii
+
+    sc = exu.SystemContainer()  # must stay referenced while mbs lives
+    mbs = sc.AddSystem()
+    x0, v0 = model.x0, model.v0
+    nodes = [mbs.AddNode(ii.Node1D(referenceCoordinates=[x0[i]], initialCoordinates=[0.0],
+                                   initialVelocities=[v0[i]])) for i in range(model.n)]
+    for node, m in zip(nodes, model.masses):
+        mbs.AddObject(ii.ObjectMass1D(nodeNumber=node, physicsMass=m))
+    markers = [mbs.AddMarker(ii.MarkerNodeCoordinate(nodeNumber=node, coordinate=0)) for node in nodes]
+    for i, (k, c) in enumerate(zip(model.stiffness, model.damping)):
+        mbs.AddObject(ii.ObjectConnectorCoordinateSpringDamper(
+            markerNumbers=[markers[i], markers[i + 1]], stiffness=k, damping=c, offset=0.0))
+    ground = mbs.AddNode(ii.NodePointGround(referenceCoordinates=[0.0, 0.0, 0.0]))
+    ground_marker = mbs.AddMarker(ii.MarkerNodeCoordinate(nodeNumber=ground, coordinate=0))
+    data = mbs.AddNode(ii.NodeGenericData(numberOfDataCoordinates=3, initialCoordinates=[0.0, 0.0, 0.0]))
+    # The stop acts on (front displacement - ground) below -gap: penetration = -gap - u_front.
+    wall = mbs.AddObject(ii.ObjectConnectorCoordinateSpringDamperExt(
+        markerNumbers=[ground_marker, markers[0]], nodeNumber=data, stiffness=0.0, damping=0.0,
+        useLimitStops=True, limitStopsLower=-model.gap, limitStopsUpper=1e10,
+        limitStopsStiffness=model.wall_stiffness, limitStopsDamping=model.wall_damping))
+
+    def sensor(**kw):
+        return mbs.AddSensor(ii.SensorNode(storeInternal=True, writeToFile=False, **kw))
+
+    out = exu.OutputVariableType
+    s_x = [sensor(nodeNumber=node, outputVariableType=out.Coordinates) for node in nodes]
+    s_v = [sensor(nodeNumber=node, outputVariableType=out.Coordinates_t) for node in nodes]
+    s_a = [sensor(nodeNumber=node, outputVariableType=out.Coordinates_tt) for node in nodes]
+    s_f = mbs.AddSensor(ii.SensorObject(objectNumber=wall, outputVariableType=out.Force,
+                                        storeInternal=True, writeToFile=False))
+    mbs.Assemble()
+
+    steps = model.n_steps
+    s = exu.SimulationSettings()
+    ti = s.timeIntegration
+    ti.numberOfSteps = steps
+    ti.endTime = model.end_time
+    ti.verboseMode = 0
+    ti.adaptiveStep = False
+    ti.automaticStepSize = False
+    ti.discontinuous.useRecommendedStepSize = False
+    ti.discontinuous.maxIterations = config.iterations
+    s.solution.file.write = False  # else solution/coordinatesSolution.txt lands in the cwd
+    s.solution.sensors.writePeriod = model.step  # the default, 0.01 s, misses the peak
+    s.displayStatistics = False
+    s.displayComputationTime = False
+    solver_type = getattr(exu.DynamicSolverType, SOLVERS[config.solver])
+    if not mbs.SolveDynamic(s, solverType=solver_type):
+        raise RuntimeError(f"Exudyn SolveDynamic ({SOLVERS[config.solver]}) did not finish")
+
+    def stored(sensors):
+        return np.column_stack([mbs.GetSensorStoredData(q)[:, 1] for q in sensors])
+
+    t = mbs.GetSensorStoredData(s_f)[:, 0]
+    if t.shape[0] != steps + 1:
+        raise RuntimeError(f"Exudyn recorded {t.shape[0]} samples, expected {steps + 1}")
+    force = -mbs.GetSensorStoredData(s_f)[:, 1]  # Exudyn's Force is negative in compression
+    return Trajectory(t=t, x=x0 + stored(s_x), v=stored(s_v), a=stored(s_a), wall_force=force,
+                      engine="exudyn", variant="" if config.solver == DEFAULT_SOLVER else config.solver,
+                      versions={"exudyn": exu.__version__},
+                      settings={"solver": SOLVERS[config.solver], "dt": model.step, "steps": steps,
+                                "discontinuous.maxIterations": config.iterations,
+                                "adaptiveStep": False, "automaticStepSize": False,
+                                "wall": "ObjectConnectorCoordinateSpringDamperExt limit stop"})

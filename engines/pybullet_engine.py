@@ -1,0 +1,159 @@
+"""The model in PyBullet: one reduced-coordinate multibody, the masses as links on
+prismatic joints along x, each link's parent the one in front of it.
+
+Joint 0 is the front mass's displacement; joint i > 0 is the stretch of the spring between
+masses i-1 and i, so that spring is the joint force -k q_i - c q_i', applied each step by
+torque control from the state at the start of the step (Bullet's multibody integrator is
+semi-implicit Euler, like the reference). Only the front link collides, through a sphere,
+with a static box whose face is the wall at x = 0.
+
+Contact variants:
+- native: changeDynamics(contactStiffness=k_w, contactDamping=0). Bullet turns these into
+  ERP/CFM and solves the contact implicitly, which acts as an extra damper of k_w dt.
+- exact: the same contact loaded from URDF with a negative damping (-1000 N s/m, which
+  Bullet accepts only from URDF): the solver then applies the explicit penalty force
+  k_w p from the penetration at the start of the step, as the reference does. An
+  implementation detail of Bullet's solver, not a physical setting: labelled so in every
+  output.
+
+Sampling: the contact force solved in the step from t_j to t_j+1 is the force that acted
+over that step, so it is sample j, as the reference's F(x_j).
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from dataclasses import dataclass
+
+import numpy as np
+
+from reference import Model, Trajectory
+
+CONTACTS = ("native", "exact")
+EXACT_CONTACT_DAMPING = -1000.0  # N s/m in the URDF; measured: -1e6 gives the same history
+
+
+def sphere_radius(model: Model) -> float:
+    """Radius, m, of the front link's collision sphere: twice the largest penetration
+    energy allows, sqrt(2 KE_0 / k_w), plus 5 cm. Bullet adds a second contact point (and
+    so doubles the stiffness) once the sphere's centre passes the wall face."""
+    return 2.0 * (2.0 * model.initial_kinetic_energy / model.wall_stiffness) ** 0.5 + 0.05
+
+
+@dataclass(frozen=True)
+class PyBulletSettings:
+    """contact: "native" (Bullet's soft contact) or "exact" (URDF damping -k_w dt)."""
+
+    contact: str = "native"
+
+
+def settings(variant: str) -> PyBulletSettings:
+    """Settings of run `pybullet` ("") or `pybullet:exact`."""
+    contact = variant or "native"
+    if contact not in CONTACTS:
+        raise ValueError(f"unknown PyBullet contact {variant!r}; allowed: {', '.join(CONTACTS)}")
+    return PyBulletSettings(contact=contact)
+
+
+def _num(value: float) -> str:
+    """A float as URDF text, exactly (repr of a Python float round-trips)."""
+    return repr(float(value))
+
+
+def _urdf(model: Model, contact_damping: float) -> str:
+    """A URDF of the chain: a fixed base, then one prismatic link per mass."""
+    x0, radius = model.x0, sphere_radius(model)
+    # The fixed base gets an inertial block only to keep Bullet's URDF importer quiet.
+    links = ['<link name="base"><inertial><mass value="0"/><inertia ixx="0" iyy="0" izz="0" '
+             'ixy="0" ixz="0" iyz="0"/></inertial></link>']
+    joints = []
+    for i, m in enumerate(model.masses):
+        collision = contact = ""
+        if i == 0:
+            collision = (f'<collision><geometry><sphere radius="{_num(radius)}"/></geometry></collision>')
+            contact = (f'<contact><stiffness value="{_num(model.wall_stiffness)}"/>'
+                       f'<damping value="{_num(contact_damping)}"/><lateral_friction value="0"/>'
+                       f'<restitution value="0"/></contact>')
+        links.append(f'<link name="m{i}">{contact}<inertial><mass value="{_num(m)}"/>'
+                     f'<inertia ixx="1" iyy="1" izz="1" ixy="0" ixz="0" iyz="0"/></inertial>'
+                     f'{collision}</link>')
+        offset = x0[0] + radius if i == 0 else x0[i] - x0[i - 1]
+        joints.append(f'<joint name="j{i}" type="prismatic"><parent link="{"base" if i == 0 else f"m{i - 1}"}"/>'
+                      f'<child link="m{i}"/><origin xyz="{_num(offset)} 0 0"/><axis xyz="1 0 0"/>'
+                      f'<limit lower="1" upper="-1" effort="0" velocity="1e9"/></joint>')
+    return '<?xml version="1.0"?><robot name="chain">' + "".join(links + joints) + "</robot>"
+
+
+def run(model: Model, config: PyBulletSettings) -> Trajectory:
+    """Simulate `model` with fixed steps of model.step s, every step recorded."""
+    import pybullet as p
+
+    dt, steps, n = model.step, model.n_steps, model.n
+    cid = p.connect(p.DIRECT)
+    try:
+        p.setGravity(0, 0, 0, physicsClientId=cid)
+        p.setPhysicsEngineParameter(fixedTimeStep=dt, numSubSteps=0, contactSlop=0, physicsClientId=cid)
+        half = 2.0 * sphere_radius(model)  # thicker than the sphere: it never passes through
+        wall_shape = p.createCollisionShape(p.GEOM_BOX, halfExtents=[half, half, half], physicsClientId=cid)
+        wall = p.createMultiBody(baseMass=0, baseCollisionShapeIndex=wall_shape,
+                                 basePosition=[-half, 0, 0], physicsClientId=cid)
+        contact_damping = EXACT_CONTACT_DAMPING if config.contact == "exact" else 0.0
+        with tempfile.TemporaryDirectory() as tmp:
+            path = os.path.join(tmp, "chain.urdf")
+            with open(path, "w") as f:
+                f.write(_urdf(model, contact_damping))
+            car = p.loadURDF(path, useFixedBase=True, physicsClientId=cid)
+        joints = list(range(n))
+        # Body-level settings go in their own call, or Bullet applies them to the base only.
+        p.changeDynamics(car, -1, linearDamping=0, angularDamping=0, physicsClientId=cid)
+        for j in joints:
+            p.changeDynamics(car, j, linearDamping=0, angularDamping=0, jointDamping=0,
+                             maxJointVelocity=1e9, physicsClientId=cid)
+        if config.contact == "native":
+            p.changeDynamics(car, 0, contactStiffness=model.wall_stiffness, contactDamping=0.0,
+                             lateralFriction=0, restitution=0, physicsClientId=cid)
+        p.setJointMotorControlArray(car, joints, p.VELOCITY_CONTROL, forces=[0.0] * n, physicsClientId=cid)
+        qd0 = np.diff(model.v0, prepend=0.0)  # relative joint velocities
+        for j in joints:
+            p.resetJointState(car, j, 0.0, float(qd0[j]), physicsClientId=cid)
+
+        k = np.concatenate(([0.0], model.stiffness))
+        c = np.concatenate(([0.0], model.damping))
+        # One step past the end: a_j = (v_{j+1} - v_j) / dt is the acceleration Bullet used.
+        q = np.empty((steps + 2, n))
+        qd = np.empty((steps + 2, n))
+        force = np.zeros(steps + 1)
+        for j in range(steps + 2):
+            states = p.getJointStates(car, joints, physicsClientId=cid)
+            q[j] = [s[0] for s in states]
+            qd[j] = [s[1] for s in states]
+            if j == steps + 1:
+                break
+            p.setJointMotorControlArray(car, joints, p.TORQUE_CONTROL,
+                                        forces=(-k * q[j] - c * qd[j]).tolist(), physicsClientId=cid)
+            p.stepSimulation(physicsClientId=cid)
+            force[j] = sum(cp[9] for cp in p.getContactPoints(car, wall, physicsClientId=cid))
+        version = str(p.getAPIVersion(physicsClientId=cid))
+    finally:
+        p.disconnect(physicsClientId=cid)
+
+    x = model.x0 + np.cumsum(q, axis=1)
+    v = np.cumsum(qd, axis=1)
+    a = np.diff(v, axis=0) / dt
+    return Trajectory(t=np.arange(steps + 1) * dt, x=x[:-1], v=v[:-1], a=a, wall_force=force,
+                      engine="pybullet", variant="" if config.contact == "native" else config.contact,
+                      versions={"pybullet": _version(), "pybullet_api": version},
+                      settings={"contact": config.contact, "dt": dt, "steps": steps, "numSubSteps": 0,
+                                "contactSlop": 0, "contactStiffness": model.wall_stiffness,
+                                "contactDamping": contact_damping,
+                                "sphereRadius": sphere_radius(model),
+                                "note": ("URDF contact damping -1000 makes Bullet apply the explicit "
+                                         "penalty force: an implementation detail, not physics")
+                                if config.contact == "exact" else "Bullet's own soft contact (ERP/CFM)"})
+
+
+def _version() -> str:
+    from importlib.metadata import version
+
+    return version("pybullet")
