@@ -4,8 +4,8 @@ The result is the results.json document (an interface):
 {"scenario": {...}, "runs": {NAME: {"engine", "variant", "settings", "versions",
 "wall_time_s", "metrics": {METRIC: value}, ...}}, "comparison": {NAME: {METRIC: {"reference",
 "value", "abs_diff", "rel_diff", "tolerance", "ok", ...}}}, ...}
-Extra keys extend it: runs[NAME]["status"] ("ok", "diverged", "failed"), "diverged_at_s",
-"error", "tolerance_basis"; comparison entries "predicted" and "note"; top-level "ok",
+Extra keys extend it: runs[NAME]["status"] ("ok", "diverged", "unstable", "failed"),
+"diverged_at_s", "max_energy_ratio", "error", "tolerance_basis"; comparison entries "predicted" and "note"; top-level "ok",
 "stability", "crashval_version", "created".
 """
 
@@ -17,7 +17,8 @@ from importlib.metadata import PackageNotFoundError, version
 from typing import Any, Callable
 
 import engines
-from reference import Model, compute, divergence_time, natural_frequencies, stable_step
+from reference import (DIVERGENCE_ENERGY_FACTOR, Model, compute, divergence_time, max_energy_ratio,
+                       natural_frequencies, stable_step)
 from reference.scenario import to_dict
 
 from .compare import compare
@@ -65,12 +66,21 @@ def run_all(model: Model, names: list[str], progress: Callable[[str], None] = la
         entry = {"engine": traj.engine, "variant": traj.variant, "settings": traj.settings,
                  "versions": traj.versions, "wall_time_s": wall_time}
         diverged = divergence_time(model, traj)
+        entry["max_energy_ratio"] = max_energy_ratio(model, traj)
+        where = (f"step {model.step:g} s is above the stability limit {limit:.6g} s of semi-implicit "
+                 f"Euler (2 / omega_max)" if model.step > limit else f"step {model.step:g} s")
         if diverged is not None:
             entry.update(status="diverged", diverged_at_s=diverged, metrics={},
-                         error=f"diverged at t = {diverged:.6g} s: step {model.step:g} s exceeds the "
-                               f"stability limit {limit:.6g} s of semi-implicit Euler (2 / omega_max)"
-                               if model.step > limit else f"diverged at t = {diverged:.6g} s")
+                         error=f"diverged at t = {diverged:.6g} s (energy above {DIVERGENCE_ENERGY_FACTOR:g} x "
+                               f"KE_0 or not finite): {where}")
             progress(f"  {name}: DIVERGED ({entry['error']})")
+        elif model.step > limit:
+            # Bounded only because the wall spring acts in contact alone: not a result.
+            entry.update(status="unstable", metrics={},
+                         error=f"{where}; the run stayed bounded (energy up to "
+                               f"{entry['max_energy_ratio']:.3g} x KE_0) only because the wall spring "
+                               "acts in contact alone: its numbers are not a result")
+            progress(f"  {name}: UNSTABLE ({entry['error']})")
         else:
             entry.update(status="ok", metrics=compute(model, traj))
             trajectories[name] = traj

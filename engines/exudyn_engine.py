@@ -54,7 +54,7 @@ def run(model: Model, config: ExudynSettings) -> Trajectory:
     nodes = [mbs.AddNode(ii.Node1D(referenceCoordinates=[x0[i]], initialCoordinates=[0.0],
                                    initialVelocities=[v0[i]])) for i in range(model.n)]
     for node, m in zip(nodes, model.masses):
-        mbs.AddObject(ii.ObjectMass1D(nodeNumber=node, physicsMass=m))
+        mbs.AddObject(ii.ObjectMass1D(nodeNumber=node, mass=m))
     markers = [mbs.AddMarker(ii.MarkerNodeCoordinate(nodeNumber=node, coordinate=0)) for node in nodes]
     for i, (k, c) in enumerate(zip(model.stiffness, model.damping)):
         mbs.AddObject(ii.ObjectConnectorCoordinateSpringDamper(
@@ -91,8 +91,8 @@ def run(model: Model, config: ExudynSettings) -> Trajectory:
     ti.discontinuous.maxIterations = config.iterations
     s.solution.file.write = False  # else solution/coordinatesSolution.txt lands in the cwd
     s.solution.sensors.writePeriod = model.step  # the default, 0.01 s, misses the peak
-    s.displayStatistics = False
-    s.displayComputationTime = False
+    s.show.statistics = False
+    s.show.computationTime = False
     solver_type = getattr(exu.DynamicSolverType, SOLVERS[config.solver])
     if not mbs.SolveDynamic(s, solverType=solver_type):
         raise RuntimeError(f"Exudyn SolveDynamic ({SOLVERS[config.solver]}) did not finish")

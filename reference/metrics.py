@@ -63,12 +63,24 @@ def energies(model: Model, traj: Trajectory) -> Energies:
                     wall=0.5 * model.wall_stiffness * penetration**2, damper_work=work)
 
 
-DIVERGENCE_ENERGY_FACTOR = 10.0  # a run diverged when its mechanical energy exceeds this x KE_0
+# A passive model can only lose energy, but a stable explicit run near its step limit
+# shows large bounded energy errors (semi-implicit Euler's grow like omega dt / 2: the
+# seed-front case reaches 8 x KE_0 at 0.95 x the limit and stays bounded), so the
+# divergence criterion sits well above them.
+DIVERGENCE_ENERGY_FACTOR = 10.0
+
+
+def max_energy_ratio(model: Model, traj: Trajectory) -> float:
+    """Largest (KE + spring PE + wall PE) / KE_0 over the run (inf if non-finite)."""
+    with np.errstate(all="ignore"):
+        e = energies(model, traj)
+        ratio = (e.kinetic + e.spring + e.wall) / model.initial_kinetic_energy
+    return float(np.max(np.where(np.isfinite(ratio), ratio, np.inf)))
 
 
 def divergence_time(model: Model, traj: Trajectory) -> float | None:
     """First time, s, at which the run is non-finite or its KE + PE exceeds
-    DIVERGENCE_ENERGY_FACTOR x KE_0 (a passive model can only lose energy); None if never."""
+    DIVERGENCE_ENERGY_FACTOR x KE_0; None if never."""
     finite = np.isfinite(traj.x).all(axis=1) & np.isfinite(traj.v).all(axis=1)
     with np.errstate(all="ignore"):
         e = energies(model, traj)

@@ -48,6 +48,15 @@ _SCHEMA: dict[str, Any] = {
     "wall": {"stiffness": float, "gap": float},
     "time": {"duration": float, "step": float},
 }
+_EXPECTED = {
+    "vehicle.masses": "an integer count or a list of kg, front to rear",
+    "vehicle.stiffness": "N/m > 0: one value or a list of masses - 1",
+    "vehicle.damping": "N s/m >= 0: one value or a list of masses - 1",
+    "impact.speed": "m/s > 0 toward the wall",
+    "wall.stiffness": "N/m > 0",
+    "time.duration": "s > 0",
+    "time.step": "s > 0",
+}
 _OPTIONAL = {"name", "description", "impact.moving", "wall.gap", "vehicle.total_mass", "vehicle.length"}
 
 
@@ -97,7 +106,7 @@ def from_dict(data: dict[str, Any], default_name: str = "scenario") -> Model:
     flat = _flatten(data, _SCHEMA, "")
     for key in _required(_SCHEMA, ""):
         if key not in flat and key not in _OPTIONAL:
-            raise ModelError(key, "missing")
+            raise ModelError(key, f"missing ({_EXPECTED[key]})")
 
     masses_spec = flat["vehicle.masses"]
     if isinstance(masses_spec, int):

@@ -3,7 +3,10 @@
     v_{j+1/2} = v_j + a_j dt/2;   x_{j+1} = x_j + v_{j+1/2} dt
     a_{j+1} = F(x_{j+1}, v_{j+1/2}) / m;   v_{j+1} = v_{j+1/2} + a_{j+1} dt/2
 
-Second order. This is the scheme of Exudyn's VelocityVerlet solver. Its positions are
+This is the scheme of Exudyn's VelocityVerlet solver. Second order for forces of position
+alone; with dampers the force uses the half-step velocity, not v_{j+1}, and the method
+drops to first order (measured on a contact-free chain: halving dt divides the energy
+error by 4.00 undamped, by 2.00 damped). Its positions are
 those of semi-implicit Euler started from a half-step-shifted velocity: equal to the
 seed's when a_0 = 0 (the whole vehicle at one speed), not when it isn't (`moving = "front"`
 with damping). Its velocities sit half a step from semi-implicit Euler's.

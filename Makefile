@@ -1,0 +1,26 @@
+# Two commands do all set-up on a fresh machine (Python >= 3.10 with venv):
+#   make run    create .venv, install crashval, run the seed comparison (reports/seed/)
+#   make test   the same set-up, then the test suite
+PYTHON ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+
+.PHONY: run test bench clean
+
+$(BIN)/crashval: pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -e '.[test]'
+	touch $@
+
+run: $(BIN)/crashval
+	$(BIN)/crashval run --preset seed
+
+test: $(BIN)/crashval
+	$(BIN)/python -m pytest
+
+bench: $(BIN)/crashval
+	$(BIN)/python benchmarks/engines.py
+
+clean:
+	rm -rf $(VENV) reports/seed reports/seed-front

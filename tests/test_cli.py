@@ -1,0 +1,133 @@
+"""The crashval command: outputs, exit codes, and one-line errors for bad input."""
+
+import json
+import shutil
+import subprocess
+
+import pytest
+
+from comparisons.cli import main
+from reference import DEFINITIONS
+
+RESULT_KEYS = {"engine", "variant", "settings", "versions", "wall_time_s", "metrics"}
+ENTRY_KEYS = {"reference", "value", "abs_diff", "rel_diff", "tolerance", "ok"}
+
+
+def run(capsys, *argv):
+    code = main(list(argv))
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def test_seed_front_run_writes_results_and_summary(capsys, tmp_path):
+    out = tmp_path / "front"
+    code, stdout, _ = run(capsys, "run", "--preset", "seed-front", "--out", str(out))
+    assert code == 0
+    results = json.loads((out / "results.json").read_text())
+    assert set(results) >= {"scenario", "runs", "comparison"}
+    assert list(results["runs"]) == ["reference", "exudyn", "pybullet", "pybullet:exact"]
+    for name, r in results["runs"].items():
+        assert RESULT_KEYS <= set(r), name
+        assert set(r["metrics"]) == set(DEFINITIONS)
+    for name, c in results["comparison"].items():
+        assert set(c) == set(DEFINITIONS)
+        assert all(ENTRY_KEYS <= set(e) and e["ok"] for e in c.values()), name
+    assert results["scenario"]["impact"]["moving"] == "front"
+    assert results["runs"]["reference"]["metrics"]["initial_kinetic_energy_kJ"] == pytest.approx(6.72)
+    summary = (out / "summary.md").read_text()
+    assert "## Comparison with the reference" in summary and "## Metric definitions" in summary
+    assert "Verdict: every run agrees" in stdout and "| peak_contact_force_kN" in stdout
+
+
+def test_difference_outside_tolerance_exits_1(capsys, tmp_path):
+    code, stdout, _ = run(capsys, "run", "--preset", "seed-front", "--engines", "exudyn:expliciteuler",
+                          "--out", str(tmp_path))
+    assert code == 1
+    assert "FAIL" in stdout
+    results = json.loads((tmp_path / "results.json").read_text())
+    assert results["ok"] is False and not results["comparison"]["exudyn:expliciteuler"]["energy_balance_error_pct"]["ok"]
+
+
+def test_allow_unstable_reports_divergence_not_a_result(capsys, write_scenario, tmp_path):
+    path = write_scenario({"step = 1.0e-5": "step = 0.012", "duration = 0.15": "duration = 0.5"})
+    code, _, err = run(capsys, "run", str(path), "--engines", "reference", "--out", str(tmp_path / "x"))
+    assert code == 2 and "time.step" in err and "stability limit 0.0079196 s" in err
+    assert not (tmp_path / "x").exists()
+    code, stdout, err = run(capsys, "run", str(path), "--engines", "reference", "--out", str(tmp_path / "x"),
+                            "--allow-unstable")
+    assert code == 1
+    run_entry = json.loads((tmp_path / "x" / "results.json").read_text())["runs"]["reference"]
+    assert run_entry["status"] == "diverged" and run_entry["metrics"] == {}
+    assert "stability limit 0.0079196 s" in run_entry["error"]
+    assert "| peak_contact_force_kN      | kN   | diverged" in stdout
+
+
+def test_presets_are_listed(capsys):
+    code, out, _ = run(capsys, "presets")
+    assert code == 0 and out.split()[0] == "seed" and "seed-front" in out
+
+
+BAD = [
+    ({"masses = 15 ": "masses = 0 "}, "vehicle.masses"),
+    ({"masses = 15 ": "masses = [100.0, -5.0] "}, "vehicle.masses"),
+    ({"masses = 15 ": "masses = [100.0, 0.0, 200.0]"}, "vehicle.masses"),
+    ({"total_mass = 1400.0": "total_mass = -1400.0"}, "vehicle.total_mass"),
+    ({"stiffness = 8.0e5": "stiffness = 0.0"}, "vehicle.stiffness"),
+    ({"stiffness = 8.0e5": "stiffness = -8.0e5"}, "vehicle.stiffness"),
+    ({"stiffness = 8.0e5": "stiffness = [8.0e5, 8.0e5]"}, "vehicle.stiffness"),
+    ({"damping = 400.0": "damping = [400.0]"}, "vehicle.damping"),
+    ({"damping = 400.0": "damping = -1.0"}, "vehicle.damping"),
+    ({"length = 4.0": "length = 0.0"}, "vehicle.length"),
+    ({"speed = 12.0": "speed = 0.0"}, "impact.speed"),
+    ({"speed = 12.0": "speed = -12.0"}, "impact.speed"),
+    ({'moving = "all"': 'moving = "rear"'}, "impact.moving"),
+    ({"stiffness = 5.0e6": "stiffness = 0.0"}, "wall.stiffness"),
+    ({"gap = 0.0": "gap = -0.1"}, "wall.gap"),
+    ({"step = 1.0e-5": "step = 0.0"}, "time.step"),
+    ({"step = 1.0e-5": "step = -1.0e-5"}, "time.step"),
+    ({"step = 1.0e-5": "step = 1.0e-9"}, "time.step"),
+    ({"step = 1.0e-5": "step = 0.01"}, "time.step"),
+    ({"duration = 0.15": "duration = 0.0"}, "time.duration"),
+    ({"duration = 0.15": "duration = -0.15"}, "time.duration"),
+    ({"[wall]": "[wall]\nfriction = 0.3"}, "wall.friction"),
+    ({"[time]": "colour = \"red\"\n[time]"}, "wall.colour"),
+    ({"[time]": "[crash]\nangle = 30\n[time]"}, "crash: unknown key"),
+    ({"speed = 12.0": "speed = \"fast\""}, "impact.speed"),
+    ({"total_mass = 1400.0": ""}, "vehicle.total_mass"),
+    ({"[vehicle]": "[vehicle\n"}, "malformed TOML"),
+]
+
+
+@pytest.mark.parametrize("replace, field", BAD, ids=[f for _, f in BAD])
+def test_bad_scenario_is_one_line_exit_2_and_writes_nothing(capsys, write_scenario, tmp_path, replace, field):
+    path = write_scenario(replace)
+    out = tmp_path / "out"
+    code, stdout, err = run(capsys, "run", str(path), "--out", str(out))
+    assert code == 2
+    assert err.count("\n") == 1 and err.startswith("crashval: error: ") and field in err
+    assert stdout == "" and not out.exists()
+
+
+@pytest.mark.parametrize("argv, field", [
+    (["run", "missing.toml"], "no such scenario file"),
+    (["run", "--preset", "nope"], "--preset: unknown preset 'nope'; allowed: seed, seed-front"),
+    (["run", "--engines", "reference,ansys"], "--engines: unknown run 'ansys'"),
+    (["run", "--engines", "exudyn:rk5"], "unknown Exudyn solver"),
+    (["run", "--frobnicate"], "unrecognized arguments"),
+    (["walk"], "invalid choice"),
+])
+def test_bad_command_line_is_one_line_exit_2(capsys, tmp_path, argv, field):
+    code, stdout, err = run(capsys, *argv, "--out", str(tmp_path / "o")) if argv[0] == "run" else run(capsys, *argv)
+    assert code == 2 and err.count("\n") == 1 and field in err and stdout == ""
+    assert not (tmp_path / "o").exists()
+
+
+def test_installed_command_exits_2_without_traceback(tmp_path):
+    exe = shutil.which("crashval") or pytest.fail("crashval is not installed")
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[vehicle]\nmasses = 3\nlength = 2.0\nstiffness = 1e5\ndamping = 10.0\n[impact]\n"
+                   "speed = 5.0\n[wall]\nstiffness = 1e6\n[time]\nduration = 0.1\nstep = 1e-4\n")
+    proc = subprocess.run([exe, "run", str(bad)], capture_output=True, text=True, cwd=tmp_path)
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr
+    assert proc.stderr.strip().count("\n") == 0 and "vehicle.total_mass" in proc.stderr
+    assert not (tmp_path / "reports").exists()

@@ -1,0 +1,108 @@
+"""Every engine against the reference, within its derived tolerance, on every scenario."""
+
+import numpy as np
+import pytest
+
+import engines
+import reference
+from comparisons.compare import compare
+from comparisons.tolerances import basis
+from conftest import metrics, model, trajectory
+
+SCENARIOS = ["seed", "seed-front", "unequal-gap"]
+ENGINE_RUNS = ["exudyn", "pybullet", "pybullet:exact"]
+
+
+def _compare(scenario, run_name):
+    return compare(model(scenario), run_name, metrics(scenario, "reference"), metrics(scenario, run_name),
+                   trajectory(scenario, "reference"), trajectory(scenario, run_name))
+
+
+@pytest.mark.parametrize("scenario", SCENARIOS)
+@pytest.mark.parametrize("run_name", ENGINE_RUNS)
+def test_engine_within_its_tolerance(scenario, run_name):
+    result = _compare(scenario, run_name)
+    failed = {k: (e["value"], e["reference"], e["tolerance"]) for k, e in result.items() if not e["ok"]}
+    assert not failed
+
+
+@pytest.mark.parametrize("scenario", ["seed", "unequal-gap"])
+@pytest.mark.parametrize("run_name", ["exudyn", "pybullet:exact"])
+@pytest.mark.parametrize("key", ["peak_contact_force_kN", "max_front_penetration_mm"])
+def test_same_positions_as_the_reference_to_1e6(scenario, run_name, key):
+    # Exudyn's velocity Verlet has semi-implicit Euler's positions whenever a_0 = 0 (every
+    # mass at one speed: both scenarios); Bullet's multibody step with the URDF contact is
+    # semi-implicit Euler itself.
+    assert metrics(scenario, run_name)[key] == pytest.approx(metrics(scenario, "reference")[key], rel=1e-6)
+
+
+@pytest.mark.parametrize("key", ["peak_contact_force_kN", "max_front_penetration_mm"])
+def test_seed_front_pybullet_exact_to_1e6(key):
+    assert metrics("seed-front", "pybullet:exact")[key] == pytest.approx(
+        metrics("seed-front", "reference")[key], rel=1e-6)
+
+
+def test_seed_front_exudyn_differs_by_the_velocity_verlet_start_exactly():
+    # With only the front mass moving, the dampers give a_0 != 0 and velocity Verlet's first
+    # step differs from semi-implicit Euler's by h^2 a_0 / 2: Exudyn's peak force is 2e-5
+    # off the reference (outside 1e-6), and the reference's own velocity Verlet reproduces
+    # Exudyn's whole history to rounding.
+    ref, exu = metrics("seed-front", "reference"), metrics("seed-front", "exudyn")
+    rel = abs(exu["peak_contact_force_kN"] / ref["peak_contact_force_kN"] - 1)
+    assert 1e-5 < rel < 3e-5
+    vv = reference.solve(model("seed-front"), "velocity-verlet")
+    ex = trajectory("seed-front", "exudyn")
+    assert np.abs(ex.x - vv.x).max() < 1e-12
+    assert np.abs(ex.wall_force - vv.wall_force).max() < 1e-6  # N, of 2.4e5
+
+
+@pytest.mark.parametrize("scenario", SCENARIOS)
+def test_pybullet_native_differs_as_an_extra_contact_damper(scenario):
+    # Bullet's native contact must differ (a native run that silently matched would mean the
+    # variant is not what it says), lower the peak force, and sit within 1 % of the
+    # difference predicted by a k_w dt wall damper (measured: within 0.8 %).
+    entry = _compare(scenario, "pybullet")["peak_contact_force_kN"]
+    diff, predicted = entry["value"] - entry["reference"], entry["predicted"] - entry["reference"]
+    assert predicted < 0 and diff < 0
+    assert diff / predicted == pytest.approx(1, abs=0.01)
+
+
+def test_pybullet_native_history_differs_from_exact():
+    native, exact = trajectory("seed", "pybullet"), trajectory("seed", "pybullet:exact")
+    assert np.abs(native.wall_force - exact.wall_force).max() > 1e3  # N
+    assert np.abs(exact.wall_force - trajectory("seed", "reference").wall_force).max() < 1e-3  # N
+
+
+def test_every_trajectory_records_its_engine_versions_and_settings():
+    for run_name in ENGINE_RUNS:
+        traj = trajectory("seed", run_name)
+        assert traj.name == run_name
+        assert traj.versions and all(traj.versions.values())
+        assert traj.settings["dt"] == model("seed").step
+    assert trajectory("seed", "exudyn").settings["solver"] == "VelocityVerlet"
+    assert "implementation detail" in trajectory("seed", "pybullet:exact").settings["note"]
+
+
+def test_seed_peak_time_is_flagged_as_fragile():
+    # Two near-equal peaks (263.3 kN at 7 ms, 264.4 kN at 33 ms): the comparison says so.
+    note = _compare("seed", "pybullet")["peak_contact_force_time_s"].get("note", "")
+    assert "two near-equal force peaks" in note and "0.40 %" in note
+
+
+def test_an_exudyn_method_with_a_large_error_fails():
+    # Forward Euler gains energy: outside the reference's own discretisation error.
+    m = model("seed-front")
+    traj = engines.run(m, "exudyn:expliciteuler")
+    result = compare(m, "exudyn:expliciteuler", metrics("seed-front", "reference"), reference.compute(m, traj),
+                     trajectory("seed-front", "reference"), traj)
+    assert basis("exudyn:expliciteuler").kind == "discretisation"
+    assert not result["energy_balance_error_pct"]["ok"]
+
+
+def test_unknown_runs_are_refused():
+    with pytest.raises(engines.UnknownRun, match="allowed: reference"):
+        engines.parse("ansys")
+    with pytest.raises(engines.UnknownRun, match="native, exact"):
+        engines.parse("pybullet:hard")
+    assert engines.canonical("exudyn:velocityverlet") == "exudyn"
+    assert engines.canonical("pybullet:native") == "pybullet"
