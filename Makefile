@@ -20,7 +20,7 @@ test: $(BIN)/crashval
 	$(BIN)/python -m pytest
 
 bench: $(BIN)/crashval
-	$(BIN)/python benchmarks/engines.py
+	$(BIN)/python benchmarks/bench_engines.py
 
 clean:
 	rm -rf $(VENV) reports/seed reports/seed-front
