@@ -1,8 +1,9 @@
 """The crashval command: outputs, exit codes, and one-line errors for bad input."""
 
 import json
-import shutil
 import subprocess
+import sys
+from pathlib import Path
 
 import pytest
 
@@ -123,11 +124,13 @@ def test_bad_command_line_is_one_line_exit_2(capsys, tmp_path, argv, field):
 
 
 def test_installed_command_exits_2_without_traceback(tmp_path):
-    exe = shutil.which("crashval") or pytest.fail("crashval is not installed")
+    # The console script installed beside this interpreter (make test runs .venv/bin/python).
+    exe = Path(sys.executable).with_name("crashval")
+    assert exe.exists(), f"crashval is not installed beside {sys.executable}"
     bad = tmp_path / "bad.toml"
     bad.write_text("[vehicle]\nmasses = 3\nlength = 2.0\nstiffness = 1e5\ndamping = 10.0\n[impact]\n"
                    "speed = 5.0\n[wall]\nstiffness = 1e6\n[time]\nduration = 0.1\nstep = 1e-4\n")
-    proc = subprocess.run([exe, "run", str(bad)], capture_output=True, text=True, cwd=tmp_path)
+    proc = subprocess.run([str(exe), "run", str(bad)], capture_output=True, text=True, cwd=tmp_path)
     assert proc.returncode == 2 and "Traceback" not in proc.stderr
     assert proc.stderr.strip().count("\n") == 0 and "vehicle.total_mass" in proc.stderr
     assert not (tmp_path / "reports").exists()
