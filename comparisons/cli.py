@@ -70,6 +70,7 @@ def _write_atomically(folder: Path, files: dict[str, str]) -> None:
             fd, tmp = tempfile.mkstemp(dir=folder, prefix=f".{name}.")
             with os.fdopen(fd, "w") as f:
                 f.write(text)
+            os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; reports are for sharing
             staged.append((tmp, folder / name))
         for tmp, final in staged:
             os.replace(tmp, final)
@@ -79,7 +80,13 @@ def _write_atomically(folder: Path, files: dict[str, str]) -> None:
                 os.unlink(tmp)
 
 
-def cmd_run(args: argparse.Namespace) -> int:
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def cmd_run(args: argparse.Namespace, argv: list[str] | None = None) -> int:
     model = _model(args)
     try:
         names = run_names(args.engines.split(",") if args.engines else None)
@@ -89,8 +96,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     if out.exists() and not out.is_dir():
         raise BadInput(f"--out: {out} exists and is not a folder")
     results = run_all(model, names, progress=lambda s: print(s, file=sys.stderr, flush=True))
-    command = "crashval " + " ".join(shlex.quote(a) for a in sys.argv[1:])
-    text = summary.markdown(results, command)
+    results["command"] = "crashval " + " ".join(shlex.quote(a) for a in (argv if argv is not None else sys.argv[1:]))
+    text = summary.markdown(results, results["command"])
     _write_atomically(out, {"results.json": json.dumps(results, indent=2) + "\n", "summary.md": text})
     print(f"# crashval: {model.name}\n\n{summary.scenario_line(results)}\n")
     print(summary.tables(results))
@@ -107,7 +114,9 @@ def cmd_presets(args: argparse.Namespace) -> int:
 def main(argv: list[str] | None = None) -> int:
     try:
         args = _parser().parse_args(argv)
-        return {"run": cmd_run, "presets": cmd_presets}[args.command](args)
+        if args.command == "run":
+            return cmd_run(args, argv)
+        return cmd_presets(args)
     except (BadInput, ModelError) as exc:
         print(f"crashval: error: {exc}", file=sys.stderr)
         return 2

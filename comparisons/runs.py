@@ -6,7 +6,7 @@ The result is the results.json document (an interface):
 "value", "abs_diff", "rel_diff", "tolerance", "ok", ...}}}, ...}
 Extra keys extend it: runs[NAME]["status"] ("ok", "diverged", "unstable", "failed"),
 "diverged_at_s", "max_energy_ratio", "error", "tolerance_basis"; comparison entries "predicted" and "note"; top-level "ok",
-"stability", "crashval_version", "created".
+"stability", "crashval_version", "created", "command" (added by the CLI).
 """
 
 from __future__ import annotations

@@ -66,12 +66,15 @@ def tables(results: dict[str, Any]) -> str:
                 _table(["metric"] + others, rows), ""]
     out += [verdict(results), ""]
     notes = [f"- {n}: {r['error']}" for n, r in runs.items() if r.get("error")]
-    seen = set()
+    by_note: dict[tuple[str, str], list[str]] = {}
     for n in others:
         for key, e in results["comparison"][n].items():
-            if e.get("note") and (key, e["note"]) not in seen:
-                seen.add((key, e["note"]))
-                notes.append(f"- {key} ({n}): {e['note']}")
+            for part in (e.get("note") or "").split("; "):
+                if part:
+                    by_note.setdefault((key, part), []).append(n)
+    for (key, note), names_with in by_note.items():
+        who = "every run" if names_with == others else ", ".join(names_with)
+        notes.append(f"- {key} ({who}): {note}")
     if notes:
         out += ["Notes:", ""] + notes + [""]
     return "\n".join(out)

@@ -8,6 +8,9 @@ displacement reaches -gap: the limit stop's lower bound.
 
 from __future__ import annotations
 
+import contextlib
+import io
+import sys
 from dataclasses import dataclass
 
 import numpy as np
@@ -94,7 +97,12 @@ def run(model: Model, config: ExudynSettings) -> Trajectory:
     s.show.statistics = False
     s.show.computationTime = False
     solver_type = getattr(exu.DynamicSolverType, SOLVERS[config.solver])
-    if not mbs.SolveDynamic(s, solverType=solver_type):
+    # Exudyn prints its warnings on stdout; keep them off the caller's output, and with the run.
+    printed = io.StringIO()
+    with contextlib.redirect_stdout(printed):
+        finished = mbs.SolveDynamic(s, solverType=solver_type)
+    sys.stderr.write(printed.getvalue())
+    if not finished:
         raise RuntimeError(f"Exudyn SolveDynamic ({SOLVERS[config.solver]}) did not finish")
 
     def stored(sensors):
@@ -110,4 +118,5 @@ def run(model: Model, config: ExudynSettings) -> Trajectory:
                       settings={"solver": SOLVERS[config.solver], "dt": model.step, "steps": steps,
                                 "discontinuous.maxIterations": config.iterations,
                                 "adaptiveStep": False, "automaticStepSize": False,
-                                "wall": "ObjectConnectorCoordinateSpringDamperExt limit stop"})
+                                "wall": "ObjectConnectorCoordinateSpringDamperExt limit stop",
+                                "messages": printed.getvalue().strip()})

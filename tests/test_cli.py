@@ -1,6 +1,7 @@
 """The crashval command: outputs, exit codes, and one-line errors for bad input."""
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -134,3 +135,27 @@ def test_installed_command_exits_2_without_traceback(tmp_path):
     assert proc.returncode == 2 and "Traceback" not in proc.stderr
     assert proc.stderr.strip().count("\n") == 0 and "vehicle.total_mass" in proc.stderr
     assert not (tmp_path / "reports").exists()
+
+
+def test_bounded_run_above_the_limit_is_unstable_not_a_result(capsys, write_scenario, tmp_path):
+    # 1.05 x the limit: the one-sided wall keeps the seed bounded, yet its energy passes KE_0.
+    path = write_scenario({"step = 1.0e-5": "step = 0.0083", "duration = 0.15": "duration = 0.5"})
+    code, stdout, _ = run(capsys, "run", str(path), "--engines", "reference", "--out", str(tmp_path),
+                          "--allow-unstable")
+    entry = json.loads((tmp_path / "results.json").read_text())["runs"]["reference"]
+    assert code == 1 and entry["status"] == "unstable" and entry["metrics"] == {}
+    assert entry["max_energy_ratio"] > 1 and "only because the wall spring acts in contact alone" in entry["error"]
+    assert "| peak_contact_force_kN      | kN   | unstable" in stdout
+
+
+def test_outputs_are_readable_by_others(capsys, tmp_path):
+    old = os.umask(0o022)
+    try:
+        code, _, _ = run(capsys, "run", "--engines", "reference", "--out", str(tmp_path))
+    finally:
+        os.umask(old)
+    assert code == 0
+    for name in ("results.json", "summary.md"):
+        assert (tmp_path / name).stat().st_mode & 0o777 == 0o644
+    results = json.loads((tmp_path / "results.json").read_text())
+    assert results["command"] == f"crashval run --engines reference --out {tmp_path}"
