@@ -23,7 +23,7 @@ import dataclasses
 from dataclasses import dataclass
 from typing import Callable
 
-from reference import Model, ModelError, compute, solve
+from reference import Model, ModelError, compute, solve, staggered_start
 
 FLOOR_REL = 1e-6
 FLOOR_ABS = 1e-9
@@ -44,6 +44,15 @@ class Basis:
 
 def _with_method(method: str) -> Callable[[Model], dict[str, float]]:
     return lambda model: compute(model, solve(model, method))
+
+
+def _half_step_velocities(model: Model) -> dict[str, float]:
+    """Semi-implicit Euler's positions with velocity Verlet's velocities: v + dt/2 a, and at
+    t = 0 the staggered start itself."""
+    traj = solve(model)
+    v = traj.v + model.step / 2 * traj.a
+    v[0] = staggered_start(model)
+    return compute(model, dataclasses.replace(traj, v=v))
 
 
 def _bullet_contact_damper(model: Model) -> dict[str, float]:
@@ -68,6 +77,9 @@ BASES: dict[str, Basis] = {
     "exudyn": Basis("mechanism", "Exudyn's VelocityVerlet is the reference's velocity Verlet step for step "
                     "(positions = semi-implicit Euler's when a_0 = 0, velocities half a step apart): "
                     "predicted exactly by that integrator", _with_method("velocity-verlet"), 1.0),
+    "exudyn:se-start": Basis("mechanism", "VelocityVerlet started on semi-implicit Euler's staggered grid: "
+                             "the reference's positions exactly, velocities v + dt/2 a",
+                             _half_step_velocities, 1.0),
     "pybullet": Basis("mechanism", "Bullet's native soft contact is solved implicitly and acts as an extra "
                       "wall damper k_w dt: predicted by the reference with that damper "
                       "(a first-order model of Bullet's solver), x2", _bullet_contact_damper, 2.0),

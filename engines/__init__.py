@@ -43,7 +43,8 @@ class Engine:
 REGISTRY: dict[str, Engine] = {
     "reference": Engine("reference", tuple(m for m in METHODS if m != DEFAULT_METHOD),
                         _reference_settings, lambda model, s: solve(model, s.method)),
-    "exudyn": Engine("exudyn", tuple(s for s in exudyn_engine.SOLVERS if s != exudyn_engine.DEFAULT_SOLVER),
+    "exudyn": Engine("exudyn", tuple(s for s in exudyn_engine.SOLVERS if s != exudyn_engine.DEFAULT_SOLVER)
+                     + (exudyn_engine.SE_START,),
                      exudyn_engine.settings, exudyn_engine.run),
     "pybullet": Engine("pybullet", ("exact",), pybullet_engine.settings, pybullet_engine.run),
 }

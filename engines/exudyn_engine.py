@@ -15,20 +15,27 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from reference import Model, Trajectory
+from reference import Model, Trajectory, staggered_start
 
 # Exudyn solver names accepted as variants (lower case) -> exudyn.DynamicSolverType name.
 SOLVERS = {s.lower(): s for s in ("VelocityVerlet", "ExplicitEuler", "ExplicitMidpoint", "RK33", "RK44",
                                   "RK67", "GeneralizedAlpha", "TrapezoidalIndex2")}
 DEFAULT_SOLVER = "velocityverlet"
+# Variant `se-start`: VelocityVerlet started from the velocity that puts it on semi-implicit
+# Euler's staggered grid (reference.staggered_start), so its positions are the reference's
+# exactly even when a_0 != 0. It tests that Exudyn's model is the reference's model, apart
+# from the method; it is a verification device, not a physical initial condition.
+SE_START = "se-start"
 
 
 @dataclass(frozen=True)
 class ExudynSettings:
-    """solver: a key of SOLVERS; discontinuous_iterations: contact-switch iterations per
-    step (1 for ExplicitEuler, 2 otherwise: the wrong value costs newtons of peak force)."""
+    """solver: a key of SOLVERS; start: "state" (the scenario's initial velocities) or
+    "staggered" (see SE_START); discontinuous_iterations: contact-switch iterations per step
+    (1 for ExplicitEuler, 2 otherwise: the wrong value costs newtons of peak force)."""
 
     solver: str = DEFAULT_SOLVER
+    start: str = "state"
     discontinuous_iterations: int | None = None
 
     @property
@@ -39,10 +46,12 @@ class ExudynSettings:
 
 
 def settings(variant: str) -> ExudynSettings:
-    """Settings of run `exudyn` ("") or `exudyn:SOLVER`."""
+    """Settings of run `exudyn` (""), `exudyn:SOLVER` or `exudyn:se-start`."""
+    if variant == SE_START:
+        return ExudynSettings(start="staggered")
     solver = variant or DEFAULT_SOLVER
     if solver not in SOLVERS:
-        raise ValueError(f"unknown Exudyn solver {variant!r}; allowed: {', '.join(SOLVERS)}")
+        raise ValueError(f"unknown Exudyn solver {variant!r}; allowed: {', '.join(SOLVERS)}, {SE_START}")
     return ExudynSettings(solver=solver)
 
 
@@ -53,7 +62,7 @@ def run(model: Model, config: ExudynSettings) -> Trajectory:
 
     sc = exu.SystemContainer()  # must stay referenced while mbs lives
     mbs = sc.AddSystem()
-    x0, v0 = model.x0, model.v0
+    x0, v0 = model.x0, (staggered_start(model) if config.start == "staggered" else model.v0)
     nodes = [mbs.AddNode(ii.Node1D(referenceCoordinates=[x0[i]], initialCoordinates=[0.0],
                                    initialVelocities=[v0[i]])) for i in range(model.n)]
     for node, m in zip(nodes, model.masses):
@@ -113,10 +122,17 @@ def run(model: Model, config: ExudynSettings) -> Trajectory:
         raise RuntimeError(f"Exudyn recorded {t.shape[0]} samples, expected {steps + 1}")
     force = -mbs.GetSensorStoredData(s_f)[:, 1]  # Exudyn's Force is negative in compression
     return Trajectory(t=t, x=x0 + stored(s_x), v=stored(s_v), a=stored(s_a), wall_force=force,
-                      engine="exudyn", variant="" if config.solver == DEFAULT_SOLVER else config.solver,
+                      engine="exudyn", variant=_variant(config),
                       versions={"exudyn": exu.__version__},
-                      settings={"solver": SOLVERS[config.solver], "dt": model.step, "steps": steps,
+                      settings={"solver": SOLVERS[config.solver], "start": config.start,
+                                "dt": model.step, "steps": steps,
                                 "discontinuous.maxIterations": config.iterations,
                                 "adaptiveStep": False, "automaticStepSize": False,
                                 "wall": "ObjectConnectorCoordinateSpringDamperExt limit stop",
                                 "messages": printed.getvalue().strip()})
+
+
+def _variant(config: ExudynSettings) -> str:
+    if config.start == "staggered":
+        return SE_START
+    return "" if config.solver == DEFAULT_SOLVER else config.solver

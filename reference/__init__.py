@@ -3,7 +3,7 @@
 Imports nothing else of crashval's; every engine and comparison builds on it.
 """
 
-from .integrators import DEFAULT_METHOD, METHODS, solve
+from .integrators import DEFAULT_METHOD, METHODS, solve, staggered_start
 from .metrics import DEFINITIONS, DIVERGENCE_ENERGY_FACTOR, Energies, compute, divergence_time, energies, max_energy_ratio
 from .model import STANDARD_GRAVITY, Model, ModelError, natural_frequencies, stable_step
 from .scenario import load_file, load_preset, load_text, preset_names, preset_text
@@ -11,4 +11,4 @@ from .trajectory import Trajectory
 
 __all__ = ["DEFAULT_METHOD", "DEFINITIONS", "DIVERGENCE_ENERGY_FACTOR", "METHODS", "STANDARD_GRAVITY", "Energies", "Model", "ModelError",
            "Trajectory", "compute", "divergence_time", "energies", "load_file", "load_preset",
-           "load_text", "max_energy_ratio", "natural_frequencies", "preset_names", "preset_text", "solve", "stable_step"]
+           "load_text", "max_energy_ratio", "natural_frequencies", "preset_names", "preset_text", "solve", "stable_step", "staggered_start"]

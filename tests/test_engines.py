@@ -10,7 +10,7 @@ from comparisons.tolerances import basis
 from conftest import metrics, model, trajectory
 
 SCENARIOS = ["seed", "seed-front", "unequal-gap"]
-ENGINE_RUNS = ["exudyn", "pybullet", "pybullet:exact"]
+ENGINE_RUNS = ["exudyn", "exudyn:se-start", "pybullet", "pybullet:exact"]
 
 
 def _compare(scenario, run_name):
@@ -36,10 +36,14 @@ def test_same_positions_as_the_reference_to_1e6(scenario, run_name, key):
     assert metrics(scenario, run_name)[key] == pytest.approx(metrics(scenario, "reference")[key], rel=1e-6)
 
 
+@pytest.mark.parametrize("scenario", SCENARIOS)
+@pytest.mark.parametrize("run_name", ["exudyn:se-start", "pybullet:exact"])
 @pytest.mark.parametrize("key", ["peak_contact_force_kN", "max_front_penetration_mm"])
-def test_seed_front_pybullet_exact_to_1e6(key):
-    assert metrics("seed-front", "pybullet:exact")[key] == pytest.approx(
-        metrics("seed-front", "reference")[key], rel=1e-6)
+def test_same_model_as_the_reference_to_1e6_on_every_scenario(scenario, run_name, key):
+    # Started on semi-implicit Euler's staggered grid, Exudyn's velocity Verlet has the
+    # reference's positions even with a_0 != 0 (seed-front): Exudyn's model is the
+    # reference's model, and what `exudyn` alone shows there is the method's start.
+    assert metrics(scenario, run_name)[key] == pytest.approx(metrics(scenario, "reference")[key], rel=1e-6)
 
 
 def test_seed_front_exudyn_differs_by_the_velocity_verlet_start_exactly():
@@ -80,6 +84,7 @@ def test_every_trajectory_records_its_engine_versions_and_settings():
         assert traj.versions and all(traj.versions.values())
         assert traj.settings["dt"] == model("seed").step
     assert trajectory("seed", "exudyn").settings["solver"] == "VelocityVerlet"
+    assert trajectory("seed", "exudyn:se-start").settings["start"] == "staggered"
     assert "implementation detail" in trajectory("seed", "pybullet:exact").settings["note"]
 
 

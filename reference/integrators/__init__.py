@@ -13,6 +13,7 @@ from ..model import Model
 from ..trajectory import Trajectory
 from . import semi_implicit_euler, velocity_verlet
 from .forces import parameters
+from .velocity_verlet import staggered_start
 
 METHODS = {"semi-implicit-euler": semi_implicit_euler, "velocity-verlet": velocity_verlet}
 DEFAULT_METHOD = "semi-implicit-euler"

@@ -14,6 +14,7 @@ with damping). Its velocities sit half a step from semi-implicit Euler's.
 
 from __future__ import annotations
 
+import numpy as np
 from numba import njit
 
 from .forces import accelerations
@@ -37,3 +38,22 @@ def integrate(x, v, dt, n_steps, m, k, c, rest, kw, cw, X, V, A, W):
             v[i] += 0.5 * dt * a[i]
         X[j + 1] = x
         V[j + 1] = v
+
+
+def staggered_start(model) -> np.ndarray:
+    """Initial velocity, m/s, from which velocity Verlet's positions are semi-implicit Euler's
+    (started from model.v0) exactly: v0 + D with (I - dt/2 M^-1 C) D = dt/2 a_0, where C is
+    the damping matrix and a_0 = F(x_0, v_0) / m. A verification device (it puts the two
+    methods on one grid), not a physical initial condition.
+    """
+    from .forces import parameters
+
+    n, dt = model.n, model.step
+    a0 = np.empty(n)
+    accelerations(model.x0, model.v0, *parameters(model), a0)
+    C = np.zeros((n, n))
+    for i, c in enumerate(model.damping):
+        C[i:i + 2, i:i + 2] += c * np.array([[1.0, -1.0], [-1.0, 1.0]])
+    # No wall term: at t = 0 the penetration is -gap <= 0, so the wall does not act.
+    shift = np.linalg.solve(np.eye(n) - dt / 2 * C / model.mass[:, None], dt / 2 * a0)
+    return model.v0 + shift
