@@ -21,6 +21,7 @@ test: $(BIN)/crashval
 
 bench: $(BIN)/crashval
 	$(BIN)/python benchmarks/bench_engines.py
+	$(BIN)/python benchmarks/bench_report.py
 
 clean:
 	rm -rf $(VENV) reports/seed reports/seed-front

@@ -1,6 +1,7 @@
 """The `crashval` command.
 
     crashval run [SCENARIO.toml | --preset NAME] [--engines NAME,...] [--out DIR] [--allow-unstable]
+    crashval report RESULTS_DIR
     crashval presets
 
 Exit codes: 0 every run within tolerance, 1 a difference outside tolerance (or a run that
@@ -20,8 +21,13 @@ from pathlib import Path
 import engines
 from reference import Model, ModelError, load_file, load_preset, preset_names, stable_step
 
-from . import summary
+from reference.trajectory import load as load_trajectories
+from reference.trajectory import save as save_trajectories
+
+from . import report, summary
 from .runs import run_all, run_names
+
+TRAJECTORIES = "trajectories.npz"
 
 
 class BadInput(Exception):
@@ -45,6 +51,8 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--allow-unstable", action="store_true",
                      help="run a step above the stability limit anyway (for teaching): the divergence "
                           "is detected and reported")
+    report = sub.add_parser("report", help="rebuild index.html and its figures from a finished run")
+    report.add_argument("results_dir", help="a folder `crashval run` wrote")
     sub.add_parser("presets", help="list the shipped scenarios")
     return p
 
@@ -95,14 +103,35 @@ def cmd_run(args: argparse.Namespace, argv: list[str] | None = None) -> int:
     out = Path(args.out) if args.out else Path("reports") / model.name
     if out.exists() and not out.is_dir():
         raise BadInput(f"--out: {out} exists and is not a folder")
-    results = run_all(model, names, progress=lambda s: print(s, file=sys.stderr, flush=True))
+    progress = lambda s: print(s, file=sys.stderr, flush=True)  # noqa: E731
+    results, trajectories = run_all(model, names, progress=progress)
     results["command"] = "crashval " + " ".join(shlex.quote(a) for a in (argv if argv is not None else sys.argv[1:]))
     text = summary.markdown(results, results["command"])
     _write_atomically(out, {"results.json": json.dumps(results, indent=2) + "\n", "summary.md": text})
+    save_trajectories(out / TRAJECTORIES, trajectories)
+    progress("writing the report ...")
+    index = report.build(results, trajectories, out)
     print(f"# crashval: {model.name}\n\n{summary.scenario_line(results)}\n")
     print(summary.tables(results))
-    print(f"Wrote {out / 'results.json'} and {out / 'summary.md'}")
+    print(f"Wrote {out / 'results.json'}, {out / 'summary.md'}, {out / TRAJECTORIES} and {index}")
     return 0 if results["ok"] else 1
+
+
+def cmd_report(args: argparse.Namespace) -> int:
+    folder = Path(args.results_dir)
+    for name in ("results.json", TRAJECTORIES):
+        if not (folder / name).is_file():
+            raise BadInput(f"results_dir: {folder} has no {name} (a folder that `crashval run` wrote is needed)")
+    try:
+        results = json.loads((folder / "results.json").read_text())
+        trajectories = load_trajectories(folder / TRAJECTORIES)
+        missing = set(results["runs"]) - set(trajectories)
+    except (ValueError, KeyError, OSError) as exc:
+        raise BadInput(f"results_dir: {folder} holds an unreadable run ({type(exc).__name__}: {exc})") from None
+    if missing:
+        raise BadInput(f"results_dir: {TRAJECTORIES} lacks the runs {', '.join(sorted(missing))}")
+    print(f"Wrote {report.build(results, trajectories, folder)}")
+    return 0
 
 
 def cmd_presets(args: argparse.Namespace) -> int:
@@ -116,7 +145,7 @@ def main(argv: list[str] | None = None) -> int:
         args = _parser().parse_args(argv)
         if args.command == "run":
             return cmd_run(args, argv)
-        return cmd_presets(args)
+        return {"report": cmd_report, "presets": cmd_presets}[args.command](args)
     except (BadInput, ModelError) as exc:
         print(f"crashval: error: {exc}", file=sys.stderr)
         return 2

@@ -6,7 +6,8 @@ The result is the results.json document (an interface):
 "value", "abs_diff", "rel_diff", "tolerance", "ok", ...}}}, ...}
 Extra keys extend it: runs[NAME]["status"] ("ok", "diverged", "unstable", "failed"),
 "diverged_at_s", "max_energy_ratio", "error", "tolerance_basis"; comparison entries "predicted" and "note"; top-level "ok",
-"stability", "crashval_version", "created", "command" (added by the CLI).
+"stability", "crashval_version", "created", "command" (added by the CLI), "seed_claims"
+(comparisons.claims, null unless the scenario is the seed's car).
 """
 
 from __future__ import annotations
@@ -17,10 +18,11 @@ from importlib.metadata import PackageNotFoundError, version
 from typing import Any, Callable
 
 import engines
-from reference import (DIVERGENCE_ENERGY_FACTOR, Model, compute, divergence_time, max_energy_ratio,
+from reference import (DIVERGENCE_ENERGY_FACTOR, Model, Trajectory, compute, divergence_time, max_energy_ratio,
                        natural_frequencies, stable_step)
 from reference.scenario import to_dict
 
+from .claims import evaluate as seed_claims
 from .compare import compare
 from .tolerances import basis
 
@@ -46,8 +48,10 @@ def stability(model: Model) -> dict[str, float]:
             "stable_step_s": stable_step(model), "step_s": model.step}
 
 
-def run_all(model: Model, names: list[str], progress: Callable[[str], None] = lambda s: None) -> dict[str, Any]:
-    """Run every named run on `model` and compare each with `reference` (names[0])."""
+def run_all(model: Model, names: list[str], progress: Callable[[str], None] = lambda s: None
+            ) -> tuple[dict[str, Any], dict[str, Trajectory]]:
+    """Run every named run on `model`, compare each with `reference` (names[0]); return the
+    results document and the trajectories (run name -> Trajectory) of the runs that finished."""
     runs: dict[str, Any] = {}
     trajectories = {}
     limit = stable_step(model)
@@ -83,8 +87,8 @@ def run_all(model: Model, names: list[str], progress: Callable[[str], None] = la
             progress(f"  {name}: UNSTABLE ({entry['error']})")
         else:
             entry.update(status="ok", metrics=compute(model, traj))
-            trajectories[name] = traj
             progress(f"  {name}: {wall_time:.3f} s")
+        trajectories[name] = traj
         if name != "reference":
             b = basis(name)
             entry["tolerance_basis"] = {"kind": b.kind, "reason": b.reason, "safety": b.safety}
@@ -93,7 +97,7 @@ def run_all(model: Model, names: list[str], progress: Callable[[str], None] = la
     comparison: dict[str, Any] = {}
     ref = runs["reference"]
     for name in names[1:]:
-        if name in trajectories and "reference" in trajectories:
+        if runs[name]["status"] == "ok" and runs["reference"]["status"] == "ok":
             comparison[name] = compare(model, name, ref["metrics"], runs[name]["metrics"],
                                        trajectories["reference"], trajectories[name])
         else:
@@ -102,7 +106,8 @@ def run_all(model: Model, names: list[str], progress: Callable[[str], None] = la
         e["ok"] for c in comparison.values() for e in c.values())
     scenario = to_dict(model)
     scenario["description"] = model.description
-    return {"crashval_version": crashval_version(),
-            "created": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
-            "scenario": scenario, "stability": stability(model), "ok": ok,
-            "runs": runs, "comparison": comparison}
+    results = {"crashval_version": crashval_version(),
+               "created": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+               "scenario": scenario, "stability": stability(model), "ok": ok,
+               "runs": runs, "comparison": comparison, "seed_claims": seed_claims(model)}
+    return results, trajectories

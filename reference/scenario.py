@@ -25,6 +25,7 @@ Unknown keys and wrong types are errors (`ModelError`, whose message names the f
 
 from __future__ import annotations
 
+import json
 import sys
 from importlib import resources
 from pathlib import Path
@@ -156,6 +157,28 @@ def to_dict(model: Model) -> dict[str, Any]:
     }
 
 
+def to_toml(model: Model) -> str:
+    """The scenario file of a Model: `load_text(to_toml(m))` gives m back (floats by repr)."""
+    table = to_dict(model)
+    n, first = model.n, model.masses[0]
+    if len(set(model.masses)) == 1 and (first * n) / n == first:  # equal masses: count and total, lossless
+        table["vehicle"] = {"masses": n, "total_mass": first * n, **{k: v for k, v in table["vehicle"].items()
+                                                                    if k != "masses"}}
+    for key in ("stiffness", "damping"):  # one value for a uniform chain: lossless, and reads better
+        values = table["vehicle"][key]
+        if values and len(set(values)) == 1:
+            table["vehicle"][key] = values[0]
+    if model.description:
+        table["description"] = model.description
+    value = lambda v: json.dumps(v) if isinstance(v, str) else str(v) if isinstance(v, int) else (  # noqa: E731
+        "[" + ", ".join(repr(float(x)) for x in v) + "]" if isinstance(v, list) else repr(float(v)))
+    lines = [f"{k} = {value(v)}" for k, v in table.items() if not isinstance(v, dict)]
+    for section, items in table.items():
+        if isinstance(items, dict):
+            lines += ["", f"[{section}]"] + [f"{k} = {value(v)}" for k, v in items.items()]
+    return "\n".join(lines) + "\n"
+
+
 def _flatten(data: dict[str, Any], schema: dict[str, Any], prefix: str) -> dict[str, Any]:
     flat: dict[str, Any] = {}
     for key, value in data.items():
@@ -217,4 +240,4 @@ def _per_segment(value: float | list[float], n: int, where: str) -> tuple[float,
 
 
 __all__ = ["MAX_CELLS", "MAX_MASSES", "ModelError", "from_dict", "load_file", "load_preset",
-           "load_text", "preset_names", "preset_text", "to_dict"]
+           "load_text", "preset_names", "preset_text", "to_dict", "to_toml"]

@@ -50,3 +50,29 @@ class Trajectory:
     def dt(self) -> float:
         """Sample spacing, s."""
         return float(self.t[1] - self.t[0])
+
+
+_ARRAYS = ("t", "x", "v", "a", "wall_force")
+
+
+def save(path, trajectories: dict[str, Trajectory]) -> None:
+    """Write named trajectories to one compressed .npz file (float64, every sample), with
+    their engine, variant, versions and settings as JSON."""
+    import json
+
+    arrays = {f"run{i}_{key}": getattr(traj, key) for i, traj in enumerate(trajectories.values()) for key in _ARRAYS}
+    meta = [{"name": name, "engine": t.engine, "variant": t.variant, "versions": t.versions, "settings": t.settings}
+            for name, t in trajectories.items()]
+    np.savez_compressed(path, meta=np.array(json.dumps(meta)), **arrays)
+
+
+def load(path) -> dict[str, Trajectory]:
+    """Read what `save` wrote: run name -> Trajectory, in the saved order."""
+    import json
+
+    with np.load(path) as data:
+        meta = json.loads(str(data["meta"]))
+        return {m["name"]: Trajectory(**{key: data[f"run{i}_{key}"] for key in _ARRAYS},
+                                      engine=m["engine"], variant=m["variant"], versions=m["versions"],
+                                      settings=m["settings"])
+                for i, m in enumerate(meta)}

@@ -40,3 +40,13 @@ def write_scenario(tmp_path):
         path.write_text(body)
         return path
     return write
+
+
+@pytest.fixture(scope="session")
+def seed_report(tmp_path_factory):
+    """A finished `crashval run --preset seed` folder, built once per session."""
+    from comparisons.cli import main
+
+    out = tmp_path_factory.mktemp("report") / "seed"
+    assert main(["run", "--preset", "seed", "--out", str(out)]) == 0
+    return out

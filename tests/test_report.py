@@ -1,0 +1,97 @@
+"""The HTML report: what it holds, for both presets and a one-engine run, and its rebuild."""
+
+import json
+import re
+
+import pytest
+
+import engines
+from comparisons.cli import main
+from comparisons.figures import FIGURES
+from comparisons.report import SECTIONS
+from conftest import ROOT
+
+
+def _images(page: str) -> list[str]:
+    return re.findall(r"<img src='data:image/png;base64,([A-Za-z0-9+/=]+)'", page)
+
+
+def test_seed_report_holds_every_section_figure_and_claim(seed_report):
+    page = (seed_report / "index.html").read_text()
+    for key in SECTIONS:
+        assert f"<h2 id='{key}'>" in page, key
+    assert len(_images(page)) == len(FIGURES) and all(len(b) > 10_000 for b in _images(page))
+    for filename, _ in FIGURES:
+        assert (seed_report / filename).stat().st_size > 10_000
+    # Every engine named in the figures' legends, the claims checked under both readings.
+    results = json.loads((seed_report / "results.json").read_text())
+    claims = results["seed_claims"]
+    assert {c["claim"] for c in claims} >= {"maximum crush depth 350-450 mm", "peak contact force 180-250 kN",
+                                             "peak deceleration 15-25 g", "initial kinetic energy ~100.8 kJ",
+                                             "more than 95 % of the energy absorbed"}
+    crush = [c for c in claims if c["claim"].startswith("maximum crush depth")]
+    assert len(crush) == 3 and not any(any(c["inside"].values()) for c in crush)
+    assert "No reading and no definition reproduces" in page and "maximum crush depth 350-450 mm" in page
+    force = next(c for c in claims if c["claim"] == "peak contact force 180-250 kN")
+    assert force["inside"] == {"all": False, "front": True}
+    assert force["values"]["all"] == pytest.approx(264.383, rel=1e-5)
+    # The known causes, each with its number.
+    assert "extra damper k<sub>w</sub>&thinsp;dt = 50 N&thinsp;s/m" in page
+    assert "velocity Verlet samples velocities half a step" in page
+    assert "implementation detail" in page
+    # Nothing from a network: no external scripts, styles, fonts or images.
+    assert not re.search(r"(src|href)=['\"]https?:", page) and "<script" not in page
+    assert "name = &quot;seed&quot;" in page and results["command"] in page
+
+
+def test_seed_front_report_builds(tmp_path):
+    assert main(["run", "--preset", "seed-front", "--out", str(tmp_path)]) == 0
+    page = (tmp_path / "index.html").read_text()
+    assert len(_images(page)) == len(FIGURES)
+    assert "moving = &quot;front&quot;" in page
+
+
+@pytest.mark.parametrize("runs", ["reference", "exudyn"])
+def test_one_engine_report_builds(tmp_path, runs):
+    assert main(["run", "--preset", "seed", "--engines", runs, "--out", str(tmp_path)]) == 0
+    page = (tmp_path / "index.html").read_text()
+    assert len(_images(page)) == len(FIGURES)
+    if runs == "reference":
+        assert "Only the reference ran: nothing to compare." in page
+
+
+def test_report_of_another_car_says_the_seed_claims_do_not_apply(tmp_path):
+    assert main(["run", str(ROOT / "scenarios" / "unequal-gap.toml"), "--engines", "exudyn",
+                 "--out", str(tmp_path)]) == 0
+    assert json.loads((tmp_path / "results.json").read_text())["seed_claims"] is None
+    assert "not the seed's car" in (tmp_path / "index.html").read_text()
+
+
+def test_report_rebuilds_without_running_any_engine(seed_report, tmp_path, monkeypatch, capsys):
+    import shutil
+
+    folder = tmp_path / "copy"
+    shutil.copytree(seed_report, folder)
+    (folder / "index.html").unlink()
+    for name, _ in FIGURES:
+        (folder / name).unlink()
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("crashval report ran an engine")
+
+    monkeypatch.setattr(engines, "run", refuse)
+    monkeypatch.setattr("comparisons.runs.run_all", refuse)
+    monkeypatch.setattr("reference.solve", refuse)
+    monkeypatch.setattr("comparisons.claims.solve", refuse)
+    assert main(["report", str(folder)]) == 0
+    assert (folder / "index.html").read_text() == (seed_report / "index.html").read_text()
+
+
+@pytest.mark.parametrize("damage", ["missing", "corrupt"])
+def test_report_of_a_bad_folder_is_exit_2(tmp_path, capsys, damage):
+    if damage == "corrupt":
+        (tmp_path / "results.json").write_text("{not json")
+        (tmp_path / "trajectories.npz").write_bytes(b"junk")
+    assert main(["report", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("crashval: error: results_dir:") and err.count("\n") == 1
