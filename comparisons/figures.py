@@ -95,15 +95,15 @@ def energy(model: Model, trajs: dict[str, Trajectory]):
 
 def wall_and_crush(model: Model, trajs: dict[str, Trajectory]):
     """Figure 4: wall force (kN), front penetration (mm), crush and shortening (mm) vs time."""
-    fig, axes = plt.subplots(3, 1, figsize=(10, 8.5), sharex=True, dpi=DPI)
+    fig, axes = plt.subplots(4, 1, figsize=(10, 10), sharex=True, dpi=DPI)
     for i, traj in enumerate(trajs.values()):
         axes[0].plot(traj.t, traj.wall_force / 1e3, label=label(traj), **style(i))
         axes[1].plot(traj.t, np.clip(-traj.x[:, 0], 0, None) * 1e3, **style(i))
         axes[2].plot(traj.t, (model.length - traj.x[:, -1]) * 1e3, **style(i))
-        axes[2].plot(traj.t, (model.length - (traj.x[:, -1] - traj.x[:, 0])) * 1e3, **{**style(i), "linewidth": 1.0})
-    axes[0].set_ylabel("wall force (kN)")
-    axes[1].set_ylabel("front penetration (mm)")
-    axes[2].set_ylabel("crush (mm)\nthin: shortening")
+        axes[3].plot(traj.t, (model.length - (traj.x[:, -1] - traj.x[:, 0])) * 1e3, **style(i))
+    for ax, text in zip(axes, ["wall force (kN)", "front penetration\n(mm)", "crush: wall to rear\nmass (mm)",
+                               "shortening: front\nto rear (mm)"]):
+        ax.set_ylabel(text, fontsize=9)
     axes[0].legend(fontsize=8)
     axes[-1].set_xlabel("time (s)")
     return _finish(fig, axes, "4. Wall force and frontal crush")

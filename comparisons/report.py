@@ -30,8 +30,8 @@ CAPTIONS = {
                        "what remains there is the method's energy error, or energy an engine removes that "
                        "the model does not know of.",
     "fig4_wall_force_crush.png": "Wall force, kN; the front mass's penetration into the wall, mm; crush "
-                                 "(wall to rear mass below the undeformed length) and, thin, the "
-                                 "front-to-rear shortening, mm.",
+                                 "(the wall-to-rear-mass distance below the undeformed length), mm; the "
+                                 "front-to-rear shortening, mm (negative: the chain is stretched).",
     "fig5_space_time.png": "Left: the reference's displacement of every mass over time. Right: each other run "
                            "minus the reference, each on its own colour scale.",
     "fig6_phase_space.png": "Displacement, velocity and time of the front, middle and rear masses.",
