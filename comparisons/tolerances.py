@@ -76,7 +76,7 @@ DISCRETISATION = Basis("discretisation", "another method for the same continuous
 BASES: dict[str, Basis] = {
     "exudyn": Basis("mechanism", "Exudyn's VelocityVerlet is the reference's velocity Verlet step for step "
                     "(positions = semi-implicit Euler's when a_0 = 0, velocities half a step apart): "
-                    "predicted exactly by that integrator", _with_method("velocity-verlet"), 1.0),
+                    "predicted exactly by that integrator", _with_method("velocity-verlet-half-step"), 1.0),
     "exudyn:se-start": Basis("mechanism", "VelocityVerlet started on semi-implicit Euler's staggered grid: "
                              "the reference's positions exactly, velocities v + dt/2 a",
                              _half_step_velocities, 1.0),

@@ -10,7 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any, Callable
 
-from reference import DEFAULT_METHOD, METHODS, Model, Trajectory, solve
+from reference import DEFAULT_METHOD, METHODS, Model, Trajectory, check_method, solve
 
 from . import exudyn_engine, pybullet_engine
 
@@ -23,10 +23,7 @@ class ReferenceSettings:
 
 
 def _reference_settings(variant: str) -> ReferenceSettings:
-    method = variant or DEFAULT_METHOD
-    if method not in METHODS:
-        raise ValueError(f"unknown reference method {variant!r}; allowed: {', '.join(METHODS)}")
-    return ReferenceSettings(method=method)
+    return ReferenceSettings(method=check_method(variant or DEFAULT_METHOD))
 
 
 @dataclass(frozen=True)

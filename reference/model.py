@@ -8,6 +8,8 @@ Forces (N), for spring i between masses i and i+1 with rest length l_i:
     f_i = k_i s_i + c_i (v_{i+1} - v_i)            (pulls mass i rearward when > 0)
     wall: p = max(0, -x_0), F_w = k_w p - c_w v_0  (when p > 0, clamped at >= 0; c_w = 0
           in every scenario file, it exists to model an engine's contact damping)
+    wall_bonded (studies only, never in a scenario file): the wall spring acts both ways,
+          F_w = k_w (-x_0) - c_w v_0 for any x_0, which makes the model linear
 """
 
 from __future__ import annotations
@@ -55,6 +57,7 @@ class Model:
     step: float
     name: str = "unnamed"
     wall_damping: float = 0.0
+    wall_bonded: bool = False
     description: str = field(default="", compare=False)
 
     def __post_init__(self) -> None:

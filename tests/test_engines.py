@@ -54,7 +54,7 @@ def test_seed_front_exudyn_differs_by_the_velocity_verlet_start_exactly():
     ref, exu = metrics("seed-front", "reference"), metrics("seed-front", "exudyn")
     rel = abs(exu["peak_contact_force_kN"] / ref["peak_contact_force_kN"] - 1)
     assert 1e-5 < rel < 3e-5
-    vv = reference.solve(model("seed-front"), "velocity-verlet")
+    vv = reference.solve(model("seed-front"), "velocity-verlet-half-step")
     ex = trajectory("seed-front", "exudyn")
     assert np.abs(ex.x - vv.x).max() < 1e-12
     assert np.abs(ex.wall_force - vv.wall_force).max() < 1e-6  # N, of 2.4e5

@@ -73,9 +73,9 @@ def test_energy_balance_within_the_semi_implicit_euler_bound(scenario):
 
 @pytest.mark.parametrize("method, damped, ratio", [
     ("semi-implicit-euler", False, 2), ("semi-implicit-euler", True, 2),
-    ("velocity-verlet", False, 4),
+    ("velocity-verlet", False, 4), ("velocity-verlet", True, 4),
     # Exudyn's scheme evaluates the damper at the half-step velocity: first order.
-    ("velocity-verlet", True, 2)])
+    ("velocity-verlet-half-step", False, 4), ("velocity-verlet-half-step", True, 2)])
 def test_energy_error_order_on_a_contact_free_chain(method, damped, ratio):
     # Halving dt divides a method of order p's energy error by 2^p. Contact-free (the wall
     # 10 m away), so no kink in the force spoils the order; 2 % covers the O(dt) drift of

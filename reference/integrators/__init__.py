@@ -2,6 +2,9 @@
 
 Each module provides a compiled `integrate(x, v, dt, n_steps, *parameters, X, V, A, W)`
 that fills the histories; `solve` allocates them and wraps them in a Trajectory.
+Method names: semi-implicit-euler (the seed's), forward-euler, velocity-verlet,
+velocity-verlet-half-step (Exudyn's scheme), rk4, newmark, generalized-alpha
+(rho_inf 0.9) and generalized-alpha-rhoR for another rho_inf R in [0, 1].
 """
 
 from __future__ import annotations
@@ -11,24 +14,58 @@ import numpy as np
 
 from ..model import Model
 from ..trajectory import Trajectory
-from . import semi_implicit_euler, velocity_verlet
+from . import (forward_euler, generalized_alpha, newmark, rk4, semi_implicit_euler, velocity_verlet,
+               velocity_verlet_half_step)
 from .forces import parameters
-from .velocity_verlet import staggered_start
+from .velocity_verlet_half_step import staggered_start
 
-METHODS = {"semi-implicit-euler": semi_implicit_euler, "velocity-verlet": velocity_verlet}
+METHODS = {"semi-implicit-euler": semi_implicit_euler, "forward-euler": forward_euler,
+           "velocity-verlet": velocity_verlet, "velocity-verlet-half-step": velocity_verlet_half_step,
+           "rk4": rk4, "newmark": newmark, "generalized-alpha": generalized_alpha}
 DEFAULT_METHOD = "semi-implicit-euler"
+ORDERS = {"semi-implicit-euler": 1, "forward-euler": 1, "velocity-verlet": 2, "velocity-verlet-half-step": 1,
+          "rk4": 4, "newmark": 2, "generalized-alpha": 2}  # nominal, on smooth damped models
+_RHO = "generalized-alpha-rho"
+
+
+def method_names() -> list[str]:
+    """Every method name `solve` accepts (a generalized-alpha-rhoR stands for any R)."""
+    return list(METHODS) + [f"{_RHO}R"]
+
+
+def check_method(method: str) -> str:
+    """`method` if `solve` accepts it; ValueError naming the allowed ones otherwise."""
+    if method in METHODS:
+        return method
+    if method.startswith(_RHO):
+        try:
+            rho = float(method[len(_RHO):])
+        except ValueError:
+            rho = -1.0
+        if 0.0 <= rho <= 1.0:
+            return method
+        raise ValueError(f"method {method!r}: rho_inf must be a number in [0, 1]")
+    raise ValueError(f"unknown method {method!r}; allowed: {', '.join(method_names())}")
+
+
+def integrate(model: Model, method: str, x: np.ndarray, v: np.ndarray, steps: int, dt: float):
+    """Run `method` from (x m, v m/s) for `steps` steps of dt s; return (X, V, A, W)."""
+    check_method(method)
+    n = model.n
+    X, V, A = (np.empty((steps + 1, n)) for _ in range(3))
+    W = np.empty(steps + 1)
+    args = (x.copy(), v.copy(), dt, steps, *parameters(model), X, V, A, W)
+    if method.startswith(_RHO):
+        generalized_alpha.integrate(*args, rho_inf=float(method[len(_RHO):]))
+    else:
+        METHODS[method].integrate(*args)
+    return X, V, A, W
 
 
 def solve(model: Model, method: str = DEFAULT_METHOD) -> Trajectory:
     """Integrate `model` over its duration with its fixed step; every step is recorded."""
-    if method not in METHODS:
-        raise ValueError(f"method: unknown {method!r}; allowed: {', '.join(METHODS)}")
-    n, steps = model.n, model.n_steps
-    X, V, A = (np.empty((steps + 1, n)) for _ in range(3))
-    W = np.empty(steps + 1)
-    METHODS[method].integrate(model.x0.copy(), model.v0.copy(), model.step, steps,
-                              *parameters(model), X, V, A, W)
-    return Trajectory(t=np.arange(steps + 1) * model.step, x=X, v=V, a=A, wall_force=W,
+    X, V, A, W = integrate(model, method, model.x0, model.v0, model.n_steps, model.step)
+    return Trajectory(t=np.arange(model.n_steps + 1) * model.step, x=X, v=V, a=A, wall_force=W,
                       engine="reference", variant="" if method == DEFAULT_METHOD else method,
                       versions={"numba": numba.__version__, "numpy": np.__version__},
                       settings={"method": method, "dt": model.step})

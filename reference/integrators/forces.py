@@ -8,13 +8,19 @@ from numba import njit
 from ..model import Model
 
 
+@njit(cache=True)
+def in_contact(x, bonded):
+    """Whether the wall acts on state x (always, for a bonded wall)."""
+    return bonded or x[0] < 0.0
+
+
 @njit(cache=True, fastmath=False)
-def accelerations(x, v, m, k, c, rest, kw, cw, a):
+def accelerations(x, v, m, k, c, rest, kw, cw, bonded, a):
     """Write accelerations (m/s^2) of state (x m, v m/s) into `a`; return the wall force, N.
 
     Spring i joins masses i and i+1: f = k_i (x_{i+1} - x_i - rest_i) + c_i (v_{i+1} - v_i),
     +f on mass i, -f on mass i+1. Wall on mass 0: F = k_w p - c_w v_0 for p = -x_0 > 0,
-    clamped at >= 0 (a wall only pushes).
+    clamped at >= 0 (a wall only pushes); a bonded wall acts for any p, unclamped.
     """
     n = x.shape[0]
     for i in range(n):
@@ -24,9 +30,10 @@ def accelerations(x, v, m, k, c, rest, kw, cw, a):
         a[i] += f
         a[i + 1] -= f
     wall = 0.0
-    p = -x[0]
-    if p > 0.0:
-        wall = kw * p - cw * v[0]
+    if bonded:
+        wall = -kw * x[0] - cw * v[0]
+    elif x[0] < 0.0:
+        wall = -kw * x[0] - cw * v[0]
         if wall < 0.0:
             wall = 0.0
     a[0] += wall
@@ -35,7 +42,41 @@ def accelerations(x, v, m, k, c, rest, kw, cw, a):
     return wall
 
 
-def parameters(model: Model) -> tuple[np.ndarray, ...]:
+@njit(cache=True)
+def solve_tridiagonal(lower, diag, upper, rhs, out):
+    """Solve the tridiagonal system (lower[i] at (i+1, i), upper[i] at (i, i+1)) into `out`
+    (Thomas algorithm, O(n); the chain's matrices are diagonally dominant)."""
+    n = diag.shape[0]
+    c = np.empty(n)
+    d = np.empty(n)
+    c[0] = upper[0] / diag[0] if n > 1 else 0.0
+    d[0] = rhs[0] / diag[0]
+    for i in range(1, n):
+        denom = diag[i] - lower[i - 1] * c[i - 1]
+        c[i] = upper[i] / denom if i < n - 1 else 0.0
+        d[i] = (rhs[i] - lower[i - 1] * d[i - 1]) / denom
+    out[n - 1] = d[n - 1]
+    for i in range(n - 2, -1, -1):
+        out[i] = d[i] - c[i] * out[i + 1]
+
+
+@njit(cache=True)
+def chain_matrix(m_coef, k_coef, c_coef, m, k, c, kw, cw, wall_on, diag, off):
+    """Fill diag and off (symmetric tridiagonal) with m_coef M + k_coef K + c_coef C, the
+    wall's stiffness and damping on the front mass when `wall_on`."""
+    n = m.shape[0]
+    for i in range(n):
+        diag[i] = m_coef * m[i]
+    for i in range(n - 1):
+        s = k_coef * k[i] + c_coef * c[i]
+        diag[i] += s
+        diag[i + 1] += s
+        off[i] = -s
+    if wall_on:
+        diag[0] += k_coef * kw + c_coef * cw
+
+
+def parameters(model: Model) -> tuple:
     """The arrays and scalars `accelerations` takes after (x, v), in its order."""
     return (model.mass, np.asarray(model.stiffness, dtype=float), np.asarray(model.damping, dtype=float),
-            model.rest_lengths, float(model.wall_stiffness), float(model.wall_damping))
+            model.rest_lengths, float(model.wall_stiffness), float(model.wall_damping), bool(model.wall_bonded))

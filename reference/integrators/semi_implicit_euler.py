@@ -13,7 +13,7 @@ from .forces import accelerations
 
 
 @njit(cache=True)
-def integrate(x, v, dt, n_steps, m, k, c, rest, kw, cw, X, V, A, W):
+def integrate(x, v, dt, n_steps, m, k, c, rest, kw, cw, bonded, X, V, A, W):
     """Advance (x m, v m/s) n_steps of dt s in place, filling X, V, A (N+1, n) and W (N+1,)."""
     n = x.shape[0]
     a = A[0]
@@ -21,10 +21,10 @@ def integrate(x, v, dt, n_steps, m, k, c, rest, kw, cw, X, V, A, W):
         X[j] = x
         V[j] = v
         a = A[j]
-        W[j] = accelerations(x, v, m, k, c, rest, kw, cw, a)
+        W[j] = accelerations(x, v, m, k, c, rest, kw, cw, bonded, a)
         for i in range(n):
             v[i] += a[i] * dt
             x[i] += v[i] * dt
     X[n_steps] = x
     V[n_steps] = v
-    W[n_steps] = accelerations(x, v, m, k, c, rest, kw, cw, A[n_steps])
+    W[n_steps] = accelerations(x, v, m, k, c, rest, kw, cw, bonded, A[n_steps])

@@ -1,15 +1,13 @@
-"""Velocity Verlet, with velocity-dependent forces evaluated at the half-step velocity:
+"""Velocity Verlet, second order with dampers too: the damper force is taken at both ends
+of the step (trapezoidal), which makes the velocity update implicit and linear:
 
-    v_{j+1/2} = v_j + a_j dt/2;   x_{j+1} = x_j + v_{j+1/2} dt
-    a_{j+1} = F(x_{j+1}, v_{j+1/2}) / m;   v_{j+1} = v_{j+1/2} + a_{j+1} dt/2
+    x_{j+1} = x_j + v_j dt + a_j dt^2 / 2
+    (M + dt/2 C) v_{j+1} = M (v_j + a_j dt / 2) + dt/2 F_x(x_{j+1})
 
-This is the scheme of Exudyn's VelocityVerlet solver. Second order for forces of position
-alone; with dampers the force uses the half-step velocity, not v_{j+1}, and the method
-drops to first order (measured on a contact-free chain: halving dt divides the energy
-error by 4.00 undamped, by 2.00 damped). Its positions are
-those of semi-implicit Euler started from a half-step-shifted velocity: equal to the
-seed's when a_0 = 0 (the whole vehicle at one speed), not when it isn't (`moving = "front"`
-with damping). Its velocities sit half a step from semi-implicit Euler's.
+C is the damping matrix (the wall's damper too while in contact) and F_x the forces of
+position alone: one tridiagonal solve per step. Without dampers this is the textbook
+velocity Verlet. (Exudyn's VelocityVerlet takes the damper at the half-step velocity
+instead, and is first order with dampers: see velocity_verlet_half_step.)
 """
 
 from __future__ import annotations
@@ -17,43 +15,30 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .forces import accelerations
+from .forces import accelerations, chain_matrix, in_contact, solve_tridiagonal
 
 
 @njit(cache=True)
-def integrate(x, v, dt, n_steps, m, k, c, rest, kw, cw, X, V, A, W):
+def integrate(x, v, dt, n_steps, m, k, c, rest, kw, cw, bonded, X, V, A, W):
     """Advance (x m, v m/s) n_steps of dt s in place, filling X, V, A (N+1, n) and W (N+1,)."""
     n = x.shape[0]
+    zero = np.zeros(n)
+    fx, rhs = np.empty(n), np.empty(n)
+    diag, off = np.empty(n), np.empty(max(n - 1, 1))
     X[0] = x
     V[0] = v
-    W[0] = accelerations(x, v, m, k, c, rest, kw, cw, A[0])
+    W[0] = accelerations(x, v, m, k, c, rest, kw, cw, bonded, A[0])
     for j in range(n_steps):
         a = A[j]
         for i in range(n):
-            v[i] += 0.5 * dt * a[i]
-            x[i] += dt * v[i]
-        a = A[j + 1]
-        W[j + 1] = accelerations(x, v, m, k, c, rest, kw, cw, a)
+            x[i] += dt * v[i] + 0.5 * dt * dt * a[i]
+            rhs[i] = m[i] * (v[i] + 0.5 * dt * a[i])
+        accelerations(x, zero, m, k, c, rest, kw, 0.0, bonded, fx)  # position forces only
         for i in range(n):
-            v[i] += 0.5 * dt * a[i]
+            rhs[i] += 0.5 * dt * m[i] * fx[i]
+        wall_on = in_contact(x, bonded) and cw > 0.0
+        chain_matrix(1.0, 0.0, 0.5 * dt, m, k, c, kw, cw, wall_on, diag, off)
+        solve_tridiagonal(off, diag, off, rhs, v)
+        W[j + 1] = accelerations(x, v, m, k, c, rest, kw, cw, bonded, A[j + 1])
         X[j + 1] = x
         V[j + 1] = v
-
-
-def staggered_start(model) -> np.ndarray:
-    """Initial velocity, m/s, from which velocity Verlet's positions are semi-implicit Euler's
-    (started from model.v0) exactly: v0 + D with (I - dt/2 M^-1 C) D = dt/2 a_0, where C is
-    the damping matrix and a_0 = F(x_0, v_0) / m. A verification device (it puts the two
-    methods on one grid), not a physical initial condition.
-    """
-    from .forces import parameters
-
-    n, dt = model.n, model.step
-    a0 = np.empty(n)
-    accelerations(model.x0, model.v0, *parameters(model), a0)
-    C = np.zeros((n, n))
-    for i, c in enumerate(model.damping):
-        C[i:i + 2, i:i + 2] += c * np.array([[1.0, -1.0], [-1.0, 1.0]])
-    # No wall term: at t = 0 the penetration is -gap <= 0, so the wall does not act.
-    shift = np.linalg.solve(np.eye(n) - dt / 2 * C / model.mass[:, None], dt / 2 * a0)
-    return model.v0 + shift

@@ -1,0 +1,30 @@
+"""Forward (explicit) Euler:
+
+    a_j = F(x_j, v_j) / m;   x_{j+1} = x_j + v_j dt;   v_{j+1} = v_j + a_j dt
+
+First order. Its amplification factor on an undamped mode is sqrt(1 + (w dt)^2) > 1, so it
+gains energy at every step size: no sharp stability limit, a growth rate per step instead.
+"""
+
+from __future__ import annotations
+
+from numba import njit
+
+from .forces import accelerations
+
+
+@njit(cache=True)
+def integrate(x, v, dt, n_steps, m, k, c, rest, kw, cw, bonded, X, V, A, W):
+    """Advance (x m, v m/s) n_steps of dt s in place, filling X, V, A (N+1, n) and W (N+1,)."""
+    n = x.shape[0]
+    for j in range(n_steps):
+        X[j] = x
+        V[j] = v
+        a = A[j]
+        W[j] = accelerations(x, v, m, k, c, rest, kw, cw, bonded, a)
+        for i in range(n):
+            x[i] += v[i] * dt
+            v[i] += a[i] * dt
+    X[n_steps] = x
+    V[n_steps] = v
+    W[n_steps] = accelerations(x, v, m, k, c, rest, kw, cw, bonded, A[n_steps])

@@ -1,0 +1,15 @@
+"""Generalized-alpha (Chung & Hulbert 1993), implicit: second order, unconditionally stable
+on linear models, with numerical damping of the highest frequencies set by the spectral
+radius at infinite frequency rho_inf (1: none, as Newmark; 0: the most).
+"""
+
+from __future__ import annotations
+
+from .implicit import alpha_parameters, integrate_family
+
+RHO_INF = 0.9  # the default, as Exudyn's generalized-alpha
+
+
+def integrate(x, v, dt, n_steps, m, k, c, rest, kw, cw, bonded, X, V, A, W, rho_inf: float = RHO_INF):
+    """Advance (x m, v m/s) n_steps of dt s in place, filling X, V, A (N+1, n) and W (N+1,)."""
+    integrate_family(x, v, dt, n_steps, m, k, c, rest, kw, cw, bonded, X, V, A, W, *alpha_parameters(rho_inf))

@@ -1,0 +1,77 @@
+"""The generalized-alpha family, written once: Newmark's average acceleration is its
+alpha_m = alpha_f = 0 member.
+
+Chung & Hulbert (1993), with the force weighted between the step's ends:
+    (1 - a_m) M a_{j+1} + a_m M a_j = (1 - a_f) F(x_{j+1}, v_{j+1}) + a_f F(x_j, v_j)
+    x_{j+1} = x_j + dt v_j + dt^2 ((1/2 - beta) a_j + beta a_{j+1})
+    v_{j+1} = v_j + dt ((1 - gamma) a_j + gamma a_{j+1})
+Solved for a_{j+1} by Newton's method. The forces are linear but for the wall's kink, so
+Newton is exact once the contact state is right (a semi-smooth Newton step on max(0, .));
+each iteration is one tridiagonal solve.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from .forces import accelerations, chain_matrix, in_contact, solve_tridiagonal
+
+MAX_NEWTON = 20
+
+
+@njit(cache=True)
+def integrate_family(x, v, dt, n_steps, m, k, c, rest, kw, cw, bonded, X, V, A, W, alpha_m, alpha_f, beta, gamma):
+    """Advance (x m, v m/s) n_steps of dt s in place with parameters (alpha_m, alpha_f,
+    beta, gamma), filling X, V, A (N+1, n) and W (N+1,)."""
+    n = x.shape[0]
+    xp, vp, xt, vt = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
+    acc, f_old, rhs, delta = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
+    diag, off = np.empty(n), np.empty(max(n - 1, 1))
+    X[0] = x
+    V[0] = v
+    W[0] = accelerations(x, v, m, k, c, rest, kw, cw, bonded, A[0])
+    for j in range(n_steps):
+        a = A[j]
+        for i in range(n):
+            xp[i] = x[i] + dt * v[i] + dt * dt * (0.5 - beta) * a[i]
+            vp[i] = v[i] + dt * (1.0 - gamma) * a[i]
+        accelerations(x, v, m, k, c, rest, kw, cw, bonded, acc)  # F(x_j, v_j): a_j is algorithmic
+        for i in range(n):
+            f_old[i] = m[i] * acc[i]
+        new = A[j + 1]
+        for i in range(n):
+            new[i] = a[i]
+        for _ in range(MAX_NEWTON):
+            for i in range(n):
+                xt[i] = xp[i] + beta * dt * dt * new[i]
+                vt[i] = vp[i] + gamma * dt * new[i]
+            accelerations(xt, vt, m, k, c, rest, kw, cw, bonded, acc)
+            size = 0.0
+            for i in range(n):
+                rhs[i] = -((1.0 - alpha_m) * m[i] * new[i] + alpha_m * m[i] * a[i]
+                           - (1.0 - alpha_f) * m[i] * acc[i] - alpha_f * f_old[i])
+                size = max(size, abs(new[i]))
+            chain_matrix(1.0 - alpha_m, (1.0 - alpha_f) * beta * dt * dt, (1.0 - alpha_f) * gamma * dt,
+                         m, k, c, kw, cw, in_contact(xt, bonded), diag, off)
+            solve_tridiagonal(off, diag, off, rhs, delta)
+            change = 0.0
+            for i in range(n):
+                new[i] += delta[i]
+                change = max(change, abs(delta[i]))
+            if change <= 1e-12 * (1.0 + size):  # relative to the accelerations: rounding level
+                break
+        for i in range(n):
+            x[i] = xp[i] + beta * dt * dt * new[i]
+            v[i] = vp[i] + gamma * dt * new[i]
+        W[j + 1] = accelerations(x, v, m, k, c, rest, kw, cw, bonded, acc)
+        X[j + 1] = x
+        V[j + 1] = v
+
+
+def alpha_parameters(rho_inf: float) -> tuple[float, float, float, float]:
+    """(alpha_m, alpha_f, beta, gamma) of Chung & Hulbert for spectral radius rho_inf in [0, 1]."""
+    alpha_m = (2 * rho_inf - 1) / (rho_inf + 1)
+    alpha_f = rho_inf / (rho_inf + 1)
+    gamma = 0.5 - alpha_m + alpha_f
+    return alpha_m, alpha_f, 0.25 * (1 - alpha_m + alpha_f) ** 2, gamma
