@@ -22,6 +22,7 @@ test: $(BIN)/crashval
 bench: $(BIN)/crashval
 	$(BIN)/python benchmarks/bench_engines.py
 	$(BIN)/python benchmarks/bench_report.py
+	$(BIN)/python benchmarks/bench_converge.py
 
 clean:
 	rm -rf $(VENV) reports/seed reports/seed-front

@@ -1,7 +1,10 @@
 """The `crashval` command.
 
-    crashval run [SCENARIO.toml | --preset NAME] [--engines NAME,...] [--out DIR] [--allow-unstable]
+    crashval run [SCENARIO.toml | --preset NAME] [--engines NAME,...] [--method NAME] [--out DIR]
+                 [--allow-unstable]
     crashval report RESULTS_DIR
+    crashval converge [SCENARIO.toml | --preset NAME] [--runs NAME,...] [--steps DT,...] [--out DIR]
+    crashval stability [SCENARIO.toml | --preset NAME] [--out DIR]
     crashval presets
 
 Exit codes: 0 every run within tolerance, 1 a difference outside tolerance (or a run that
@@ -11,21 +14,27 @@ diverged or failed), 2 bad input (one line on stderr naming the field, nothing w
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import shlex
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 import engines
-from reference import Model, ModelError, load_file, load_preset, preset_names, stable_step
+from reference import (DEFAULT_METHOD, Model, ModelError, check_method, load_file, load_preset, method_names,
+                       preset_names, stable_step)
+from reference.scenario import to_dict
 
 from reference.trajectory import load as load_trajectories
 from reference.trajectory import save as save_trajectories
 
-from . import report, summary
-from .runs import run_all, run_names
+from . import methods_page, report, summary
+from .convergence import ENGINE_SETTINGS, contact_free, default_runs, default_steps, sweep
+from .runs import crashval_version, run_all, run_names
+from .stability import study as stability_study
 
 TRAJECTORIES = "trajectories.npz"
 
@@ -42,15 +51,29 @@ class _Parser(argparse.ArgumentParser):
 def _parser() -> argparse.ArgumentParser:
     p = _Parser(prog="crashval", description="Cross-engine verification of lumped-mass crash models.")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    def scenario_args(command):
+        command.add_argument("scenario", nargs="?", help="scenario TOML file (default: --preset seed)")
+        command.add_argument("--preset", help=f"a shipped scenario: {', '.join(preset_names())}")
+        command.add_argument("--out", help="output folder (default: reports/<scenario name>)")
+
     run = sub.add_parser("run", help="run a scenario on the reference and the engines, and compare")
-    run.add_argument("scenario", nargs="?", help="scenario TOML file (default: --preset seed)")
-    run.add_argument("--preset", help=f"a shipped scenario: {', '.join(preset_names())}")
+    scenario_args(run)
     run.add_argument("--engines", help=f"comma-separated runs (default: {','.join(engines.DEFAULT_RUNS)}); "
                                        "the reference always runs")
-    run.add_argument("--out", help="output folder (default: reports/<scenario name>)")
+    run.add_argument("--method", default=DEFAULT_METHOD,
+                     help=f"the reference's method: {', '.join(method_names())} (default {DEFAULT_METHOD})")
     run.add_argument("--allow-unstable", action="store_true",
                      help="run a step above the stability limit anyway (for teaching): the divergence "
                           "is detected and reported")
+    converge = sub.add_parser("converge", help="step sweep against the exact solution: orders, GCI, "
+                                               "work-precision, energy; writes convergence.json and methods.html")
+    scenario_args(converge)
+    converge.add_argument("--runs", help="comma-separated runs (default: every reference method, "
+                                         f"{', '.join(ENGINE_SETTINGS)})")
+    converge.add_argument("--steps", help="comma-separated steps in s (default: the scenario's step and 5 "
+                                          "doublings; at least 3)")
+    stability = sub.add_parser("stability", help="predicted and observed stability limits; writes stability.json")
+    scenario_args(stability)
     report = sub.add_parser("report", help="rebuild index.html and its figures from a finished run")
     report.add_argument("results_dir", help="a folder `crashval run` wrote")
     sub.add_parser("presets", help="list the shipped scenarios")
@@ -62,7 +85,7 @@ def _model(args: argparse.Namespace) -> Model:
         raise BadInput("give a scenario file or --preset, not both")
     model = load_file(args.scenario) if args.scenario else load_preset(args.preset or "seed")
     limit = stable_step(model)
-    if model.step > limit and not args.allow_unstable:
+    if model.step > limit and not getattr(args, "allow_unstable", False):
         raise ModelError("time.step", f"{model.step:g} s is above the stability limit {limit:.6g} s of "
                          "semi-implicit Euler (2 / omega_max, the wall spring included); allowed: "
                          f"0 < step <= {limit:.6g} s, or pass --allow-unstable to watch it diverge")
@@ -94,17 +117,34 @@ def _umask() -> int:
     return mask
 
 
+def _runs(text: str | None, option: str) -> list[str]:
+    """run_names of a comma-separated option: the reference first, then the runs asked for."""
+    try:
+        return run_names(text.split(",") if text else None)
+    except engines.UnknownRun as exc:
+        raise BadInput(f"{option}: {exc}") from None
+
+
+def _study_runs(text: str | None) -> list[str]:
+    """--runs of a study: exactly the runs named (canonical, once each), or the default set."""
+    try:
+        return list(dict.fromkeys(engines.canonical(n) for n in (text.split(",") if text else default_runs())))
+    except engines.UnknownRun as exc:
+        raise BadInput(f"--runs: {exc}") from None
+
+
 def cmd_run(args: argparse.Namespace, argv: list[str] | None = None) -> int:
     model = _model(args)
+    names = _runs(args.engines, "--engines")
     try:
-        names = run_names(args.engines.split(",") if args.engines else None)
-    except engines.UnknownRun as exc:
-        raise BadInput(f"--engines: {exc}") from None
+        check_method(args.method)
+    except ValueError as exc:
+        raise BadInput(f"--method: {exc}") from None
     out = Path(args.out) if args.out else Path("reports") / model.name
     if out.exists() and not out.is_dir():
         raise BadInput(f"--out: {out} exists and is not a folder")
     progress = lambda s: print(s, file=sys.stderr, flush=True)  # noqa: E731
-    results, trajectories = run_all(model, names, progress=progress)
+    results, trajectories = run_all(model, names, progress=progress, reference_method=args.method)
     results["command"] = "crashval " + " ".join(shlex.quote(a) for a in (argv if argv is not None else sys.argv[1:]))
     text = summary.markdown(results, results["command"])
     _write_atomically(out, {"results.json": json.dumps(results, indent=2) + "\n", "summary.md": text})
@@ -115,6 +155,92 @@ def cmd_run(args: argparse.Namespace, argv: list[str] | None = None) -> int:
     print(summary.tables(results))
     print(f"Wrote {out / 'results.json'}, {out / 'summary.md'}, {out / TRAJECTORIES} and {index}")
     return 0 if results["ok"] else 1
+
+
+def _out(args: argparse.Namespace, model: Model) -> Path:
+    out = Path(args.out) if args.out else Path("reports") / model.name
+    if out.exists() and not out.is_dir():
+        raise BadInput(f"--out: {out} exists and is not a folder")
+    return out
+
+
+def _steps(text: str | None, model: Model) -> list[float]:
+    if not text:
+        return default_steps(model)
+    try:
+        steps = sorted(float(s) for s in text.split(","))
+    except ValueError:
+        raise BadInput(f"--steps: {text!r} is not a comma-separated list of numbers (s)") from None
+    limit = stable_step(model)
+    if len(steps) < 3 or len(set(steps)) != len(steps) or steps[0] <= 0 or steps[-1] > limit:
+        raise BadInput(f"--steps: give at least 3 different steps in (0, {limit:.6g}] s (the stability limit)")
+    for h in steps:  # each must make a valid model (history cap)
+        dataclasses.replace(model, step=h)
+    return steps
+
+
+def cmd_converge(args: argparse.Namespace) -> int:
+    model = _model(args)
+    steps = _steps(args.steps, model)
+    runs = _study_runs(args.runs)
+    out = _out(args, model)
+    progress = lambda s: print(s, file=sys.stderr, flush=True)  # noqa: E731
+    start = time.perf_counter()
+    finest: dict = {}
+    progress(f"convergence of {model.name}: {len(runs)} runs x {len(steps)} steps")
+    seed = sweep(model, runs, steps, progress, keep=finest)
+    free_model = contact_free(model)
+    free_steps = [h * 4 for h in steps]  # RK4 reaches rounding at the scenario's own step there
+    free_runs = [n for n in runs if n.startswith("reference")]
+    progress(f"contact-free version: {len(free_runs)} runs x {len(free_steps)} steps")
+    smooth = sweep(free_model, free_runs, free_steps, progress)
+    progress("stability study ...")
+    stab = stability_study(model)
+    document = {"crashval_version": crashval_version(), "scenario": to_dict(model), "steps": steps, "runs": seed,
+                "contact_free": {"scenario": to_dict(free_model), "steps": free_steps, "runs": smooth}}
+    _write_atomically(out, {"convergence.json": json.dumps(document, indent=2) + "\n",
+                            "stability.json": json.dumps(stab, indent=2) + "\n"})
+    page = methods_page.build(model, seed, smooth, stab, finest, out)
+    print(_order_table(seed, smooth))
+    print(f"Wrote {out / 'convergence.json'}, {out / 'stability.json'} and {page} "
+          f"in {time.perf_counter() - start:.1f} s")
+    return 0
+
+
+def _order_table(seed: dict, smooth: dict) -> str:
+    rows = [[name, str(methods_page.NOMINAL.get(name, "?")),
+             _f(smooth.get(name, {}).get("histories", {}).get("displacement_max", {}).get("order")),
+             _f(e["histories"]["wall_force_max"]["order"]), _f(e["metrics"]["peak_contact_force_kN"]["order"]),
+             _f(e["metrics"]["peak_contact_force_kN"]["gci"].get("gci_fine21"))] for name, e in seed.items()]
+    return summary._table(["run", "nominal", "order contact-free", "order wall force", "order peak force",
+                           "GCI_fine peak force"], rows)
+
+
+def _f(x) -> str:
+    return "-" if x is None else f"{x:.3g}"
+
+
+def cmd_stability(args: argparse.Namespace) -> int:
+    model = _model(args)
+    out = _out(args, model)
+    result = stability_study(model)
+    rows = []
+    for case, c in result["cases"].items():
+        for method, r in c["methods"].items():
+            if "observed_s" in r:
+                rows.append([case, method, f"{r['predicted_s']:.6g}", f"{r['observed_s']:.6g}",
+                             f"{100 * (r['observed_over_predicted'] - 1):+.3f} %"])
+            elif "bounded" in r:
+                rows.append([case, method, "none", f"bounded at {r['bounded_at_s']:g} s: {r['bounded']}", ""])
+            else:
+                rows.append([case, method, "none", "growth per step: " + ", ".join(
+                    f"{g['growth_per_step']:+.2e} at {g['step_s']:g} s" for g in r["growth"]), ""])
+    print(f"omega_max {result['omega_max_rad_per_s']:.2f} rad/s with the wall spring, "
+          f"{result['omega_max_without_wall_rad_per_s']:.2f} rad/s without\n")
+    print(summary._table(["case", "method", "predicted limit s", "observed limit s", "observed - predicted"], rows))
+    _write_atomically(out, {"stability.json": json.dumps(result, indent=2) + "\n"})
+    print(f"Wrote {out / 'stability.json'}")
+    return 0
 
 
 def cmd_report(args: argparse.Namespace) -> int:
@@ -145,7 +271,8 @@ def main(argv: list[str] | None = None) -> int:
         args = _parser().parse_args(argv)
         if args.command == "run":
             return cmd_run(args, argv)
-        return {"report": cmd_report, "presets": cmd_presets}[args.command](args)
+        return {"report": cmd_report, "presets": cmd_presets, "converge": cmd_converge,
+                "stability": cmd_stability}[args.command](args)
     except (BadInput, ModelError) as exc:
         print(f"crashval: error: {exc}", file=sys.stderr)
         return 2

@@ -18,7 +18,7 @@ from importlib.metadata import PackageNotFoundError, version
 from typing import Any, Callable
 
 import engines
-from reference import (DIVERGENCE_ENERGY_FACTOR, Model, Trajectory, compute, divergence_time, max_energy_ratio,
+from reference import (DEFAULT_METHOD, DIVERGENCE_ENERGY_FACTOR, Model, Trajectory, compute, divergence_time, max_energy_ratio,
                        natural_frequencies, stable_step)
 from reference.scenario import to_dict
 
@@ -48,15 +48,16 @@ def stability(model: Model) -> dict[str, float]:
             "stable_step_s": stable_step(model), "step_s": model.step}
 
 
-def run_all(model: Model, names: list[str], progress: Callable[[str], None] = lambda s: None
-            ) -> tuple[dict[str, Any], dict[str, Trajectory]]:
-    """Run every named run on `model`, compare each with `reference` (names[0]); return the
-    results document and the trajectories (run name -> Trajectory) of the runs that finished."""
+def run_all(model: Model, names: list[str], progress: Callable[[str], None] = lambda s: None,
+            reference_method: str = DEFAULT_METHOD) -> tuple[dict[str, Any], dict[str, Trajectory]]:
+    """Run every named run on `model`, compare each with `reference` (names[0], integrated
+    with `reference_method`); return the results document and the trajectories (run name ->
+    Trajectory) of the runs that finished."""
     runs: dict[str, Any] = {}
     trajectories = {}
     limit = stable_step(model)
     for name in names:
-        engine, variant, config = engines.parse(name)
+        engine, variant, config = engines.parse(f"reference:{reference_method}" if name == "reference" else name)
         progress(f"running {name} ...")
         start = time.perf_counter()
         try:

@@ -56,7 +56,7 @@ def energies(model: Model, traj: Trajectory) -> Energies:
     """Energy histories of `traj` under `model`'s parameters, J."""
     m, k, c = model.mass, np.asarray(model.stiffness), np.asarray(model.damping)
     stretch = np.diff(traj.x, axis=1) - model.rest_lengths
-    penetration = np.clip(-traj.x[:, 0], 0.0, None)
+    penetration = -traj.x[:, 0] if model.wall_bonded else np.clip(-traj.x[:, 0], 0.0, None)
     power = (np.diff(traj.v, axis=1) ** 2) @ c
     work = np.concatenate(([0.0], np.cumsum(0.5 * (power[1:] + power[:-1]) * np.diff(traj.t))))
     return Energies(kinetic=0.5 * (traj.v**2) @ m, spring=0.5 * (stretch**2) @ k,

@@ -4,7 +4,8 @@ Each module provides a compiled `integrate(x, v, dt, n_steps, *parameters, X, V,
 that fills the histories; `solve` allocates them and wraps them in a Trajectory.
 Method names: semi-implicit-euler (the seed's), forward-euler, velocity-verlet,
 velocity-verlet-half-step (Exudyn's scheme), rk4, newmark, generalized-alpha
-(rho_inf 0.9) and generalized-alpha-rhoR for another rho_inf R in [0, 1].
+(rho_inf 0.9) and generalized-alpha-rhoR for another rho_inf R in [0, 1]; and "exact", the
+exact solution (reference.exact) sampled at the same times.
 """
 
 from __future__ import annotations
@@ -26,16 +27,17 @@ DEFAULT_METHOD = "semi-implicit-euler"
 ORDERS = {"semi-implicit-euler": 1, "forward-euler": 1, "velocity-verlet": 2, "velocity-verlet-half-step": 1,
           "rk4": 4, "newmark": 2, "generalized-alpha": 2}  # nominal, on smooth damped models
 _RHO = "generalized-alpha-rho"
+EXACT = "exact"  # not an integrator: reference.exact, sampled at the model's step
 
 
 def method_names() -> list[str]:
     """Every method name `solve` accepts (a generalized-alpha-rhoR stands for any R)."""
-    return list(METHODS) + [f"{_RHO}R"]
+    return list(METHODS) + [f"{_RHO}R", EXACT]
 
 
 def check_method(method: str) -> str:
     """`method` if `solve` accepts it; ValueError naming the allowed ones otherwise."""
-    if method in METHODS:
+    if method in METHODS or method == EXACT:
         return method
     if method.startswith(_RHO):
         try:
@@ -63,7 +65,12 @@ def integrate(model: Model, method: str, x: np.ndarray, v: np.ndarray, steps: in
 
 
 def solve(model: Model, method: str = DEFAULT_METHOD) -> Trajectory:
-    """Integrate `model` over its duration with its fixed step; every step is recorded."""
+    """Integrate `model` over its duration with its fixed step; every step is recorded.
+    `method = "exact"` gives the exact solution sampled at the same times."""
+    if method == EXACT:
+        from ..exact import solve_exact
+
+        return solve_exact(model)
     X, V, A, W = integrate(model, method, model.x0, model.v0, model.n_steps, model.step)
     return Trajectory(t=np.arange(model.n_steps + 1) * model.step, x=X, v=V, a=A, wall_force=W,
                       engine="reference", variant="" if method == DEFAULT_METHOD else method,

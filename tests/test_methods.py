@@ -1,0 +1,133 @@
+"""The exact solution, the family of integrators, their orders, their stability limits."""
+
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+
+import reference
+from comparisons import convergence, stability
+from comparisons.cli import main
+from conftest import model
+from ivp import solve_ivp_events
+
+SCENARIOS = ["seed", "seed-front", "unequal-gap"]
+
+
+@pytest.mark.parametrize("scenario", SCENARIOS)
+def test_exact_solution_matches_dop853_with_events(scenario):
+    # Target 1e-9 relative on peak force and penetration (measured: 3e-14 to 1e-13). Both
+    # are sampled on the scenario's grid; unequal-gap has five separate contacts.
+    m = model(scenario)
+    exact = reference.solve(m, "exact")
+    ivp = solve_ivp_events(m, exact.t)
+    assert exact.wall_force.max() == pytest.approx(ivp.wall_force.max(), rel=1e-9)
+    assert (-exact.x[:, 0]).max() == pytest.approx((-ivp.x[:, 0]).max(), rel=1e-9)
+    assert np.abs(exact.wall_force - ivp.wall_force).max() <= 1e-9 * ivp.wall_force.max()
+    assert np.abs(exact.x - ivp.x).max() <= 1e-9 * np.abs(ivp.x - m.x0).max()
+
+
+def test_exact_solution_on_any_grid():
+    # Sampled on a coarse, uneven grid (gaps of up to 100 ms, several contacts inside one)
+    # it gives the fine grid's values at the same times.
+    m = model("unequal-gap")
+    fine = reference.solve(m, "exact")
+    picks = np.array([0, 1, 7, 500, 1234, 4000, 9999, 20000])
+    coarse = reference.exact.solve_exact(m, fine.t[picks])
+    assert np.abs(coarse.x - fine.x[picks]).max() < 1e-12
+    assert np.abs(coarse.wall_force - fine.wall_force[picks]).max() < 1e-6  # N, of 3.8e5
+
+
+def test_exact_solution_conserves_energy_to_the_quadrature():
+    # The damper work is a trapezoidal integral of the exact velocities: O(dt^2).
+    assert reference.compute(model("seed"), reference.solve(model("seed"), "exact"))["energy_balance_error_pct"] < 1e-5
+
+
+NOMINAL = {"forward-euler": 1, "semi-implicit-euler": 1, "velocity-verlet": 2, "velocity-verlet-half-step": 1,
+           "newmark": 2, "generalized-alpha": 2, "generalized-alpha-rho0.5": 2, "rk4": 4}
+
+
+@pytest.mark.parametrize("method", list(NOMINAL))
+def test_contact_free_observed_order_is_nominal(method):
+    # The acceptance: within 0.15 of 1, 2, 4 on a contact-free case (measured 1.02, 2.00, 4.01).
+    m = convergence.contact_free(model("seed"))
+    name = "reference" if method == "semi-implicit-euler" else f"reference:{method}"
+    study = convergence.sweep(m, [name], [4e-5, 8e-5, 1.6e-4])
+    assert study[name]["histories"]["displacement_max"]["order"] == pytest.approx(NOMINAL[method], abs=0.15)
+
+
+@pytest.fixture(scope="module")
+def stability_study():
+    return stability.study(model("seed"))
+
+
+@pytest.mark.parametrize("case", ["bonded wall", "free chain"])
+@pytest.mark.parametrize("method", ["semi-implicit-euler", "velocity-verlet", "rk4"])
+def test_predicted_and_observed_stability_limits_agree(stability_study, case, method):
+    row = stability_study["cases"][case]["methods"][method]
+    assert row["observed_over_predicted"] == pytest.approx(1, abs=0.05)  # measured: within 0.03 %
+    w_h = row["omega_h_at_limit"]
+    expected = {"semi-implicit-euler": 2.0, "velocity-verlet": 2.0, "rk4": 2 * np.sqrt(2)}[method]
+    assert w_h == pytest.approx(expected, rel=0.05)  # the undamped theory, less a little for damping
+
+
+def test_implicit_methods_run_at_1ms_and_forward_euler_grows(stability_study):
+    for case in stability_study["cases"].values():
+        for method in ("newmark", "generalized-alpha"):
+            row = case["methods"][method]
+            # rho = 1 to the study's tolerance (the free chain's rigid-body Jordan block rounds
+            # to 1 + 2e-9).
+            assert row["predicted_s"] is None and row["bounded"]
+            assert row["spectral_radius_at"] <= 1 + stability.RHO_TOLERANCE
+        growth = [g["growth_per_step"] for g in case["methods"]["forward-euler"]["growth"]]
+        assert growth == sorted(growth) and growth[-1] > 1  # grows faster with the step; 170 % at 0.01 s
+
+
+def test_gci_recovers_a_known_order_and_limit():
+    # phi(h) = 7 + 3 h^2 exactly: p = 2, extrapolated 7, asymptotic ratio 1.
+    h = [0.1, 0.2, 0.4]
+    g = convergence.gci(h, [7 + 3 * x**2 for x in h])
+    assert g["p"] == pytest.approx(2, abs=1e-10) and g["extrapolated"] == pytest.approx(7, rel=1e-12)
+    # GCI_32 / (r^p GCI_21) is 1 up to the ratio phi1 / phi2 of the relative errors' denominators.
+    assert g["asymptotic_ratio"] == pytest.approx(7.03 / 7.12, rel=1e-12)
+    assert g["gci_fine21"] == pytest.approx(1.25 * abs((7.03 - 7.12) / 7.03) / 3, rel=1e-12)
+    assert convergence.gci(h, [5, 5, 5])["p"] is None
+
+
+def test_converge_command_writes_the_study(tmp_path, capsys):
+    code = main(["converge", "--preset", "seed", "--runs", "reference,reference:rk4,exudyn,pybullet:exact",
+                 "--steps", "1e-5,2e-5,4e-5", "--out", str(tmp_path)])
+    assert code == 0
+    doc = json.loads((tmp_path / "convergence.json").read_text())
+    entry = doc["runs"]["reference"]["metrics"]["peak_contact_force_kN"]
+    assert set(entry) >= {"values", "errors", "order", "gci"} and doc["runs"]["reference"]["steps"] == [1e-5, 2e-5, 4e-5]
+    assert entry["order"] == pytest.approx(1, abs=0.1)  # the seed's method: first order in the peak force
+    assert set(doc["contact_free"]["runs"]) == {"reference", "reference:rk4"}
+    assert (tmp_path / "methods.html").stat().st_size > 100_000 and (tmp_path / "stability.json").exists()
+    err = capsys.readouterr().err
+    assert "[1/12] reference dt=1e-05 s" in err  # progress while it runs
+
+
+@pytest.mark.parametrize("argv, field", [
+    (["converge", "--steps", "1e-5,2e-5"], "--steps: give at least 3"),
+    (["converge", "--steps", "1e-5,2e-5,0.5"], "--steps: give at least 3"),
+    (["converge", "--steps", "a,b,c"], "--steps:"),
+    (["converge", "--runs", "nope"], "--runs: unknown run"),
+    (["run", "--method", "leapfrog"], "--method: unknown method 'leapfrog'"),
+    (["run", "--method", "generalized-alpha-rho2"], "rho_inf must be a number in [0, 1]"),
+])
+def test_bad_study_input_is_exit_2(capsys, tmp_path, argv, field):
+    assert main(argv + ["--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert field in err and err.count("\n") == 1 and not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize("method", ["exact", "rk4", "newmark"])
+def test_run_with_another_reference_method(tmp_path, capsys, method):
+    assert main(["run", "--preset", "seed-front", "--engines", "pybullet:exact", "--method", method,
+                 "--out", str(tmp_path)]) in (0, 1)
+    results = json.loads((tmp_path / "results.json").read_text())
+    assert results["runs"]["reference"]["settings"]["method"] == method
+    # The continuous model's peak force, to the method's error at dt 1e-5 (notes: 238.050 kN).
+    assert results["runs"]["reference"]["metrics"]["peak_contact_force_kN"] == pytest.approx(238.050, rel=2e-6)
