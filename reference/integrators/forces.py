@@ -43,6 +43,16 @@ def accelerations(x, v, m, k, c, rest, kw, cw, bonded, a):
 
 
 @njit(cache=True)
+def record(j, x, v, m, k, c, rest, kw, cw, bonded, X, V, A, W):
+    """Store state j, (x m, v m/s), with its accelerations A[j] and wall force W[j] (the
+    forces of that state); return A[j]."""
+    X[j] = x
+    V[j] = v
+    W[j] = accelerations(x, v, m, k, c, rest, kw, cw, bonded, A[j])
+    return A[j]
+
+
+@njit(cache=True)
 def solve_tridiagonal(lower, diag, upper, rhs, out):
     """Solve the tridiagonal system (lower[i] at (i+1, i), upper[i] at (i, i+1)) into `out`
     (Thomas algorithm, O(n); the chain's matrices are diagonally dominant)."""

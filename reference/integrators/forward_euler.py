@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from numba import njit
 
-from .forces import accelerations
+from .forces import record
 
 
 @njit(cache=True)
@@ -18,13 +18,8 @@ def integrate(x, v, dt, n_steps, m, k, c, rest, kw, cw, bonded, X, V, A, W):
     """Advance (x m, v m/s) n_steps of dt s in place, filling X, V, A (N+1, n) and W (N+1,)."""
     n = x.shape[0]
     for j in range(n_steps):
-        X[j] = x
-        V[j] = v
-        a = A[j]
-        W[j] = accelerations(x, v, m, k, c, rest, kw, cw, bonded, a)
+        a = record(j, x, v, m, k, c, rest, kw, cw, bonded, X, V, A, W)
         for i in range(n):
             x[i] += v[i] * dt
             v[i] += a[i] * dt
-    X[n_steps] = x
-    V[n_steps] = v
-    W[n_steps] = accelerations(x, v, m, k, c, rest, kw, cw, bonded, A[n_steps])
+    record(n_steps, x, v, m, k, c, rest, kw, cw, bonded, X, V, A, W)

@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .forces import accelerations
+from .forces import accelerations, record
 
 
 @njit(cache=True)
@@ -20,10 +20,7 @@ def integrate(x, v, dt, n_steps, m, k, c, rest, kw, cw, bonded, X, V, A, W):
     a2, a3, a4 = np.empty(n), np.empty(n), np.empty(n)
     h2 = dt / 2
     for j in range(n_steps):
-        X[j] = x
-        V[j] = v
-        a1 = A[j]
-        W[j] = accelerations(x, v, m, k, c, rest, kw, cw, bonded, a1)
+        a1 = record(j, x, v, m, k, c, rest, kw, cw, bonded, X, V, A, W)
         for i in range(n):
             xs[i] = x[i] + h2 * v[i]
             vs[i] = v[i] + h2 * a1[i]
@@ -41,6 +38,4 @@ def integrate(x, v, dt, n_steps, m, k, c, rest, kw, cw, bonded, X, V, A, W):
         for i in range(n):
             x[i] += dt / 6 * (v[i] + 2 * v2[i] + 2 * v3[i] + vs[i])
             v[i] += dt / 6 * (a1[i] + 2 * a2[i] + 2 * a3[i] + a4[i])
-    X[n_steps] = x
-    V[n_steps] = v
-    W[n_steps] = accelerations(x, v, m, k, c, rest, kw, cw, bonded, A[n_steps])
+    record(n_steps, x, v, m, k, c, rest, kw, cw, bonded, X, V, A, W)

@@ -15,7 +15,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .forces import accelerations, chain_matrix, in_contact, solve_tridiagonal
+from .forces import accelerations, chain_matrix, in_contact, record, solve_tridiagonal
 
 
 @njit(cache=True)
@@ -25,9 +25,7 @@ def integrate(x, v, dt, n_steps, m, k, c, rest, kw, cw, bonded, X, V, A, W):
     zero = np.zeros(n)
     fx, rhs = np.empty(n), np.empty(n)
     diag, off = np.empty(n), np.empty(max(n - 1, 1))
-    X[0] = x
-    V[0] = v
-    W[0] = accelerations(x, v, m, k, c, rest, kw, cw, bonded, A[0])
+    record(0, x, v, m, k, c, rest, kw, cw, bonded, X, V, A, W)
     for j in range(n_steps):
         a = A[j]
         for i in range(n):

@@ -17,16 +17,14 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .forces import accelerations
+from .forces import accelerations, record
 
 
 @njit(cache=True)
 def integrate(x, v, dt, n_steps, m, k, c, rest, kw, cw, bonded, X, V, A, W):
     """Advance (x m, v m/s) n_steps of dt s in place, filling X, V, A (N+1, n) and W (N+1,)."""
     n = x.shape[0]
-    X[0] = x
-    V[0] = v
-    W[0] = accelerations(x, v, m, k, c, rest, kw, cw, bonded, A[0])
+    record(0, x, v, m, k, c, rest, kw, cw, bonded, X, V, A, W)
     for j in range(n_steps):
         a = A[j]
         for i in range(n):
