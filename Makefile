@@ -24,5 +24,8 @@ bench: $(BIN)/crashval
 	$(BIN)/python benchmarks/bench_report.py
 	$(BIN)/python benchmarks/bench_converge.py
 
+# numba's cache (cache=True) is keyed on each function's own file: after editing a compiled
+# helper (reference/integrators/forces.py), the cached callers in other files are stale.
 clean:
-	rm -rf $(VENV) reports/seed reports/seed-front
+	rm -rf $(VENV) reports/seed reports/seed-front reports/test-artifacts
+	find . -name '*.nbi' -o -name '*.nbc' | xargs rm -f

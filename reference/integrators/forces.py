@@ -45,7 +45,8 @@ def accelerations(x, v, m, k, c, rest, kw, cw, bonded, a):
 @njit(cache=True)
 def record(j, x, v, m, k, c, rest, kw, cw, bonded, X, V, A, W):
     """Store state j, (x m, v m/s), with its accelerations A[j] and wall force W[j] (the
-    forces of that state); return A[j]."""
+    forces of that state); return A[j]. For the first and last samples: inside a step loop
+    its call costs more than the step (measured 1.4 -> 3.0 ms a seed run)."""
     X[j] = x
     V[j] = v
     W[j] = accelerations(x, v, m, k, c, rest, kw, cw, bonded, A[j])

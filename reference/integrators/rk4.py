@@ -20,7 +20,11 @@ def integrate(x, v, dt, n_steps, m, k, c, rest, kw, cw, bonded, X, V, A, W):
     a2, a3, a4 = np.empty(n), np.empty(n), np.empty(n)
     h2 = dt / 2
     for j in range(n_steps):
-        a1 = record(j, x, v, m, k, c, rest, kw, cw, bonded, X, V, A, W)
+        # The sample is stored inline, not through `record`: the call costs 2x (1.4 -> 3.0 ms).
+        X[j] = x
+        V[j] = v
+        a1 = A[j]
+        W[j] = accelerations(x, v, m, k, c, rest, kw, cw, bonded, a1)
         for i in range(n):
             xs[i] = x[i] + h2 * v[i]
             vs[i] = v[i] + h2 * a1[i]
