@@ -58,6 +58,10 @@ def compare(model: Model, run_name: str, ref: dict[str, float], value: dict[str,
     out = {}
     for key, r in ref.items():
         v = value[key]
+        if r is None or v is None:  # an optional metric, not defined: equal only if neither is
+            out[key] = {"reference": r, "value": v, "abs_diff": None, "rel_diff": None, "tolerance": None,
+                        "ok": r is None and v is None, "predicted": predicted[key] if predicted else None}
+            continue
         diff = abs(v - r)
         entry = {"reference": r, "value": v, "abs_diff": diff, "rel_diff": diff / abs(r) if r else None,
                  "tolerance": tol[key], "ok": bool(diff <= tol[key]),

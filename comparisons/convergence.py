@@ -132,6 +132,10 @@ def sweep(model: Model, runs: list[str], steps: list[float],
         for key in DEFINITIONS:
             values = [r[1][key] for r in rows]
             truth = [exact[h][1][key] for h in steps]
+            if None in values or None in truth:  # an optional metric not defined here
+                entry["metrics"][key] = {"values": values, "exact": truth, "errors": None, "order": None,
+                                         "order_fit": None, "gci": {"p": None, "note": "not defined"}}
+                continue
             errors = [abs(v - t) / abs(t) if t else abs(v - t) for v, t in zip(values, truth)]
             entry["metrics"][key] = {"values": values, "exact": truth, "errors": errors,
                                      "error_kind": "relative" if all(truth) else "absolute",

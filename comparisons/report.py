@@ -70,7 +70,7 @@ def _e(text: Any) -> str:
 
 
 def _num(value: float | None, digits: int = 6) -> str:
-    return "" if value is None else f"{value:.{digits}g}"
+    return "not defined" if value is None else f"{value:.{digits}g}"
 
 
 def _table(header: list[str], rows: list[list[str]], numeric_from: int = 1) -> str:
@@ -104,6 +104,8 @@ def _all_metrics(results: dict[str, Any]) -> str:
 def _verdict_class(entry: dict[str, Any]) -> str:
     if not entry["ok"]:
         return "num bad"
+    if entry["abs_diff"] is None:
+        return "num"
     ratio = entry["abs_diff"] / entry["tolerance"] if entry["tolerance"] else 0.0
     return "num ok0" if ratio < 0.1 else "num ok1" if ratio < 0.5 else "num ok2"
 
@@ -119,6 +121,9 @@ def _comparison(results: dict[str, Any]) -> str:
             e = results["comparison"].get(n, {}).get(key)
             if e is None:
                 row.append((_e(results["runs"][n]["status"]), "num bad"))
+                continue
+            if e["abs_diff"] is None:
+                row.append(("ok (not defined)" if e["ok"] else "FAIL (defined in one run only)", _verdict_class(e)))
                 continue
             rel = e["tolerance"] / abs(e["reference"]) if e["reference"] else None
             diff = f"{e['rel_diff']:.1e}" if e["rel_diff"] is not None else f"{e['abs_diff']:.1e} abs"

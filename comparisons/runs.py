@@ -5,7 +5,8 @@ The result is the results.json document (an interface):
 "wall_time_s", "metrics": {METRIC: value}, ...}}, "comparison": {NAME: {METRIC: {"reference",
 "value", "abs_diff", "rel_diff", "tolerance", "ok", ...}}}, ...}
 Extra keys extend it: runs[NAME]["status"] ("ok", "diverged", "unstable", "failed"),
-"diverged_at_s", "max_energy_ratio", "error", "tolerance_basis"; comparison entries "predicted" and "note"; top-level "ok",
+"diverged_at_s", "max_energy_ratio", "error", "tolerance_basis", "notes" (why an optional
+metric is null); comparison entries "predicted" and "note"; top-level "ok",
 "stability", "crashval_version", "created", "command" (added by the CLI), "seed_claims"
 (comparisons.claims, null unless the scenario is the seed's car).
 """
@@ -18,8 +19,8 @@ from importlib.metadata import PackageNotFoundError, version
 from typing import Any, Callable
 
 import engines
-from reference import (DEFAULT_METHOD, DIVERGENCE_ENERGY_FACTOR, Model, Trajectory, compute, divergence_time, max_energy_ratio,
-                       natural_frequencies, stable_step)
+from reference import (DEFAULT_METHOD, DIVERGENCE_ENERGY_FACTOR, Model, Trajectory, compute_with_notes, divergence_time,
+                       max_energy_ratio, natural_frequencies, stable_step)
 from reference.scenario import to_dict
 
 from .claims import evaluate as seed_claims
@@ -87,7 +88,10 @@ def run_all(model: Model, names: list[str], progress: Callable[[str], None] = la
                                "acts in contact alone: its numbers are not a result")
             progress(f"  {name}: UNSTABLE ({entry['error']})")
         else:
-            entry.update(status="ok", metrics=compute(model, traj))
+            metrics, notes = compute_with_notes(model, traj)
+            entry.update(status="ok", metrics=metrics)
+            if notes:
+                entry["notes"] = notes  # why an optional metric is not defined
             progress(f"  {name}: {wall_time:.3f} s")
         trajectories[name] = traj
         if name != "reference":

@@ -16,10 +16,16 @@ def _table(header: list[str], rows: list[list[str]]) -> str:
 
 def _verdict_cell(entry: dict[str, Any]) -> str:
     word = "ok" if entry["ok"] else "FAIL"
+    if entry["abs_diff"] is None:
+        return f"{word} (not defined: {entry['reference']} / {entry['value']})" if not entry["ok"] else "ok (not defined)"
     if entry["rel_diff"] is None or entry["reference"] == 0:
         return f"{word} {entry['abs_diff']:.1e} {'<=' if entry['ok'] else '>'} {entry['tolerance']:.1e} abs"
     rel_tol = entry["tolerance"] / abs(entry["reference"])
     return f"{word} {entry['rel_diff']:.1e} {'<=' if entry['ok'] else '>'} {rel_tol:.1e}"
+
+
+def _value(value: float | None) -> str:
+    return "not defined" if value is None else f"{value:.6g}"
 
 
 def scenario_line(results: dict[str, Any]) -> str:
@@ -54,7 +60,7 @@ def tables(results: dict[str, Any]) -> str:
     names = list(runs)
     rows = []
     for key, (unit, _) in DEFINITIONS.items():
-        rows.append([key, unit] + [f"{runs[n]['metrics'][key]:.6g}" if key in runs[n]["metrics"]
+        rows.append([key, unit] + [_value(runs[n]["metrics"][key]) if key in runs[n]["metrics"]
                                    else runs[n]["status"] for n in names])
     out = ["## Metrics", "", _table(["metric", "unit"] + names, rows), ""]
     others = [n for n in names if n != "reference"]

@@ -64,7 +64,8 @@ def _discretisation(model: Model) -> dict[str, float]:
     """Reference metrics moved by twice the estimated error of the reference at its dt."""
     fine = dataclasses.replace(model, step=model.step / 2)
     coarse_m, fine_m = compute(model, solve(model)), compute(fine, solve(fine))
-    return {k: coarse_m[k] + 2.0 * (fine_m[k] - coarse_m[k]) for k in coarse_m}
+    return {k: None if coarse_m[k] is None or fine_m[k] is None else coarse_m[k] + 2.0 * (fine_m[k] - coarse_m[k])
+            for k in coarse_m}
 
 
 IDENTICAL = Basis("identical", "same discrete equations as the reference's semi-implicit Euler: "
@@ -104,7 +105,9 @@ def tolerances(model: Model, run_name: str, ref: dict[str, float]) -> tuple[dict
             predicted = None
     tol = {}
     for key, value in ref.items():
+        if value is None:  # not defined for this run (an optional metric): nothing to bound
+            continue
         floor = model.step / 2 if key in TIME_METRICS else FLOOR_ABS
-        spread = b.safety * abs(predicted[key] - value) if predicted else 0.0
+        spread = b.safety * abs(predicted[key] - value) if predicted and predicted[key] is not None else 0.0
         tol[key] = spread + FLOOR_REL * abs(value) + floor
     return tol, predicted

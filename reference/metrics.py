@@ -33,7 +33,21 @@ DEFINITIONS: dict[str, tuple[str, str]] = {
     "wall_impulse_Ns": ("N s", "integral of the wall force over time (trapezoidal rule)"),
     "final_com_velocity_m_per_s": ("m/s", "velocity of the centre of mass at the last sample "
                                    "(> 0: moving away from the wall)"),
+    # As crash tests report accelerations: filtered by SAE J211's channel frequency classes.
+    "peak_front_deceleration_cfc60_g": ("g", "largest deceleration of the front mass after an SAE J211 "
+                                        "CFC 60 filter (the class for vehicle structure accelerations)"),
+    "peak_front_deceleration_cfc180_g": ("g", "the same after a CFC 180 filter"),
+    "peak_rear_deceleration_cfc60_g": ("g", "largest deceleration of the rear mass (where a compartment "
+                                       "accelerometer would sit) after a CFC 60 filter"),
+    "peak_rear_deceleration_cfc180_g": ("g", "the same after a CFC 180 filter"),
+    "olc_rear_g": ("g", "Occupant Load Criterion of the rear mass's pulse (Euro NCAP: a virtual occupant "
+                   "flies free 65 mm, then is restrained uniformly over 235 mm); null where it is not "
+                   "defined: a rear mass starting at rest, or a record that ends before the free flight "
+                   "does (the reason is kept in the run's notes)"),
 }
+# Metrics that may be None (not defined for the run; compute_with_notes says why).
+OPTIONAL = ("olc_rear_g", "peak_front_deceleration_cfc60_g", "peak_front_deceleration_cfc180_g",
+            "peak_rear_deceleration_cfc60_g", "peak_rear_deceleration_cfc180_g")
 
 
 @dataclass(frozen=True, eq=False)
@@ -89,8 +103,14 @@ def divergence_time(model: Model, traj: Trajectory) -> float | None:
     return float(traj.t[np.argmax(bad)]) if bad.any() else None
 
 
-def compute(model: Model, traj: Trajectory) -> dict[str, float]:
-    """The pinned metrics of `traj` (see DEFINITIONS), in their stated units."""
+def compute(model: Model, traj: Trajectory) -> dict[str, float | None]:
+    """The pinned metrics of `traj` (see DEFINITIONS), in their stated units; None for an
+    OPTIONAL metric that is not defined for the run."""
+    return compute_with_notes(model, traj)[0]
+
+
+def compute_with_notes(model: Model, traj: Trajectory) -> tuple[dict[str, float | None], dict[str, str]]:
+    """compute's metrics, and for each one that is None the reason."""
     e = energies(model, traj)
     ke0 = e.kinetic[0]
     force = traj.wall_force
@@ -112,4 +132,43 @@ def compute(model: Model, traj: Trajectory) -> dict[str, float]:
         "wall_impulse_Ns": float(np.trapezoid(force, traj.t)),
         "final_com_velocity_m_per_s": float(traj.v[-1] @ model.mass) / model.total_mass,
     }
-    return {key: float(value) for key, value in values.items()}
+    notes: dict[str, str] = {}
+    filtered, notes_filtered = filtered_decelerations(traj)
+    values.update(filtered)
+    notes.update(notes_filtered)
+    values["olc_rear_g"], why = occupant_load_criterion(traj)
+    if why:
+        notes["olc_rear_g"] = why
+    return {key: (None if value is None else float(value)) for key, value in values.items()}, notes
+
+
+def filtered_decelerations(traj: Trajectory) -> tuple[dict[str, float | None], dict[str, str]]:
+    """Peak decelerations (g) of the front and rear masses after CFC 60 and CFC 180
+    (crashmetrics.signals.cfc_filter, SAE J211-1 Appendix C), deceleration being the
+    acceleration away from the wall (+x); None, with the reason, where the sampling is too
+    coarse for the filter class."""
+    from crashmetrics.signals import cfc_filter
+
+    out, notes = {}, {}
+    for where, index in (("front", 0), ("rear", -1)):
+        for cfc in (60, 180):
+            key = f"peak_{where}_deceleration_cfc{cfc}_g"
+            try:
+                out[key] = float(np.max(cfc_filter(traj.t, traj.a[:, index], cfc))) / STANDARD_GRAVITY
+            except ValueError as exc:
+                out[key], notes[key] = None, str(exc)
+    return out, notes
+
+
+def occupant_load_criterion(traj: Trajectory) -> tuple[float | None, str]:
+    """(OLC in g of the rear mass's pulse, or None, and why): crashmetrics.pulse.olc on the
+    forward (-x) velocity and acceleration, with g = 9.80665."""
+    from crashmetrics.pulse import olc
+
+    v0 = -float(traj.v[0, -1])
+    if not v0 > 0:
+        return None, f"the rear mass starts at {v0:g} m/s: no pulse to load an occupant"
+    try:
+        return olc(traj.t, -traj.a[:, -1], v0, gravity=STANDARD_GRAVITY).value, ""
+    except ValueError as exc:
+        return None, str(exc)

@@ -2,6 +2,7 @@
 
 import json
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -61,7 +62,7 @@ def test_allow_unstable_reports_divergence_not_a_result(capsys, write_scenario, 
     run_entry = json.loads((tmp_path / "x" / "results.json").read_text())["runs"]["reference"]
     assert run_entry["status"] == "diverged" and run_entry["metrics"] == {}
     assert "stability limit 0.0079196 s" in run_entry["error"]
-    assert "| peak_contact_force_kN      | kN   | diverged" in stdout
+    assert re.search(r"\| peak_contact_force_kN +\| kN +\| diverged", stdout)
 
 
 def test_presets_are_listed(capsys):
@@ -145,7 +146,7 @@ def test_bounded_run_above_the_limit_is_unstable_not_a_result(capsys, write_scen
     entry = json.loads((tmp_path / "results.json").read_text())["runs"]["reference"]
     assert code == 1 and entry["status"] == "unstable" and entry["metrics"] == {}
     assert entry["max_energy_ratio"] > 1 and "only because the wall spring acts in contact alone" in entry["error"]
-    assert "| peak_contact_force_kN      | kN   | unstable" in stdout
+    assert re.search(r"\| peak_contact_force_kN +\| kN +\| unstable", stdout)
 
 
 def test_outputs_are_readable_by_others(capsys, tmp_path):
