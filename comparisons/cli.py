@@ -5,6 +5,8 @@
     crashval report RESULTS_DIR
     crashval converge [SCENARIO.toml | --preset NAME] [--runs NAME,...] [--steps DT,...] [--out DIR]
     crashval stability [SCENARIO.toml | --preset NAME] [--out DIR]
+    crashval baseline [SCENARIO.toml | --preset NAME] [--engines NAME,...] [--out DIR]
+    crashval check BASELINE [--scenario FILE] [--tolerances FILE] [--junit FILE] [--summary FILE] [--out DIR]
     crashval presets
 
 Exit codes: 0 every run within tolerance, 1 a difference outside tolerance (or a run that
@@ -18,6 +20,7 @@ import dataclasses
 import json
 import os
 import shlex
+import shutil
 import sys
 import tempfile
 import time
@@ -31,7 +34,7 @@ from reference.scenario import to_dict
 from reference.trajectory import load as load_trajectories
 from reference.trajectory import save as save_trajectories
 
-from . import methods_page, report, summary
+from . import methods_page, regression, report, summary
 from .convergence import ENGINE_SETTINGS, contact_free, default_runs, default_steps, sweep
 from .runs import crashval_version, run_all, run_names
 from .stability import study as stability_study
@@ -74,6 +77,18 @@ def _parser() -> argparse.ArgumentParser:
                                           "doublings; at least 3)")
     stability = sub.add_parser("stability", help="predicted and observed stability limits; writes stability.json")
     scenario_args(stability)
+    baseline = sub.add_parser("baseline", help="write a regression baseline (metrics JSON, 10 kHz history CSVs)")
+    baseline.add_argument("scenario", nargs="?", help="scenario TOML file (default: --preset seed)")
+    baseline.add_argument("--preset", help=f"a shipped scenario: {', '.join(preset_names())}")
+    baseline.add_argument("--engines", help="comma-separated runs (default: the run command's)")
+    baseline.add_argument("--out", help="baseline folder (default: reports/baselines/<scenario name>)")
+    check = sub.add_parser("check", help="run a baseline's scenario and runs, and compare with the baseline")
+    check.add_argument("baseline", help="a folder `crashval baseline` wrote")
+    check.add_argument("--scenario", help="check this scenario file (the model as it now stands) instead")
+    check.add_argument("--tolerances", help="TOML overriding the default tolerances")
+    check.add_argument("--junit", help="write JUnit XML here")
+    check.add_argument("--summary", help="write the Markdown summary here (e.g. $GITHUB_STEP_SUMMARY)")
+    check.add_argument("--out", help="folder for the new run's report (default: reports/check-<scenario name>)")
     report = sub.add_parser("report", help="rebuild index.html and its figures from a finished run")
     report.add_argument("results_dir", help="a folder `crashval run` wrote")
     sub.add_parser("presets", help="list the shipped scenarios")
@@ -243,6 +258,66 @@ def cmd_stability(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_baseline(args: argparse.Namespace) -> int:
+    model = _model(args)
+    names = _runs(args.engines, "--engines")
+    out = Path(args.out) if args.out else Path("reports") / "baselines" / model.name
+    if out.exists() and not out.is_dir():
+        raise BadInput(f"--out: {out} exists and is not a folder")
+    progress = lambda s: print(s, file=sys.stderr, flush=True)  # noqa: E731
+    results, trajectories = run_all(model, names, progress=progress)
+    failed = [n for n, r in results["runs"].items() if r["status"] != "ok"]
+    if failed:
+        print(f"crashval: no baseline written: {', '.join(failed)} did not finish", file=sys.stderr)
+        return 1
+    staging = Path(tempfile.mkdtemp(dir=out.parent if out.parent.exists() else None, prefix=f".{out.name}."))
+    try:
+        regression.write(staging, results, trajectories)
+        os.chmod(staging, 0o777 & ~_umask())  # mkdtemp makes 0700; a baseline is for sharing
+        if out.exists():
+            shutil.rmtree(out)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        os.replace(staging, out)
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
+    print(f"Wrote the baseline of {', '.join(results['runs'])} on {model.name} to {out}")
+    return 0
+
+
+def cmd_check(args: argparse.Namespace) -> int:
+    try:
+        doc = regression.read(args.baseline)
+        model = load_file(args.scenario) if args.scenario else regression.baseline_model(doc)
+        tol = (regression.load_tolerances(args.tolerances, model.step) if args.tolerances
+               else regression.default_tolerances(model.step))
+    except regression.BaselineError as exc:
+        raise BadInput(str(exc)) from None
+    out = Path(args.out) if args.out else Path("reports") / f"check-{model.name}"
+    for option, path in (("--junit", args.junit), ("--summary", args.summary), ("--out", args.out)):
+        if path and Path(path).is_dir() != (option == "--out") and Path(path).exists():
+            raise BadInput(f"{option}: {path} is {'not ' if option == '--out' else ''}a folder")
+    progress = lambda s: print(s, file=sys.stderr, flush=True)  # noqa: E731
+    names = [engines.canonical(n) for n in doc["runs"]]
+    results, trajectories = run_all(model, list(dict.fromkeys(["reference"] + names)), progress=progress)
+    results["command"] = "crashval " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+    cases = regression.compare_runs(doc, results, trajectories, tol)
+    versions, scenario = regression.version_changes(doc, results), regression.scenario_changes(doc, model)
+    text = regression.markdown(cases, str(args.baseline), doc, versions, scenario)
+    files = {"results.json": json.dumps(results, indent=2) + "\n", "summary.md": text}
+    _write_atomically(out, files)
+    save_trajectories(out / TRAJECTORIES, trajectories)
+    report.build(results, trajectories, out, baseline=doc,
+                 check_html=regression.check_html(cases, str(args.baseline), versions, scenario))
+    if args.summary:
+        Path(args.summary).write_text(text)
+    if args.junit:
+        Path(args.junit).write_text(regression.junit_xml(cases, f"crashval check {model.name}"))
+    print(text)
+    moved = sum(not c["ok"] for c in cases)
+    print(f"Wrote {out / 'index.html'}" + (f", {args.junit}" if args.junit else "") + (f", {args.summary}" if args.summary else ""))
+    return 1 if moved else 0
+
+
 def cmd_report(args: argparse.Namespace) -> int:
     folder = Path(args.results_dir)
     for name in ("results.json", TRAJECTORIES):
@@ -271,8 +346,8 @@ def main(argv: list[str] | None = None) -> int:
         args = _parser().parse_args(argv)
         if args.command == "run":
             return cmd_run(args, argv)
-        return {"report": cmd_report, "presets": cmd_presets, "converge": cmd_converge,
-                "stability": cmd_stability}[args.command](args)
+        return {"report": cmd_report, "presets": cmd_presets, "converge": cmd_converge, "stability": cmd_stability,
+                "baseline": cmd_baseline, "check": cmd_check}[args.command](args)
     except (BadInput, ModelError) as exc:
         print(f"crashval: error: {exc}", file=sys.stderr)
         return 2

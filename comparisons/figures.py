@@ -48,27 +48,44 @@ def _finish(fig, axes, title: str):
     return fig
 
 
-def _per_mass(model, trajs, quantity: str, ylabel: str, title: str):
+BASELINE_STYLE = {"color": "grey", "linestyle": (0, (1, 1.5)), "linewidth": 2.6, "alpha": 0.8}
+
+
+def _baseline(ax, overlay, history: str) -> None:
+    """Draw each baseline run's `history` (10 kHz) behind the runs, grey dotted."""
+    for name, h in (overlay or {}).items():
+        ax.plot(h["t"], h[history], label=f"baseline: {name}", zorder=0, **BASELINE_STYLE)
+
+
+def _per_mass(model, trajs, quantity: str, ylabel: str, title: str, overlay=None):
     fig, axes = plt.subplots(3, 1, figsize=(10, 8.5), sharex=True, dpi=DPI)
     for ax, (where, j) in zip(axes, masses(model).items()):
+        if quantity == "x" and where == "front":
+            _baseline(ax, overlay, "front_displacement")
+        if quantity == "v" and where == "rear":
+            _baseline(ax, overlay, "rear_velocity")
         for i, traj in enumerate(trajs.values()):
             y = traj.x[:, j] - traj.x[0, j] if quantity == "x" else traj.v[:, j]
             ax.plot(traj.t, y, label=label(traj), **style(i))
         ax.set_ylabel(ylabel)
         ax.set_title(f"{where} mass (index {j})", fontsize=10, color=MASS_COLOURS[where])
-    axes[0].legend(fontsize=8, loc="best")
+    for ax in axes:
+        if ax.get_legend_handles_labels()[0] and (ax is axes[0] or overlay):
+            ax.legend(fontsize=8, loc="best")
     axes[-1].set_xlabel("time (s)")
     return _finish(fig, axes, title)
 
 
-def displacements(model: Model, trajs: dict[str, Trajectory]):
-    """Figure 1: displacement of the front, middle and rear masses vs time (m, toward the wall < 0)."""
-    return _per_mass(model, trajs, "x", "displacement (m)", "1. Displacement of the front, middle and rear masses")
+def displacements(model: Model, trajs: dict[str, Trajectory], overlay=None):
+    """Figure 1: displacement of the front, middle and rear masses vs time (m, toward the wall
+    < 0); `overlay`: baseline histories (run -> 10 kHz columns) drawn on the front panel."""
+    return _per_mass(model, trajs, "x", "displacement (m)", "1. Displacement of the front, middle and rear masses",
+                     overlay)
 
 
-def velocities(model: Model, trajs: dict[str, Trajectory]):
-    """Figure 2: their velocities vs time (m/s)."""
-    return _per_mass(model, trajs, "v", "velocity (m/s)", "2. Velocity of the front, middle and rear masses")
+def velocities(model: Model, trajs: dict[str, Trajectory], overlay=None):
+    """Figure 2: their velocities vs time (m/s); the baseline's rear velocity on the rear panel."""
+    return _per_mass(model, trajs, "v", "velocity (m/s)", "2. Velocity of the front, middle and rear masses", overlay)
 
 
 def energy(model: Model, trajs: dict[str, Trajectory]):
@@ -93,9 +110,11 @@ def energy(model: Model, trajs: dict[str, Trajectory]):
     return _finish(fig, axes, "3. Energy: kinetic, elastic, total, damper work and the balance")
 
 
-def wall_and_crush(model: Model, trajs: dict[str, Trajectory]):
-    """Figure 4: wall force (kN), front penetration (mm), crush and shortening (mm) vs time."""
+def wall_and_crush(model: Model, trajs: dict[str, Trajectory], overlay=None):
+    """Figure 4: wall force (kN), front penetration (mm), crush and shortening (mm) vs time;
+    the baseline's wall force on the top panel."""
     fig, axes = plt.subplots(4, 1, figsize=(10, 10), sharex=True, dpi=DPI)
+    _baseline(axes[0], overlay, "wall_force")
     for i, traj in enumerate(trajs.values()):
         axes[0].plot(traj.t, traj.wall_force / 1e3, label=label(traj), **style(i))
         axes[1].plot(traj.t, np.clip(-traj.x[:, 0], 0, None) * 1e3, **style(i))
@@ -197,13 +216,17 @@ FIGURES = [
 ]
 
 
-def render(model: Model, trajs: dict[str, Trajectory], folder) -> list[str]:
-    """Write every figure as PNG into `folder`; return the file names in order."""
+OVERLAID = (displacements, velocities, wall_and_crush)
+
+
+def render(model: Model, trajs: dict[str, Trajectory], folder, overlay=None) -> list[str]:
+    """Write every figure as PNG into `folder`; return the file names in order. `overlay`
+    (run -> baseline histories at 10 kHz) is drawn in the time-history figures."""
     from pathlib import Path
 
     names = []
     for filename, make in FIGURES:
-        fig = make(model, trajs)
+        fig = make(model, trajs, overlay) if make in OVERLAID and overlay else make(model, trajs)
         fig.savefig(Path(folder) / filename)
         plt.close(fig)
         names.append(filename)

@@ -15,7 +15,7 @@ from reference import DEFINITIONS, Model, Trajectory
 from reference.scenario import from_dict, to_toml
 
 from . import figures
-from .summary import scenario_line, verdict
+from .summary import RATING_HEADER, rating_rows, scenario_line, verdict
 
 SEED_TERMS = [("max_crush_mm", "maximum crush"), ("max_front_penetration_mm", "front penetration (seed's \"crush depth\")"),
               ("peak_contact_force_kN", "peak wall force"), ("peak_deceleration_g", "peak deceleration"),
@@ -241,22 +241,33 @@ def _facts(results: dict[str, Any], model: Model) -> str:
             + f"<p>Scenario:</p><pre>{_e(to_toml(model))}</pre>")
 
 
-def build(results: dict[str, Any], trajectories: dict[str, Trajectory], folder: Path) -> Path:
-    """Write the figures (PNG) and index.html into `folder`; return the index path."""
+def build(results: dict[str, Any], trajectories: dict[str, Trajectory], folder: Path,
+          baseline: dict[str, Any] | None = None, check_html: str = "") -> Path:
+    """Write the figures (PNG) and index.html into `folder`; return the index path. With a
+    baseline (regression.read's document) its histories are overlaid in the time-history
+    figures, and `check_html` (the check's verdict and tables) leads the page."""
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     model = from_dict({k: v for k, v in results["scenario"].items()}, results["scenario"]["name"])
     shown = {n: t for n, t in trajectories.items() if results["runs"][n]["status"] == "ok"}
-    images = figures.render(model, shown, folder) if shown else []
+    overlay = {n: r["histories"] for n, r in baseline["runs"].items()} if baseline else None
+    images = figures.render(model, shown, folder, overlay) if shown else []
     body = [f"<h1>crashval: {_e(model.name)}</h1>"]
     if model.description:
         body.append(f"<p>{_e(model.description[0].upper() + model.description[1:])}.</p>")
     body.append(f"<p>{_e(scenario_line(results))}</p>")
+    body.append(check_html)
     body.append(f"<p class='verdict {'pass' if results['ok'] else 'fail'}'>{_e(verdict(results))}</p>")
     body.append("<nav class='small'>" + " &middot; ".join(f"<a href='#{k}'>{_e(t)}</a>" for k, t in SECTIONS.items())
                 + "</nav>")
     body += [_h2("summary"), _seed_terms(results), _h2("metrics"), _all_metrics(results),
              _h2("comparison"), _comparison(results), _bases(results)]
+    if results.get("ratings"):
+        body += ["<h3>Time-history ratings</h3>",
+                 "<p>ISO/TS 18571 (TU Graz's objective_rating_metrics) of each run's wall force, front "
+                 "displacement and rear velocity against the reference's, resampled at 10 kHz; grades: excellent "
+                 "&gt; 0.94, good &gt; 0.8, fair &gt; 0.58, else poor. Errors are normalised by the reference's "
+                 "largest value.</p>", _table(RATING_HEADER, rating_rows(results["ratings"]), numeric_from=2)]
     notes = sorted({part for c in results["comparison"].values() for e in c.values()
                     for part in (e.get("note") or "").split("; ") if part})
     if notes:

@@ -7,7 +7,8 @@ The result is the results.json document (an interface):
 Extra keys extend it: runs[NAME]["status"] ("ok", "diverged", "unstable", "failed"),
 "diverged_at_s", "max_energy_ratio", "error", "tolerance_basis", "notes" (why an optional
 metric is null); comparison entries "predicted" and "note"; top-level "ok",
-"stability", "crashval_version", "created", "command" (added by the CLI), "seed_claims"
+"stability", "crashval_version", "created", "command" (added by the CLI), "ratings" (per run and
+history: ISO/TS 18571 ratings and normalised errors against the reference), "seed_claims"
 (comparisons.claims, null unless the scenario is the seed's car).
 """
 
@@ -23,6 +24,7 @@ from reference import (DEFAULT_METHOD, DIVERGENCE_ENERGY_FACTOR, Model, Trajecto
                        max_energy_ratio, natural_frequencies, stable_step)
 from reference.scenario import to_dict
 
+from . import ratings
 from .claims import evaluate as seed_claims
 from .compare import compare
 from .tolerances import basis
@@ -100,11 +102,15 @@ def run_all(model: Model, names: list[str], progress: Callable[[str], None] = la
         runs[name] = entry
 
     comparison: dict[str, Any] = {}
+    history_ratings: dict[str, Any] = {}
     ref = runs["reference"]
     for name in names[1:]:
         if runs[name]["status"] == "ok" and runs["reference"]["status"] == "ok":
             comparison[name] = compare(model, name, ref["metrics"], runs[name]["metrics"],
                                        trajectories["reference"], trajectories[name])
+            progress(f"rating {name}'s histories (ISO/TS 18571) ...")
+            history_ratings[name] = ratings.rate(ratings.resampled(trajectories["reference"]),
+                                                 ratings.resampled(trajectories[name]))
         else:
             comparison[name] = {}
     ok = all(r["status"] == "ok" for r in runs.values()) and all(
@@ -114,5 +120,6 @@ def run_all(model: Model, names: list[str], progress: Callable[[str], None] = la
     results = {"crashval_version": crashval_version(),
                "created": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
                "scenario": scenario, "stability": stability(model), "ok": ok,
-               "runs": runs, "comparison": comparison, "seed_claims": seed_claims(model)}
+               "runs": runs, "comparison": comparison, "ratings": history_ratings,
+               "seed_claims": seed_claims(model)}
     return results, trajectories

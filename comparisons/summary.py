@@ -54,6 +54,17 @@ def verdict(results: dict[str, Any]) -> str:
     return f"Verdict: {len(failed)} outside tolerance or not finished: " + ", ".join(failed) + "."
 
 
+RATING_HEADER = ["run", "history", "corridor", "phase", "magnitude", "slope", "overall", "grade",
+                 "max error", "RMS error"]
+
+
+def rating_rows(ratings: dict[str, Any]) -> list[list[str]]:
+    """Rows of RATING_HEADER: per run and history the ISO 18571 ratings and normalised errors."""
+    return [[name, history] + [f"{r[k]:.3f}" for k in ("corridor", "phase", "magnitude", "slope", "overall")]
+            + [r["grade"], f"{r['max_error']:.2e}", f"{r['rms_error']:.2e}"]
+            for name, per in ratings.items() for history, r in per.items()]
+
+
 def tables(results: dict[str, Any]) -> str:
     """The metrics table and the comparison table, with the verdict and the notes."""
     runs = results["runs"]
@@ -72,6 +83,9 @@ def tables(results: dict[str, Any]) -> str:
                 "(absolute where the reference is 0).", "",
                 _table(["metric"] + others, rows), ""]
     out += [verdict(results), ""]
+    if results.get("ratings"):
+        out += ["## Time-history ratings (ISO/TS 18571, against the reference, 10 kHz)", "",
+                _table(RATING_HEADER, rating_rows(results["ratings"])), ""]
     notes = [f"- {n}: {r['error']}" for n, r in runs.items() if r.get("error")]
     by_note: dict[tuple[str, str], list[str]] = {}
     for n in others:

@@ -1,0 +1,139 @@
+"""Baselines and regression checks: pass on an unchanged model, fail with reasons on a
+changed one, JUnit XML and summaries, ISO/TS 18571 ratings, bad baselines."""
+
+import json
+import shutil
+import xml.etree.ElementTree as ET
+
+import numpy as np
+import pytest
+
+from comparisons import ratings, regression
+from comparisons.cli import main
+from conftest import ROOT
+from reference import DEFINITIONS
+
+
+@pytest.fixture(scope="module")
+def small_baseline(tmp_path_factory):
+    """A baseline of the seed on the reference and Exudyn (fast: no Bullet)."""
+    out = tmp_path_factory.mktemp("baseline") / "seed"
+    assert main(["baseline", "--preset", "seed", "--engines", "exudyn", "--out", str(out)]) == 0
+    return out
+
+
+@pytest.mark.parametrize("preset", ["seed", "seed-front"])
+def test_shipped_baselines_hold(preset, tmp_path):
+    # crashval's own CI: the shipped baselines, every engine, default tolerances.
+    code = main(["check", str(ROOT / "reports" / "baselines" / preset), "--out", str(tmp_path / "r"),
+                 "--junit", str(tmp_path / "j.xml")])
+    suite = ET.parse(tmp_path / "j.xml").getroot()[0]
+    assert code == 0, [c.get("name") for c in suite if c.find("failure") is not None]
+    assert int(suite.get("tests")) == 4 * (len(DEFINITIONS) + len(ratings.HISTORIES))
+    assert (tmp_path / "r" / "index.html").exists()
+
+
+def test_baseline_files_are_plain_and_sorted(small_baseline):
+    text = (small_baseline / "baseline.json").read_text()
+    doc = json.loads(text)
+    assert list(doc) == sorted(doc) and list(doc["runs"]["exudyn"]["metrics"]) == sorted(DEFINITIONS)
+    lines = (small_baseline / "histories" / "reference.csv").read_text().splitlines()
+    assert lines[0] == "t_s,wall_force_kN,front_displacement_m,rear_velocity_m_per_s"
+    assert len(lines) == 1 + 1501  # 10 kHz over 0.15 s
+    assert lines[2].split(",")[0] == "0.0001"
+
+
+def test_perturbed_stiffness_fails_and_names_what_moved(small_baseline, write_scenario, tmp_path, capsys):
+    scenario = write_scenario({"stiffness = 8.0e5": "stiffness = 8.08e5"})  # +1 %
+    junit, summary = tmp_path / "j.xml", tmp_path / "s.md"
+    code = main(["check", str(small_baseline), "--scenario", str(scenario), "--junit", str(junit),
+                 "--summary", str(summary), "--out", str(tmp_path / "r")])
+    assert code == 1
+    suite = ET.parse(junit).getroot()[0]
+    failed = {(c.get("classname"), c.get("name")): c.find("failure").get("message")
+              for c in suite if c.find("failure") is not None}
+    assert int(suite.get("failures")) == len(failed) > 0
+    message = failed[("crashval.reference", "max_crush_mm")]
+    assert all(word in message for word in ("baseline", "now", "difference", "tolerance"))
+    text = summary.read_text()
+    assert "FAIL" in text and "vehicle.stiffness: 800000.0 x 14 -> 808000.0 x 14" in text
+    moved = text.split("## What moved (worst first)")[1].split("## Everything that held")[0]
+    assert "max_crush_mm" in moved and "history:wall_force" in moved
+    assert text.index("## What moved") < text.index("## Everything that held")
+    assert "initial_kinetic_energy_kJ" in text.split("## Everything that held")[1]  # k does not touch KE_0
+
+
+def test_damping_up_5_percent_fails(small_baseline, write_scenario, tmp_path):
+    scenario = write_scenario({"damping = 400.0": "damping = 420.0"})
+    assert main(["check", str(small_baseline), "--scenario", str(scenario), "--out", str(tmp_path / "r")]) == 1
+
+
+def test_tolerance_file_overrides_defaults(small_baseline, write_scenario, tmp_path):
+    scenario = write_scenario({"stiffness = 8.0e5": "stiffness = 8.08e5"})
+    loose = tmp_path / "t.toml"
+    loose.write_text("[metrics]\nrel = 0.2\n[metrics.peak_contact_force_time_s]\nabs = 1.0\n"
+                     "[histories]\nmax_error = 1.0\nrms_error = 1.0\nmin_rating = 0.5\n")
+    assert main(["check", str(small_baseline), "--scenario", str(scenario), "--tolerances", str(loose),
+                 "--out", str(tmp_path / "r")]) == 0
+
+
+def test_engine_version_change_is_its_own_line(small_baseline, tmp_path, capsys):
+    copy = tmp_path / "b"
+    shutil.copytree(small_baseline, copy)
+    doc = json.loads((copy / "baseline.json").read_text())
+    doc["runs"]["exudyn"]["versions"]["exudyn"] = "1.0.0"
+    (copy / "baseline.json").write_text(json.dumps(doc))
+    assert main(["check", str(copy), "--out", str(tmp_path / "r")]) == 0
+    assert "- exudyn: exudyn changed: 1.0.0 -> 1.13.6" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("damage, words", [
+    ("missing", "has no baseline.json"),
+    ("json", "is corrupt"),
+    ("csv", "missing history file"),
+    ("header", "header must be"),
+    ("metric", "lacks the metrics max_crush_mm"),
+    ("tolerances", "--tolerances: metrics.peak: unknown"),
+])
+def test_bad_baseline_is_exit_2(small_baseline, tmp_path, capsys, damage, words):
+    copy = tmp_path / "b"
+    shutil.copytree(small_baseline, copy)
+    extra = []
+    if damage == "missing":
+        (copy / "baseline.json").unlink()
+    elif damage == "json":
+        (copy / "baseline.json").write_text("{\"format\": 1, \"runs\": ")
+    elif damage == "csv":
+        (copy / "histories" / "exudyn.csv").unlink()
+    elif damage == "header":
+        (copy / "histories" / "exudyn.csv").write_text("a,b\n1,2\n")
+    elif damage == "metric":
+        doc = json.loads((copy / "baseline.json").read_text())
+        del doc["runs"]["reference"]["metrics"]["max_crush_mm"]
+        (copy / "baseline.json").write_text(json.dumps(doc))
+    else:
+        (tmp_path / "t.toml").write_text("[metrics.peak]\nrel = 1\n")
+        extra = ["--tolerances", str(tmp_path / "t.toml")]
+    assert main(["check", str(copy), "--out", str(tmp_path / "r")] + extra) == 2
+    err = capsys.readouterr().err
+    assert words in err and err.count("\n") == 1 and not (tmp_path / "r").exists()
+
+
+T = np.arange(0, 0.15, 1e-4)
+PULSE = np.where(T < 0.08, np.sin(np.pi * T / 0.08), 0.0) * 250.0
+
+
+def test_iso18571_of_a_signal_against_itself_is_one():
+    r = ratings.iso18571(T, PULSE, PULSE)
+    assert all(r[k] == 1.0 for k in ("corridor", "phase", "magnitude", "slope", "overall"))
+    assert r["grade"] == "excellent"
+
+
+def test_iso18571_drops_for_a_shifted_or_scaled_copy():
+    shifted = np.interp(T - 0.003, T, PULSE)  # 3 ms late
+    scaled = 1.2 * PULSE
+    s, m = ratings.iso18571(T, PULSE, shifted), ratings.iso18571(T, PULSE, scaled)
+    assert s["phase"] < 1.0 and s["overall"] < 1.0  # a shift costs phase (and corridor)
+    assert m["magnitude"] < 1.0 and m["phase"] == 1.0 and m["overall"] < 1.0  # a scale costs magnitude, not phase
+    assert ratings.iso18571(T, PULSE, 2.0 * PULSE)["overall"] < m["overall"]  # more scale, lower rating
+    assert [ratings.grade(x) for x in (0.95, 0.9, 0.6, 0.5)] == ["excellent", "good", "fair", "poor"]
