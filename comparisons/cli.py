@@ -42,6 +42,11 @@ from .stability import study as stability_study
 TRAJECTORIES = "trajectories.npz"
 
 
+def _progress(text: str) -> None:
+    """Progress lines go to stderr, so stdout holds only the tables."""
+    print(text, file=sys.stderr, flush=True)
+
+
 class BadInput(Exception):
     """Input that exits 2 with its one-line message."""
 
@@ -155,16 +160,13 @@ def cmd_run(args: argparse.Namespace, argv: list[str] | None = None) -> int:
         check_method(args.method)
     except ValueError as exc:
         raise BadInput(f"--method: {exc}") from None
-    out = Path(args.out) if args.out else Path("reports") / model.name
-    if out.exists() and not out.is_dir():
-        raise BadInput(f"--out: {out} exists and is not a folder")
-    progress = lambda s: print(s, file=sys.stderr, flush=True)  # noqa: E731
-    results, trajectories = run_all(model, names, progress=progress, reference_method=args.method)
+    out = _out(args, Path("reports") / model.name)
+    results, trajectories = run_all(model, names, progress=_progress, reference_method=args.method)
     results["command"] = "crashval " + " ".join(shlex.quote(a) for a in (argv if argv is not None else sys.argv[1:]))
     text = summary.markdown(results, results["command"])
     _write_atomically(out, {"results.json": json.dumps(results, indent=2) + "\n", "summary.md": text})
     save_trajectories(out / TRAJECTORIES, trajectories)
-    progress("writing the report ...")
+    _progress("writing the report ...")
     index = report.build(results, trajectories, out)
     print(f"# crashval: {model.name}\n\n{summary.scenario_line(results)}\n")
     print(summary.tables(results))
@@ -172,8 +174,9 @@ def cmd_run(args: argparse.Namespace, argv: list[str] | None = None) -> int:
     return 0 if results["ok"] else 1
 
 
-def _out(args: argparse.Namespace, model: Model) -> Path:
-    out = Path(args.out) if args.out else Path("reports") / model.name
+def _out(args: argparse.Namespace, default: Path) -> Path:
+    """--out, or `default`; BadInput if it names something that is not a folder."""
+    out = Path(args.out) if args.out else default
     if out.exists() and not out.is_dir():
         raise BadInput(f"--out: {out} exists and is not a folder")
     return out
@@ -198,18 +201,17 @@ def cmd_converge(args: argparse.Namespace) -> int:
     model = _model(args)
     steps = _steps(args.steps, model)
     runs = _study_runs(args.runs)
-    out = _out(args, model)
-    progress = lambda s: print(s, file=sys.stderr, flush=True)  # noqa: E731
+    out = _out(args, Path("reports") / model.name)
     start = time.perf_counter()
     finest: dict = {}
-    progress(f"convergence of {model.name}: {len(runs)} runs x {len(steps)} steps")
-    seed = sweep(model, runs, steps, progress, keep=finest)
+    _progress(f"convergence of {model.name}: {len(runs)} runs x {len(steps)} steps")
+    seed = sweep(model, runs, steps, _progress, keep=finest)
     free_model = contact_free(model)
     free_steps = [h * 4 for h in steps]  # RK4 reaches rounding at the scenario's own step there
     free_runs = [n for n in runs if n.startswith("reference")]
-    progress(f"contact-free version: {len(free_runs)} runs x {len(free_steps)} steps")
-    smooth = sweep(free_model, free_runs, free_steps, progress)
-    progress("stability study ...")
+    _progress(f"contact-free version: {len(free_runs)} runs x {len(free_steps)} steps")
+    smooth = sweep(free_model, free_runs, free_steps, _progress)
+    _progress("stability study ...")
     stab = stability_study(model)
     document = {"crashval_version": crashval_version(), "scenario": to_dict(model), "steps": steps, "runs": seed,
                 "contact_free": {"scenario": to_dict(free_model), "steps": free_steps, "runs": smooth}}
@@ -237,7 +239,7 @@ def _f(x) -> str:
 
 def cmd_stability(args: argparse.Namespace) -> int:
     model = _model(args)
-    out = _out(args, model)
+    out = _out(args, Path("reports") / model.name)
     result = stability_study(model)
     rows = []
     for case, c in result["cases"].items():
@@ -261,11 +263,8 @@ def cmd_stability(args: argparse.Namespace) -> int:
 def cmd_baseline(args: argparse.Namespace) -> int:
     model = _model(args)
     names = _runs(args.engines, "--engines")
-    out = Path(args.out) if args.out else Path("reports") / "baselines" / model.name
-    if out.exists() and not out.is_dir():
-        raise BadInput(f"--out: {out} exists and is not a folder")
-    progress = lambda s: print(s, file=sys.stderr, flush=True)  # noqa: E731
-    results, trajectories = run_all(model, names, progress=progress)
+    out = _out(args, Path("reports") / "baselines" / model.name)
+    results, trajectories = run_all(model, names, progress=_progress)
     failed = [n for n, r in results["runs"].items() if r["status"] != "ok"]
     if failed:
         print(f"crashval: no baseline written: {', '.join(failed)} did not finish", file=sys.stderr)
@@ -292,13 +291,12 @@ def cmd_check(args: argparse.Namespace) -> int:
                else regression.default_tolerances(model.step))
     except regression.BaselineError as exc:
         raise BadInput(str(exc)) from None
-    out = Path(args.out) if args.out else Path("reports") / f"check-{model.name}"
-    for option, path in (("--junit", args.junit), ("--summary", args.summary), ("--out", args.out)):
-        if path and Path(path).is_dir() != (option == "--out") and Path(path).exists():
-            raise BadInput(f"{option}: {path} is {'not ' if option == '--out' else ''}a folder")
-    progress = lambda s: print(s, file=sys.stderr, flush=True)  # noqa: E731
+    out = _out(args, Path("reports") / f"check-{model.name}")
+    for option, path in (("--junit", args.junit), ("--summary", args.summary)):
+        if path and Path(path).is_dir():
+            raise BadInput(f"{option}: {path} is a folder; give a file name")
     names = [engines.canonical(n) for n in doc["runs"]]
-    results, trajectories = run_all(model, list(dict.fromkeys(["reference"] + names)), progress=progress)
+    results, trajectories = run_all(model, list(dict.fromkeys(["reference"] + names)), progress=_progress)
     results["command"] = "crashval " + " ".join(shlex.quote(a) for a in sys.argv[1:])
     cases = regression.compare_runs(doc, results, trajectories, tol)
     versions, scenario = regression.version_changes(doc, results), regression.scenario_changes(doc, model)

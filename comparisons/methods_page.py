@@ -42,7 +42,7 @@ def run_style(names: list[str], name: str) -> dict:
 
 
 def _legend(fig, axes, rows: int = 3) -> None:
-    handles, labels = {}, {}
+    handles = {}
     for ax in np.ravel(axes):
         for h, lab in zip(*ax.get_legend_handles_labels()):
             handles.setdefault(lab, h)

@@ -1,6 +1,5 @@
 """The exact solution, the family of integrators, their orders, their stability limits."""
 
-import dataclasses
 import json
 
 import numpy as np

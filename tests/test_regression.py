@@ -8,7 +8,7 @@ import xml.etree.ElementTree as ET
 import numpy as np
 import pytest
 
-from comparisons import ratings, regression
+from comparisons import ratings
 from comparisons.cli import main
 from conftest import ROOT
 from reference import DEFINITIONS

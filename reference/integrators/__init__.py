@@ -20,6 +20,9 @@ from . import (forward_euler, generalized_alpha, newmark, rk4, semi_implicit_eul
 from .forces import parameters
 from .velocity_verlet_half_step import staggered_start
 
+__all__ = ["DEFAULT_METHOD", "EXACT", "METHODS", "ORDERS", "check_method", "integrate", "method_names", "parameters",
+           "solve", "staggered_start"]
+
 METHODS = {"semi-implicit-euler": semi_implicit_euler, "forward-euler": forward_euler,
            "velocity-verlet": velocity_verlet, "velocity-verlet-half-step": velocity_verlet_half_step,
            "rk4": rk4, "newmark": newmark, "generalized-alpha": generalized_alpha}
