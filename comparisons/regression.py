@@ -296,6 +296,10 @@ def _cells(c: dict[str, Any]) -> list[str]:
         rel = f" ({100 * c['diff'] / abs(c['baseline']):+.3g} % relative)" if c["baseline"] else ""
         return [c["run"], c["quantity"], f"{c['baseline']:.6g} {unit}", f"{c['value']:.6g} {unit}",
                 f"{c['diff']:+.3g} {unit}{rel}", f"{c['tolerance']:.3g} {unit}", f"{c['ratio']:.3g}"]
+    if c["kind"] == "metric":  # not defined in the baseline or now (an optional metric)
+        show = lambda v: "not defined" if v is None else f"{v:.6g} {c['unit']}"  # noqa: E731
+        return [c["run"], c["quantity"], show(c["baseline"]), show(c["value"]), c["message"], "-",
+                "-" if c["ok"] else "inf"]
     if c["kind"] == "history" and "overall" in c:
         return [c["run"], c["quantity"], "-", f"ISO 18571 {c['overall']:.3f} ({c['grade']})",
                 f"max {c['max_error']:.2e}, RMS {c['rms_error']:.2e}", "see message", f"{c['ratio']:.3g}"]
