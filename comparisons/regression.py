@@ -150,9 +150,10 @@ def read(folder: str | Path) -> dict[str, Any]:
         if doc.get("format") != FORMAT:
             raise BaselineError(f"BASELINE: {path}: format {doc.get('format')!r}, this crashval reads {FORMAT}")
         for name, run in doc["runs"].items():
-            missing = set(DEFINITIONS) - set(run["metrics"])
-            if missing:
-                raise BaselineError(f"BASELINE: {path}: run {name} lacks the metrics {', '.join(sorted(missing))}")
+            unknown = set(run["metrics"]) - set(DEFINITIONS)
+            if unknown:  # metrics are extended, never renamed: an unknown one is not ours
+                raise BaselineError(f"BASELINE: {path}: run {name} has metrics this crashval does not know: "
+                                    f"{', '.join(sorted(unknown))}")
             run["histories"] = _read_histories(folder / "histories" / f"{_file_name(name)}.csv")
         from_dict(doc["scenario"], doc["scenario"].get("name", "baseline"))
     except BaselineError:
@@ -198,6 +199,11 @@ def compare_runs(doc: dict[str, Any], results: dict[str, Any], trajectories: dic
                           "message": f"{name} did not finish: {status} {run.get('error', '') if run else ''}".strip()})
             continue
         for key in DEFINITIONS:
+            if key not in base["metrics"]:  # added to crashval after the baseline was written
+                cases.append({"run": name, "quantity": key, "kind": "new", "ok": True, "ratio": 0.0,
+                              "message": f"not in the baseline (added since): now {run['metrics'][key]}; "
+                                         "not checked until the baseline is rewritten"})
+                continue
             cases.append(_metric_case(name, key, base["metrics"].get(key), run["metrics"][key], tol))
         now = ratings.resampled(trajectories[name])
         for history in ratings.HISTORIES:
@@ -303,6 +309,8 @@ def _cells(c: dict[str, Any]) -> list[str]:
     if c["kind"] == "history" and "overall" in c:
         return [c["run"], c["quantity"], "-", f"ISO 18571 {c['overall']:.3f} ({c['grade']})",
                 f"max {c['max_error']:.2e}, RMS {c['rms_error']:.2e}", "see message", f"{c['ratio']:.3g}"]
+    if c["kind"] == "new":
+        return [c["run"], c["quantity"], "not in the baseline", "-", c["message"], "-", "-"]
     return [c["run"], c["quantity"], "-", "-", c["message"], "-", "inf"]
 
 

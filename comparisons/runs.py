@@ -4,7 +4,7 @@ The result is the results.json document (an interface):
 {"scenario": {...}, "runs": {NAME: {"engine", "variant", "settings", "versions",
 "wall_time_s", "metrics": {METRIC: value}, ...}}, "comparison": {NAME: {METRIC: {"reference",
 "value", "abs_diff", "rel_diff", "tolerance", "ok", ...}}}, ...}
-Extra keys extend it: runs[NAME]["status"] ("ok", "diverged", "unstable", "failed"),
+Extra keys extend it: runs[NAME]["status"] ("ok", "diverged", "unstable", "unsupported", "failed"),
 "diverged_at_s", "max_energy_ratio", "error", "tolerance_basis", "notes" (why an optional
 metric is null); comparison entries "predicted" and "note"; top-level "ok",
 "stability", "crashval_version", "created", "command" (added by the CLI), "ratings" (per run and
@@ -65,6 +65,11 @@ def run_all(model: Model, names: list[str], progress: Callable[[str], None] = la
         start = time.perf_counter()
         try:
             traj = engine.run(model, config)
+        except NotImplementedError as exc:  # said plainly, never counted as a pass
+            runs[name] = {"engine": engine.name, "variant": variant, "status": "unsupported",
+                          "error": str(exc), "metrics": {}}
+            progress(f"  {name}: UNSUPPORTED ({exc})")
+            continue
         except Exception as exc:  # an engine's failure is a result to report, not a crash
             runs[name] = {"engine": engine.name, "variant": variant, "status": "failed",
                           "error": f"{type(exc).__name__}: {exc}", "metrics": {}}

@@ -57,6 +57,8 @@ def settings(variant: str) -> ExudynSettings:
 
 def run(model: Model, config: ExudynSettings) -> Trajectory:
     """Simulate `model` with fixed steps of model.step s, every step recorded."""
+    if not model.is_linear:
+        raise NotImplementedError("the Exudyn adapter does not build elastic-plastic springs yet")
     import exudyn as exu
     from exudyn import itemInterface as ii
 

@@ -87,6 +87,8 @@ def _urdf(model: Model, contact_damping: float) -> str:
 
 def run(model: Model, config: PyBulletSettings) -> Trajectory:
     """Simulate `model` with fixed steps of model.step s, every step recorded."""
+    if not model.is_linear:
+        raise NotImplementedError("the PyBullet adapter does not build elastic-plastic springs yet")
     import pybullet as p
 
     dt, steps, n = model.step, model.n_steps, model.n

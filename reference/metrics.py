@@ -29,10 +29,17 @@ DEFINITIONS: dict[str, tuple[str, str]] = {
     "energy_absorbed_pct": ("%", "100 (1 - KE_end / KE_0), the seed's definition: elastic energy "
                             "still stored counts as absorbed"),
     "energy_dissipated_pct": ("%", "100 x damper work / KE_0 (heat, the energy really gone)"),
-    "energy_balance_error_pct": ("%", "100 x max over the run of |KE + spring PE + wall PE + damper work - KE_0| / KE_0"),
+    "energy_balance_error_pct": ("%", "100 x max over the run of |KE + spring PE + wall PE + damper work "
+                                 "+ plastic work - KE_0| / KE_0"),
     "wall_impulse_Ns": ("N s", "integral of the wall force over time (trapezoidal rule)"),
     "final_com_velocity_m_per_s": ("m/s", "velocity of the centre of mass at the last sample "
                                    "(> 0: moving away from the wall)"),
+    "permanent_crush_mm": ("mm", "front-to-rear length lost for good at the end: the sum of the springs' "
+                           "permanent sets (0 for linear springs)"),
+    "energy_plastic_pct": ("%", "100 x plastic work / KE_0 (energy gone into permanent crush)"),
+    "rebound_velocity_m_per_s": ("m/s", "largest centre-of-mass velocity away from the wall over the run "
+                                 "(0 if the car never moves back)"),
+    "coefficient_of_restitution": ("-", "rebound velocity / the centre of mass's initial speed"),
     # As crash tests report accelerations: filtered by SAE J211's channel frequency classes.
     "peak_front_deceleration_cfc60_g": ("g", "largest deceleration of the front mass after an SAE J211 "
                                         "CFC 60 filter (the class for vehicle structure accelerations)"),
@@ -52,29 +59,49 @@ OPTIONAL = ("olc_rear_g", "peak_front_deceleration_cfc60_g", "peak_front_deceler
 
 @dataclass(frozen=True, eq=False)
 class Energies:
-    """Energy histories, J, shape (N+1,): kinetic, spring (elastic), wall (penalty), and the
-    cumulative damper work (trapezoidal rule on the damper power sum c_i (dv_i)^2)."""
+    """Energy histories, J, shape (N+1,): kinetic, spring (elastic, recoverable), wall
+    (penalty), the cumulative damper work (trapezoidal rule on the damper power
+    sum c_i (dv_i)^2) and the cumulative plastic work (trapezoidal rule on the held force
+    times the growth of each permanent set; 0 for linear springs)."""
 
     kinetic: np.ndarray
     spring: np.ndarray
     wall: np.ndarray
     damper_work: np.ndarray
+    plastic_work: np.ndarray
 
     @property
     def total(self) -> np.ndarray:
-        """KE + spring PE + wall PE + damper work, J: stays at KE_0 for an exact solution."""
-        return self.kinetic + self.spring + self.wall + self.damper_work
+        """KE + spring PE + wall PE + damper and plastic work, J: stays at KE_0 for an exact solution."""
+        return self.kinetic + self.spring + self.wall + self.damper_work + self.plastic_work
 
 
 def energies(model: Model, traj: Trajectory) -> Energies:
     """Energy histories of `traj` under `model`'s parameters, J."""
     m, k, c = model.mass, np.asarray(model.stiffness), np.asarray(model.damping)
-    stretch = np.diff(traj.x, axis=1) - model.rest_lengths
     penetration = -traj.x[:, 0] if model.wall_bonded else np.clip(-traj.x[:, 0], 0.0, None)
     power = (np.diff(traj.v, axis=1) ** 2) @ c
     work = np.concatenate(([0.0], np.cumsum(0.5 * (power[1:] + power[:-1]) * np.diff(traj.t))))
-    return Energies(kinetic=0.5 * (traj.v**2) @ m, spring=0.5 * (stretch**2) @ k,
-                    wall=0.5 * model.wall_stiffness * penetration**2, damper_work=work)
+    sets, held = permanent_sets(model, traj)
+    spring = 0.5 * (held**2) @ (1.0 / k) if model.n > 1 else np.zeros(len(traj.t))  # F^2 / 2 k_e
+    plastic = np.concatenate(([0.0], np.cumsum(np.sum(0.5 * (held[1:] + held[:-1]) * np.diff(sets, axis=0), axis=1))))
+    return Energies(kinetic=0.5 * (traj.v**2) @ m, spring=spring,
+                    wall=0.5 * model.wall_stiffness * penetration**2, damper_work=work, plastic_work=plastic)
+
+
+def permanent_sets(model: Model, traj: Trajectory) -> tuple[np.ndarray, np.ndarray]:
+    """Permanent sets (m, compression > 0) and spring forces (N, compression > 0) of every
+    segment at every sample, shape (N+1, n-1), replayed from the positions (zero sets and
+    k d forces for linear springs)."""
+    from .crush import pack, replay
+
+    ns = model.n - 1
+    P, F = np.zeros((len(traj.t), ns)), np.zeros((len(traj.t), ns))
+    if ns:
+        k = np.asarray(model.stiffness, dtype=float)
+        crush = pack(model.crush if model.crush else (None,) * ns, ns)
+        replay(np.ascontiguousarray(traj.x), k, model.rest_lengths, crush, P, F)
+    return P, F
 
 
 # A passive model can only lose energy, but a stable explicit run near its step limit
@@ -116,6 +143,9 @@ def compute_with_notes(model: Model, traj: Trajectory) -> tuple[dict[str, float 
     force = traj.wall_force
     peak = int(np.argmax(force))
     x_front, x_rear = traj.x[:, 0], traj.x[:, -1]
+    com = traj.v @ model.mass / model.total_mass
+    rebound = max(0.0, float(np.max(com)))
+    sets, _ = permanent_sets(model, traj)
     values = {
         "peak_contact_force_kN": force[peak] / 1e3,
         "peak_contact_force_time_s": float(traj.t[peak]),
@@ -131,6 +161,10 @@ def compute_with_notes(model: Model, traj: Trajectory) -> tuple[dict[str, float 
         "energy_balance_error_pct": 100.0 * float(np.max(np.abs(e.total - ke0))) / ke0,
         "wall_impulse_Ns": float(np.trapezoid(force, traj.t)),
         "final_com_velocity_m_per_s": float(traj.v[-1] @ model.mass) / model.total_mass,
+        "permanent_crush_mm": float(np.sum(sets[-1])) * 1e3,
+        "energy_plastic_pct": 100.0 * e.plastic_work[-1] / ke0,
+        "rebound_velocity_m_per_s": rebound,
+        "coefficient_of_restitution": rebound / abs(float(com[0])),
     }
     notes: dict[str, str] = {}
     filtered, notes_filtered = filtered_decelerations(traj)

@@ -56,6 +56,7 @@ class Model:
     duration: float
     step: float
     name: str = "unnamed"
+    crush: tuple = ()  # per segment a reference.crush.CrushLaw or None (linear); () all linear
     wall_damping: float = 0.0
     wall_bonded: bool = False
     description: str = field(default="", compare=False)
@@ -74,6 +75,15 @@ class Model:
             _positive("vehicle.stiffness", k, "N/m")
         for c in self.damping:
             _non_negative("vehicle.damping", c, "N s/m")
+        if self.crush:
+            _check(len(self.crush) == n - 1, "vehicle.crush", f"has {len(self.crush)} laws, expected {n - 1}")
+            for i, law in enumerate(self.crush):
+                if law is not None:
+                    problem = law.check(f"vehicle.crush (segment {i})")
+                    _check(problem is None, "vehicle.crush", problem or "")
+                    _check(abs(law.elastic / self.stiffness[i] - 1) < 1e-9, "vehicle.crush",
+                           f"segment {i}: the curve's elastic slope {law.elastic:g} N/m must be "
+                           f"vehicle.stiffness {self.stiffness[i]:g} N/m")
         _positive("impact.speed", self.speed, "m/s")
         _check(self.moving in ("all", "front"), "impact.moving",
                f"must be \"all\" or \"front\", got {self.moving!r}")
@@ -90,6 +100,11 @@ class Model:
                f"(histories are capped at {MAX_CELLS:.0e} samples x masses), got {self.step:g} s")
 
     # Derived quantities, all SI.
+    @property
+    def is_linear(self) -> bool:
+        """No elastic-plastic spring: the model is piecewise linear (the exact solution applies)."""
+        return not any(self.crush)
+
     @property
     def n(self) -> int:
         return len(self.masses)

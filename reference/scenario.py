@@ -10,6 +10,13 @@ The schema (an interface: extend it, don't rename it):
     length = 4.0                  # m, front mass to rear mass (may be left out with one mass)
     stiffness = 8.0e5             # N/m: one value or a list of masses - 1, front to rear
     damping = 400.0               # N s/m: one value or a list of masses - 1
+    [[vehicle.crush]]             # optional, repeatable: elastic-plastic springs (reference.crush)
+    segments = [0, 1, 2]          #   which segments, 0 = front (default: all)
+    yield_force = 6.0e4           #   one-number form: N, elastic slope = vehicle.stiffness,
+    hardening = 0.0               #   then hardening N/m (< stiffness; default 0)
+    # compression = [[0.02, 6.0e4], [0.5, 8.0e4]]   # or the curve: (m, N) points after (0, 0);
+    # tension = [[0.02, 6.0e4]]                     # its first slope is the elastic one (and
+    #                                               # replaces vehicle.stiffness there)
     [impact]
     speed = 12.0                  # m/s toward the wall, > 0
     moving = "all"                # "all" or "front"; optional, default "all"
@@ -31,6 +38,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from .crush import CrushLaw
 from .model import MAX_CELLS, Model, ModelError
 
 if sys.version_info >= (3, 11):
@@ -44,7 +52,7 @@ _SCHEMA: dict[str, Any] = {
     "name": str,
     "description": str,
     "vehicle": {"masses": "masses", "total_mass": float, "length": float,
-                "stiffness": "segments", "damping": "segments"},
+                "stiffness": "segments", "damping": "segments", "crush": "crush"},
     "impact": {"speed": float, "moving": str},
     "wall": {"stiffness": float, "gap": float},
     "time": {"duration": float, "step": float},
@@ -58,7 +66,9 @@ _EXPECTED = {
     "time.duration": "s > 0",
     "time.step": "s > 0",
 }
-_OPTIONAL = {"name", "description", "impact.moving", "wall.gap", "vehicle.total_mass", "vehicle.length"}
+_OPTIONAL = {"name", "description", "impact.moving", "wall.gap", "vehicle.total_mass", "vehicle.length",
+             "vehicle.crush"}
+_CRUSH_KEYS = {"segments", "yield_force", "hardening", "compression", "tension"}
 
 
 def preset_names() -> list[str]:
@@ -129,10 +139,13 @@ def from_dict(data: dict[str, Any], default_name: str = "scenario") -> Model:
     if n > 1 and "vehicle.length" not in flat:
         raise ModelError("vehicle.length", "missing (m, front mass to rear mass)")
 
+    stiffness = list(_per_segment(flat["vehicle.stiffness"], n, "vehicle.stiffness"))
+    crush = _crush_laws(flat.get("vehicle.crush", []), stiffness, n)
     return Model(
         masses=masses,
         length=flat.get("vehicle.length", 0.0),
-        stiffness=_per_segment(flat["vehicle.stiffness"], n, "vehicle.stiffness"),
+        stiffness=tuple(stiffness),
+        crush=crush,
         damping=_per_segment(flat["vehicle.damping"], n, "vehicle.damping"),
         speed=flat["impact.speed"],
         moving=flat.get("impact.moving", "all"),
@@ -145,12 +158,63 @@ def from_dict(data: dict[str, Any], default_name: str = "scenario") -> Model:
     )
 
 
+def _crush_laws(entries: list[dict[str, Any]], stiffness: list[float], n: int) -> tuple:
+    """[[vehicle.crush]] tables -> one CrushLaw or None per segment; a curve's elastic
+    slope replaces vehicle.stiffness on its segments."""
+    if not entries:
+        return ()
+    laws: list = [None] * (n - 1)
+    for e, entry in enumerate(entries):
+        where = f"vehicle.crush[{e}]"
+        unknown = set(entry) - _CRUSH_KEYS
+        if unknown:
+            raise ModelError(f"{where}.{sorted(unknown)[0]}", f"unknown key; allowed: {', '.join(sorted(_CRUSH_KEYS))}")
+        segments = entry.get("segments", list(range(n - 1)))
+        if not (isinstance(segments, list) and segments and all(isinstance(i, int) and not isinstance(i, bool)
+                                                                 and 0 <= i < n - 1 for i in segments)):
+            raise ModelError(f"{where}.segments", f"must be a list of segment indices 0 to {n - 2}, got {segments!r}")
+        if ("yield_force" in entry) == ("compression" in entry):
+            raise ModelError(where, "give yield_force (with hardening) or a compression curve, one of the two")
+        for i in segments:
+            if laws[i] is not None:
+                raise ModelError(f"{where}.segments", f"segment {i} already has a crush law")
+            if "yield_force" in entry:
+                f_y, k_h = _typed(f"{where}.yield_force", entry["yield_force"], float), \
+                    _typed(f"{where}.hardening", entry.get("hardening", 0.0), float)
+                if not f_y > 0:
+                    raise ModelError(f"{where}.yield_force", f"must be > 0 N, got {f_y!r}")
+                if not 0 <= k_h < stiffness[i]:
+                    raise ModelError(f"{where}.hardening", f"must be >= 0 and < the elastic slope "
+                                     f"{stiffness[i]:g} N/m of segment {i}, got {k_h!r}")
+                laws[i] = CrushLaw.bilinear(stiffness[i], f_y, k_h)
+            else:
+                laws[i] = CrushLaw(_points(f"{where}.compression", entry["compression"]),
+                                   _points(f"{where}.tension", entry.get("tension", [])))
+                problem = laws[i].check(where)
+                if problem:
+                    raise ModelError(where, problem.split(": ", 1)[-1])
+                stiffness[i] = laws[i].elastic
+    return tuple(laws)
+
+
+def _points(where: str, value: Any) -> tuple[tuple[float, float], ...]:
+    if not (isinstance(value, list) and all(isinstance(p, list) and len(p) == 2 and all(_is_number(x) for x in p)
+                                            for p in value)):
+        raise ModelError(where, f"must be a list of [deflection m, force N] pairs, got {value!r}")
+    return tuple((float(d), float(f)) for d, f in value)
+
+
 def to_dict(model: Model) -> dict[str, Any]:
     """The scenario table of a Model (lists written out), the inverse of `from_dict`."""
+    vehicle: dict[str, Any] = {"masses": list(model.masses), "length": model.length,
+                               "stiffness": list(model.stiffness), "damping": list(model.damping)}
+    if not model.is_linear:
+        vehicle["crush"] = [{"segments": [i], "compression": [list(p) for p in law.compression],
+                             **({"tension": [list(p) for p in law.tension]} if law.tension else {})}
+                            for i, law in enumerate(model.crush) if law is not None]
     return {
         "name": model.name,
-        "vehicle": {"masses": list(model.masses), "length": model.length,
-                    "stiffness": list(model.stiffness), "damping": list(model.damping)},
+        "vehicle": vehicle,
         "impact": {"speed": model.speed, "moving": model.moving},
         "wall": {"stiffness": model.wall_stiffness, "gap": model.gap},
         "time": {"duration": model.duration, "step": model.step},
@@ -172,10 +236,16 @@ def to_toml(model: Model) -> str:
         table["description"] = model.description
     value = lambda v: json.dumps(v) if isinstance(v, str) else str(v) if isinstance(v, int) else (  # noqa: E731
         "[" + ", ".join(repr(float(x)) for x in v) + "]" if isinstance(v, list) else repr(float(v)))
+    pairs = lambda pts: "[" + ", ".join(f"[{d!r}, {f!r}]" for d, f in pts) + "]"  # noqa: E731
     lines = [f"{k} = {value(v)}" for k, v in table.items() if not isinstance(v, dict)]
     for section, items in table.items():
         if isinstance(items, dict):
-            lines += ["", f"[{section}]"] + [f"{k} = {value(v)}" for k, v in items.items()]
+            lines += ["", f"[{section}]"] + [f"{k} = {value(v)}" for k, v in items.items() if k != "crush"]
+            for entry in items.get("crush", []):
+                lines += ["", f"[[{section}.crush]]", f"segments = {entry['segments']}",
+                          f"compression = {pairs(entry['compression'])}"]
+                if entry.get("tension"):
+                    lines.append(f"tension = {pairs(entry['tension'])}")
     return "\n".join(lines) + "\n"
 
 
@@ -222,6 +292,10 @@ def _typed(where: str, value: Any, kind: Any) -> Any:
         if isinstance(value, list) and all(_is_number(v) for v in value):
             return [float(v) for v in value]
         raise ModelError(where, f"must be an integer count or a list of kg, got {value!r}")
+    if kind == "crush":
+        if isinstance(value, list) and all(isinstance(v, dict) for v in value):
+            return value
+        raise ModelError(where, "must be an array of tables [[vehicle.crush]]")
     if kind == "segments":
         if _is_number(value):
             return float(value)

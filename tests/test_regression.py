@@ -2,6 +2,7 @@
 changed one, JUnit XML and summaries, ISO/TS 18571 ratings, bad baselines."""
 
 import json
+import re
 import shutil
 import xml.etree.ElementTree as ET
 
@@ -87,12 +88,24 @@ def test_engine_version_change_is_its_own_line(small_baseline, tmp_path, capsys)
     assert "- exudyn: exudyn changed: 1.0.0 -> 1.13.6" in capsys.readouterr().out
 
 
+def test_a_metric_added_since_the_baseline_is_listed_not_failed(small_baseline, tmp_path, capsys):
+    # Pinned metrics are extended, never renamed: an older baseline stays checkable.
+    copy = tmp_path / "b"
+    shutil.copytree(small_baseline, copy)
+    doc = json.loads((copy / "baseline.json").read_text())
+    for run in doc["runs"].values():
+        del run["metrics"]["coefficient_of_restitution"]
+    (copy / "baseline.json").write_text(json.dumps(doc))
+    assert main(["check", str(copy), "--out", str(tmp_path / "r")]) == 0
+    assert re.search(r"coefficient_of_restitution +\| not in the baseline", capsys.readouterr().out)
+
+
 @pytest.mark.parametrize("damage, words", [
     ("missing", "has no baseline.json"),
     ("json", "is corrupt"),
     ("csv", "missing history file"),
     ("header", "header must be"),
-    ("metric", "lacks the metrics max_crush_mm"),
+    ("metric", "has metrics this crashval does not know: max_crush_depth"),
     ("tolerances", "--tolerances: metrics.peak: unknown"),
 ])
 def test_bad_baseline_is_exit_2(small_baseline, tmp_path, capsys, damage, words):
@@ -107,9 +120,9 @@ def test_bad_baseline_is_exit_2(small_baseline, tmp_path, capsys, damage, words)
         (copy / "histories" / "exudyn.csv").unlink()
     elif damage == "header":
         (copy / "histories" / "exudyn.csv").write_text("a,b\n1,2\n")
-    elif damage == "metric":
+    elif damage == "metric":  # a renamed metric
         doc = json.loads((copy / "baseline.json").read_text())
-        del doc["runs"]["reference"]["metrics"]["max_crush_mm"]
+        doc["runs"]["reference"]["metrics"]["max_crush_depth"] = doc["runs"]["reference"]["metrics"].pop("max_crush_mm")
         (copy / "baseline.json").write_text(json.dumps(doc))
     else:
         (tmp_path / "t.toml").write_text("[metrics.peak]\nrel = 1\n")

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from ..crush import held_force, pack
 from ..model import Model
 
 
@@ -15,20 +16,34 @@ def in_contact(x, bonded):
 
 
 @njit(cache=True, fastmath=False)
-def accelerations(x, v, m, k, c, rest, kw, cw, bonded, a):
+def accelerations(x, v, m, k, c, rest, kw, cw, bonded, crush, a):
     """Write accelerations (m/s^2) of state (x m, v m/s) into `a`; return the wall force, N.
 
     Spring i joins masses i and i+1: f = k_i (x_{i+1} - x_i - rest_i) + c_i (v_{i+1} - v_i),
     +f on mass i, -f on mass i+1. Wall on mass 0: F = k_w p - c_w v_0 for p = -x_0 > 0,
-    clamped at >= 0 (a wall only pushes); a bonded wall acts for any p, unclamped.
+    clamped at >= 0 (a wall only pushes); a bonded wall acts for any p, unclamped. An
+    elastic-plastic spring (crush[2][i] > 0 points) gives k_i s held to its curves with its
+    committed set (reference.crush) in place of k_i s.
     """
     n = x.shape[0]
     for i in range(n):
         a[i] = 0.0
-    for i in range(n - 1):
-        f = k[i] * (x[i + 1] - x[i] - rest[i]) + c[i] * (v[i + 1] - v[i])
-        a[i] += f
-        a[i + 1] -= f
+    if crush is not None:  # some spring is elastic-plastic
+        cn = crush[2]
+        for i in range(n - 1):
+            s = x[i + 1] - x[i] - rest[i]
+            if cn[i] > 0:
+                held, _ = held_force(i, -s, k[i], crush)
+                f = -held + c[i] * (v[i + 1] - v[i])
+            else:
+                f = k[i] * s + c[i] * (v[i + 1] - v[i])
+            a[i] += f
+            a[i + 1] -= f
+    else:  # all linear: crush is None, and numba compiles this branch alone
+        for i in range(n - 1):
+            f = k[i] * (x[i + 1] - x[i] - rest[i]) + c[i] * (v[i + 1] - v[i])
+            a[i] += f
+            a[i + 1] -= f
     wall = 0.0
     if bonded:
         wall = -kw * x[0] - cw * v[0]
@@ -43,13 +58,13 @@ def accelerations(x, v, m, k, c, rest, kw, cw, bonded, a):
 
 
 @njit(cache=True)
-def record(j, x, v, m, k, c, rest, kw, cw, bonded, X, V, A, W):
+def record(j, x, v, m, k, c, rest, kw, cw, bonded, crush, X, V, A, W):
     """Store state j, (x m, v m/s), with its accelerations A[j] and wall force W[j] (the
     forces of that state); return A[j]. For the first and last samples: inside a step loop
     its call costs more than the step (measured 1.4 -> 3.0 ms a seed run)."""
     X[j] = x
     V[j] = v
-    W[j] = accelerations(x, v, m, k, c, rest, kw, cw, bonded, A[j])
+    W[j] = accelerations(x, v, m, k, c, rest, kw, cw, bonded, crush, A[j])
     return A[j]
 
 
@@ -88,6 +103,10 @@ def chain_matrix(m_coef, k_coef, c_coef, m, k, c, kw, cw, wall_on, diag, off):
 
 
 def parameters(model: Model) -> tuple:
-    """The arrays and scalars `accelerations` takes after (x, v), in its order."""
+    """The arrays and scalars `accelerations` takes after (x, v), in its order. The crush
+    state (reference.crush.pack; fresh, zero sets at each call) is None for a linear model:
+    numba then compiles the kernels without it, and passing its arrays into every force
+    call would cost 3.8x on the seed run (measured 1.45 -> 5.45 ms)."""
     return (model.mass, np.asarray(model.stiffness, dtype=float), np.asarray(model.damping, dtype=float),
-            model.rest_lengths, float(model.wall_stiffness), float(model.wall_damping), bool(model.wall_bonded))
+            model.rest_lengths, float(model.wall_stiffness), float(model.wall_damping), bool(model.wall_bonded),
+            None if model.is_linear else pack(model.crush, model.n - 1))

@@ -15,26 +15,30 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from ..crush import commit, tangent
 from .forces import accelerations, chain_matrix, in_contact, record, solve_tridiagonal
 
 MAX_NEWTON = 20
 
 
 @njit(cache=True)
-def integrate_family(x, v, dt, n_steps, m, k, c, rest, kw, cw, bonded, X, V, A, W, alpha_m, alpha_f, beta, gamma):
+def integrate_family(x, v, dt, n_steps, m, k, c, rest, kw, cw, bonded, crush, X, V, A, W,
+                     alpha_m, alpha_f, beta, gamma):
     """Advance (x m, v m/s) n_steps of dt s in place with parameters (alpha_m, alpha_f,
     beta, gamma), filling X, V, A (N+1, n) and W (N+1,)."""
     n = x.shape[0]
     xp, vp, xt, vt = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
     acc, f_old, rhs, delta = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
     diag, off = np.empty(n), np.empty(max(n - 1, 1))
-    record(0, x, v, m, k, c, rest, kw, cw, bonded, X, V, A, W)
+    kt = np.empty(max(n - 1, 1))
+    record(0, x, v, m, k, c, rest, kw, cw, bonded, crush, X, V, A, W)
     for j in range(n_steps):
+        commit(x, k, rest, crush)  # the permanent sets, once a step, from its start
         a = A[j]
         for i in range(n):
             xp[i] = x[i] + dt * v[i] + dt * dt * (0.5 - beta) * a[i]
             vp[i] = v[i] + dt * (1.0 - gamma) * a[i]
-        accelerations(x, v, m, k, c, rest, kw, cw, bonded, acc)  # F(x_j, v_j): a_j is algorithmic
+        accelerations(x, v, m, k, c, rest, kw, cw, bonded, crush, acc)  # F(x_j, v_j): a_j is algorithmic
         for i in range(n):
             f_old[i] = m[i] * acc[i]
         new = A[j + 1]
@@ -44,14 +48,15 @@ def integrate_family(x, v, dt, n_steps, m, k, c, rest, kw, cw, bonded, X, V, A, 
             for i in range(n):
                 xt[i] = xp[i] + beta * dt * dt * new[i]
                 vt[i] = vp[i] + gamma * dt * new[i]
-            accelerations(xt, vt, m, k, c, rest, kw, cw, bonded, acc)
+            accelerations(xt, vt, m, k, c, rest, kw, cw, bonded, crush, acc)
+            tangent(xt, k, rest, crush, kt)
             size = 0.0
             for i in range(n):
                 rhs[i] = -((1.0 - alpha_m) * m[i] * new[i] + alpha_m * m[i] * a[i]
                            - (1.0 - alpha_f) * m[i] * acc[i] - alpha_f * f_old[i])
                 size = max(size, abs(new[i]))
             chain_matrix(1.0 - alpha_m, (1.0 - alpha_f) * beta * dt * dt, (1.0 - alpha_f) * gamma * dt,
-                         m, k, c, kw, cw, in_contact(xt, bonded), diag, off)
+                         m, kt, c, kw, cw, in_contact(xt, bonded), diag, off)
             solve_tridiagonal(off, diag, off, rhs, delta)
             change = 0.0
             for i in range(n):
@@ -62,7 +67,7 @@ def integrate_family(x, v, dt, n_steps, m, k, c, rest, kw, cw, bonded, X, V, A, 
         for i in range(n):
             x[i] = xp[i] + beta * dt * dt * new[i]
             v[i] = vp[i] + gamma * dt * new[i]
-        W[j + 1] = accelerations(x, v, m, k, c, rest, kw, cw, bonded, acc)
+        W[j + 1] = accelerations(x, v, m, k, c, rest, kw, cw, bonded, crush, acc)
         X[j + 1] = x
         V[j + 1] = v
 

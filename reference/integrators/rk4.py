@@ -9,37 +9,39 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from ..crush import commit
 from .forces import accelerations, record
 
 
 @njit(cache=True)
-def integrate(x, v, dt, n_steps, m, k, c, rest, kw, cw, bonded, X, V, A, W):
+def integrate(x, v, dt, n_steps, m, k, c, rest, kw, cw, bonded, crush, X, V, A, W):
     """Advance (x m, v m/s) n_steps of dt s in place, filling X, V, A (N+1, n) and W (N+1,)."""
     n = x.shape[0]
     xs, vs = np.empty(n), np.empty(n)
     a2, a3, a4 = np.empty(n), np.empty(n), np.empty(n)
     h2 = dt / 2
     for j in range(n_steps):
+        commit(x, k, rest, crush)  # the permanent sets, once a step, from its start
         # The sample is stored inline, not through `record`: the call costs 2x (1.4 -> 3.0 ms).
         X[j] = x
         V[j] = v
         a1 = A[j]
-        W[j] = accelerations(x, v, m, k, c, rest, kw, cw, bonded, a1)
+        W[j] = accelerations(x, v, m, k, c, rest, kw, cw, bonded, crush, a1)
         for i in range(n):
             xs[i] = x[i] + h2 * v[i]
             vs[i] = v[i] + h2 * a1[i]
-        accelerations(xs, vs, m, k, c, rest, kw, cw, bonded, a2)
+        accelerations(xs, vs, m, k, c, rest, kw, cw, bonded, crush, a2)
         v2 = vs.copy()
         for i in range(n):
             xs[i] = x[i] + h2 * v2[i]
             vs[i] = v[i] + h2 * a2[i]
-        accelerations(xs, vs, m, k, c, rest, kw, cw, bonded, a3)
+        accelerations(xs, vs, m, k, c, rest, kw, cw, bonded, crush, a3)
         v3 = vs.copy()
         for i in range(n):
             xs[i] = x[i] + dt * v3[i]
             vs[i] = v[i] + dt * a3[i]
-        accelerations(xs, vs, m, k, c, rest, kw, cw, bonded, a4)
+        accelerations(xs, vs, m, k, c, rest, kw, cw, bonded, crush, a4)
         for i in range(n):
             x[i] += dt / 6 * (v[i] + 2 * v2[i] + 2 * v3[i] + vs[i])
             v[i] += dt / 6 * (a1[i] + 2 * a2[i] + 2 * a3[i] + a4[i])
-    record(n_steps, x, v, m, k, c, rest, kw, cw, bonded, X, V, A, W)
+    record(n_steps, x, v, m, k, c, rest, kw, cw, bonded, crush, X, V, A, W)

@@ -9,20 +9,22 @@ from __future__ import annotations
 
 from numba import njit
 
+from ..crush import commit
 from .forces import accelerations, record
 
 
 @njit(cache=True)
-def integrate(x, v, dt, n_steps, m, k, c, rest, kw, cw, bonded, X, V, A, W):
+def integrate(x, v, dt, n_steps, m, k, c, rest, kw, cw, bonded, crush, X, V, A, W):
     """Advance (x m, v m/s) n_steps of dt s in place, filling X, V, A (N+1, n) and W (N+1,)."""
     n = x.shape[0]
     for j in range(n_steps):
+        commit(x, k, rest, crush)  # the permanent sets, once a step, from its start
         # The sample is stored inline, not through `record`: the call costs 2x (1.4 -> 3.0 ms).
         X[j] = x
         V[j] = v
         a = A[j]
-        W[j] = accelerations(x, v, m, k, c, rest, kw, cw, bonded, a)
+        W[j] = accelerations(x, v, m, k, c, rest, kw, cw, bonded, crush, a)
         for i in range(n):
             v[i] += a[i] * dt
             x[i] += v[i] * dt
-    record(n_steps, x, v, m, k, c, rest, kw, cw, bonded, X, V, A, W)
+    record(n_steps, x, v, m, k, c, rest, kw, cw, bonded, crush, X, V, A, W)

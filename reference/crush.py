@@ -1,0 +1,171 @@
+"""Elastic-plastic springs: loading along a piecewise-linear force-deflection curve,
+unloading and reloading along the elastic slope from the largest deflection reached.
+
+Deflection d = -stretch (m, > 0 in compression); force F (N, > 0 pushing the two masses
+apart). A law is its compression curve, points (d_i, F_i) after (0, 0) with the elastic
+slope k_e = F_1 / d_1 as its first segment, extrapolated beyond the last point along the
+last segment; and optionally a tension curve of the same form (the same k_e). With the
+permanent set p (m) the spring's force is the elastic trial k_e (d - p), held to the
+curves:
+    F = min(k_e (d - p), F_c(d))        in compression (d > 0): the crush curve of the
+                                        total deflection
+    F = max(k_e (d - p), -F_t(p - d))   when it pulls (d < p), if a tension curve is given:
+                                        the tension curve of the extension from the set,
+                                        so a crushed member pulled back yields in tension
+and p is committed once a step, from the state at its start: p = d - F / k_e. Every
+force evaluation (a Runge-Kutta stage, a Newton iterate) applies the same hold with the
+step's committed p. The plastic work is the force times the growth of p.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+
+@dataclass(frozen=True)
+class CrushLaw:
+    """compression, tension: ((d m, F N), ...) after (0, 0), deflection increasing."""
+
+    compression: tuple[tuple[float, float], ...]
+    tension: tuple[tuple[float, float], ...] = ()
+
+    @property
+    def elastic(self) -> float:
+        """k_e, N/m: the first segment's slope."""
+        d, f = self.compression[0]
+        return f / d
+
+    def check(self, where: str) -> str | None:
+        """What is wrong with the law, or None."""
+        for name, curve in (("compression", self.compression), ("tension", self.tension)):
+            if name == "compression" and not curve:
+                return f"{where}.compression: needs at least one point (deflection m, force N)"
+            if not curve:  # no tension curve: elastic in tension
+                continue
+            d = [p[0] for p in curve]
+            f = [p[1] for p in curve]
+            if any(not (np.isfinite(x) and x > 0) for x in d + f):
+                return f"{where}.{name}: deflections and forces must be > 0"
+            if any(b <= a for a, b in zip(d, d[1:])):
+                return f"{where}.{name}: deflections must increase"
+            slopes = [f[0] / d[0]] + [(f[i + 1] - f[i]) / (d[i + 1] - d[i]) for i in range(len(d) - 1)]
+            if name == "tension" and abs(slopes[0] / self.elastic - 1) > 1e-9:
+                return f"{where}.tension: its first slope {slopes[0]:g} N/m must be the elastic slope {self.elastic:g} N/m"
+            if any(s > slopes[0] * (1 + 1e-12) for s in slopes[1:]):
+                return f"{where}.{name}: no segment may be steeper than the first (the elastic slope {slopes[0]:g} N/m)"
+        return None
+
+    @staticmethod
+    def bilinear(stiffness: float, yield_force: float, hardening: float = 0.0) -> "CrushLaw":
+        """The one-number form: elastic to `yield_force` N, then `hardening` N/m."""
+        d_y = yield_force / stiffness
+        return CrushLaw(compression=((d_y, yield_force), (d_y + 1.0, yield_force + hardening)))
+
+
+def pack(laws: tuple[CrushLaw | None, ...], n_springs: int) -> tuple:
+    """The arrays the compiled force code takes: (cd, cf, cn, td, tf, tn, p): curves padded
+    to a common length, point counts (0: a linear spring) and the permanent sets (zero)."""
+    size = max([1] + [len(law.compression) for law in laws if law] + [len(law.tension) for law in laws if law])
+    cd, cf, td, tf = (np.zeros((max(n_springs, 1), size)) for _ in range(4))
+    cn, tn = np.zeros(max(n_springs, 1), dtype=np.int64), np.zeros(max(n_springs, 1), dtype=np.int64)
+    for i, law in enumerate(laws):
+        if law is None:
+            continue
+        for curve, d, f, count in ((law.compression, cd, cf, cn), (law.tension, td, tf, tn)):
+            count[i] = len(curve)
+            for j, (x, y) in enumerate(curve):
+                d[i, j], f[i, j] = x, y
+    return cd, cf, cn, td, tf, tn, np.zeros(max(n_springs, 1))
+
+
+@njit(cache=True)
+def curve_force(d_pts, f_pts, count, d):
+    """F(d), N, of a curve through (0, 0) and its points, extrapolated along its last segment."""
+    d0, f0 = 0.0, 0.0
+    for j in range(count):
+        if d <= d_pts[j] or j == count - 1:
+            return f0 + (f_pts[j] - f0) * (d - d0) / (d_pts[j] - d0)
+        d0, f0 = d_pts[j], f_pts[j]
+    return 0.0
+
+
+@njit(cache=True)
+def curve_slope(d_pts, f_pts, count, d):
+    """dF/dd of the curve at d, N/m."""
+    d0, f0 = 0.0, 0.0
+    for j in range(count):
+        if d <= d_pts[j] or j == count - 1:
+            return (f_pts[j] - f0) / (d_pts[j] - d0)
+        d0, f0 = d_pts[j], f_pts[j]
+    return 0.0
+
+
+@njit(cache=True)
+def held_force(i, d, ke, crush):
+    """(F N, held: 0 elastic, 1 on the compression curve, -1 on the tension curve) of
+    spring i at deflection d m with its committed set crush[6][i]."""
+    cd, cf, cn, td, tf, tn, p = crush[0], crush[1], crush[2], crush[3], crush[4], crush[5], crush[6]
+    force = ke * (d - p[i])
+    if cn[i] > 0 and d > 0.0:
+        limit = curve_force(cd[i], cf[i], cn[i], d)
+        if force > limit:
+            return limit, 1
+    if tn[i] > 0 and force < 0.0:
+        limit = curve_force(td[i], tf[i], tn[i], p[i] - d)
+        if -force > limit:
+            return -limit, -1
+    return force, 0
+
+
+@njit(cache=True)
+def commit(x, k, rest, crush):
+    """Commit each plastic spring's permanent set from the state x (m): p = d - F / k_e."""
+    if crush is None:  # a linear model
+        return
+    cn, p = crush[2], crush[6]
+    for i in range(k.shape[0]):
+        if cn[i] > 0:
+            d = -(x[i + 1] - x[i] - rest[i])
+            force, _ = held_force(i, d, k[i], crush)
+            p[i] = d - force / k[i]
+
+
+@njit(cache=True)
+def tangent(x, k, rest, crush, kt):
+    """Tangent stiffness of each spring at x (N/m): the curve's slope where the force is
+    held to it, else the elastic slope."""
+    for i in range(k.shape[0]):
+        kt[i] = k[i]
+    if crush is None:  # a linear model
+        return
+    cd, cf, cn, td, tf, tn = crush[0], crush[1], crush[2], crush[3], crush[4], crush[5]
+    for i in range(k.shape[0]):
+        if cn[i] > 0:
+            d = -(x[i + 1] - x[i] - rest[i])
+            _, held = held_force(i, d, k[i], crush)
+            if held == 1:
+                kt[i] = curve_slope(cd[i], cf[i], cn[i], d)
+            elif held == -1:
+                kt[i] = curve_slope(td[i], tf[i], tn[i], crush[6][i] - d)
+
+
+@njit(cache=True)
+def replay(X, k, rest, crush, P, F):
+    """The permanent sets P (m) and held forces F (N, compression > 0) of every spring at
+    every sample of the positions X (N+1, n), committing at each sample in turn as the
+    integrators do at each step's start: engine-agnostic, from positions alone."""
+    cn, p = crush[2], crush[6]
+    for j in range(X.shape[0]):
+        x = X[j]
+        for i in range(k.shape[0]):
+            d = -(x[i + 1] - x[i] - rest[i])
+            if cn[i] > 0:
+                force, _ = held_force(i, d, k[i], crush)
+                p[i] = d - force / k[i]
+            else:
+                force = k[i] * d
+            P[j, i] = p[i] if cn[i] > 0 else 0.0
+            F[j, i] = force
