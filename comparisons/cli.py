@@ -7,6 +7,7 @@
     crashval stability [SCENARIO.toml | --preset NAME] [--out DIR]
     crashval baseline [SCENARIO.toml | --preset NAME] [--engines NAME,...] [--out DIR]
     crashval check BASELINE [--scenario FILE] [--tolerances FILE] [--junit FILE] [--summary FILE] [--out DIR]
+    crashval calibrate [SCENARIO.toml | --preset NAME] --target METRIC=VALUE [...] --vary KEY [...] [--out FILE]
     crashval presets
 
 Exit codes: 0 every run within tolerance, 1 a difference outside tolerance (or a run that
@@ -29,12 +30,14 @@ from pathlib import Path
 import engines
 from reference import (DEFAULT_METHOD, Model, ModelError, check_method, load_file, load_preset, method_names,
                        preset_names, stable_step)
-from reference.scenario import to_dict
+from reference.scenario import to_dict, to_toml
 
 from reference.trajectory import load as load_trajectories
 from reference.trajectory import save as save_trajectories
 
 from . import methods_page, regression, report, summary
+from .calibrate import KEYS as CAL_KEYS
+from .calibrate import calibrate, check_request
 from .convergence import ENGINE_SETTINGS, contact_free, default_runs, default_steps, sweep
 from .runs import crashval_version, run_all, run_names
 from .stability import study as stability_study
@@ -94,6 +97,13 @@ def _parser() -> argparse.ArgumentParser:
     check.add_argument("--junit", help="write JUnit XML here")
     check.add_argument("--summary", help="write the Markdown summary here (e.g. $GITHUB_STEP_SUMMARY)")
     check.add_argument("--out", help="folder for the new run's report (default: reports/check-<scenario name>)")
+    cal = sub.add_parser("calibrate", help="find the factors on chosen parameters that give target metrics "
+                                           "(reference), write the scenario, verify it on the engines")
+    cal.add_argument("scenario", nargs="?", help="scenario TOML file (default: --preset seed)")
+    cal.add_argument("--preset", help=f"a shipped scenario: {', '.join(preset_names())}")
+    cal.add_argument("--target", action="append", default=[], help="METRIC=VALUE, repeatable")
+    cal.add_argument("--vary", action="append", default=[], help=f"a key to scale, repeatable: {', '.join(CAL_KEYS)}")
+    cal.add_argument("--out", help="calibrated scenario file (default: reports/<name>-calibrated.toml)")
     report = sub.add_parser("report", help="rebuild index.html and its figures from a finished run")
     report.add_argument("results_dir", help="a folder `crashval run` wrote")
     sub.add_parser("presets", help="list the shipped scenarios")
@@ -321,6 +331,41 @@ def cmd_check(args: argparse.Namespace) -> int:
     return 1 if moved else 0
 
 
+def cmd_calibrate(args: argparse.Namespace) -> int:
+    model = _model(args)
+    targets = {}
+    for text in args.target:
+        metric, sep, value = text.partition("=")
+        try:
+            targets[metric] = float(value) if sep else float("nan")
+        except ValueError:
+            raise BadInput(f"--target: {text!r} is not METRIC=NUMBER") from None
+    if not targets:
+        raise BadInput("--target: give at least one METRIC=VALUE")
+    check_request(model, targets, args.vary)
+    out = Path(args.out) if args.out else Path("reports") / f"{model.name}-calibrated.toml"
+    if out.is_dir():
+        raise BadInput(f"--out: {out} is a folder; give a file name")
+    _progress(f"calibrating {', '.join(args.vary)} of {model.name} to {', '.join(args.target)} ...")
+    result = calibrate(model, targets, args.vary)
+    calibrated = dataclasses.replace(result["model"], name=f"{model.name}-calibrated",
+                                     description=f"{model.name} calibrated to {', '.join(args.target)}")
+    rows = [[k, f"x {f:.6g}"] for k, f in result["factors"].items()]
+    print(summary._table(["key", "factor on the scenario's value"], rows) + "\n")
+    rows = [[m, f"{t:g}", f"{result['metrics'][m]:.6g}", f"{100 * (result['metrics'][m] / t - 1):+.3f} %",
+             "met" if result["met"][m] else "NOT met"] for m, t in targets.items()]
+    print(summary._table(["metric", "target", "calibrated", "difference", "within 1 %"], rows) + "\n")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(to_toml(calibrated))
+    print(f"Wrote {out} ({result['evaluations']} reference runs)")
+    if not result["all_met"]:
+        print("Not every target is met: the best the varied keys reach is above.")
+        return 1
+    results, _ = run_all(calibrated, run_names(None), progress=_progress)
+    print(summary.verdict(results))
+    return 0 if results["ok"] else 1
+
+
 def cmd_report(args: argparse.Namespace) -> int:
     folder = Path(args.results_dir)
     for name in ("results.json", TRAJECTORIES):
@@ -350,7 +395,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.command == "run":
             return cmd_run(args, argv)
         return {"report": cmd_report, "presets": cmd_presets, "converge": cmd_converge, "stability": cmd_stability,
-                "baseline": cmd_baseline, "check": cmd_check}[args.command](args)
+                "baseline": cmd_baseline, "check": cmd_check, "calibrate": cmd_calibrate}[args.command](args)
     except (BadInput, ModelError) as exc:
         print(f"crashval: error: {exc}", file=sys.stderr)
         return 2

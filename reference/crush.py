@@ -169,3 +169,20 @@ def replay(X, k, rest, crush, P, F):
                 force = k[i] * d
             P[j, i] = p[i] if cn[i] > 0 else 0.0
             F[j, i] = force
+
+
+def scaled(law: CrushLaw, elastic: float = 1.0, yield_: float = 1.0, hardening: float = 1.0) -> CrushLaw:
+    """The law with its elastic slope, its yield force (the first point's force, the curve
+    beyond moved with it) and its post-yield slopes scaled by the given factors."""
+    def curve(points):
+        if not points:
+            return points
+        (d1, f1), rest = points[0], points[1:]
+        f1n = f1 * yield_
+        d1n = f1n / (elastic * f1 / d1)
+        out = [(d1n, f1n)]
+        for d, f in rest:
+            out.append((d - d1 + d1n, f1n + hardening * (f - f1)))
+        return tuple(out)
+
+    return CrushLaw(compression=curve(law.compression), tension=curve(law.tension))

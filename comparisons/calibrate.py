@@ -1,0 +1,83 @@
+"""Calibration: find parameters that give chosen metric values, on the compiled reference.
+
+Each varied key is a positive factor on the scenario's value (per-segment lists scaled as
+a whole); the factors are found by scipy.optimize.least_squares on their logarithms, with
+residuals metric / target - 1, so every target counts in relative terms.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import numpy as np
+import scipy.optimize
+
+from reference import DEFINITIONS, Model, ModelError, compute, solve
+from reference.crush import scaled
+
+KEYS = ("vehicle.stiffness", "vehicle.damping", "wall.stiffness", "impact.speed",
+        "vehicle.crush.yield_force", "vehicle.crush.hardening")
+TOLERANCE = 0.01  # each target within 1 %
+
+
+def apply(model: Model, factors: dict[str, float]) -> Model:
+    """`model` with each key's value times its factor."""
+    f = lambda key: factors.get(key, 1.0)  # noqa: E731
+    crush = model.crush
+    if crush:
+        crush = tuple(None if law is None else scaled(law, elastic=f("vehicle.stiffness"),
+                                                      yield_=f("vehicle.crush.yield_force"),
+                                                      hardening=f("vehicle.crush.hardening")) for law in crush)
+    return dataclasses.replace(model, stiffness=tuple(k * f("vehicle.stiffness") for k in model.stiffness),
+                               damping=tuple(c * f("vehicle.damping") for c in model.damping),
+                               wall_stiffness=model.wall_stiffness * f("wall.stiffness"),
+                               speed=model.speed * f("impact.speed"), crush=crush)
+
+
+def check_request(model: Model, targets: dict[str, float], keys: list[str]) -> None:
+    """ModelError naming the option if a target or key cannot be calibrated."""
+    for metric, value in targets.items():
+        if metric not in DEFINITIONS:
+            raise ModelError("--target", f"unknown metric {metric!r}; allowed: {', '.join(DEFINITIONS)}")
+        if not np.isfinite(value) or value == 0:
+            raise ModelError("--target", f"{metric}: the target must be a non-zero number, got {value!r}")
+    for key in keys:
+        if key not in KEYS:
+            raise ModelError("--vary", f"unknown key {key!r}; allowed: {', '.join(KEYS)}")
+        if key.startswith("vehicle.crush") and model.is_linear:
+            raise ModelError("--vary", f"{key}: this scenario has no [[vehicle.crush]] law to vary")
+    if len(set(keys)) != len(keys) or not keys:
+        raise ModelError("--vary", "give each key once, at least one")
+
+
+def calibrate(model: Model, targets: dict[str, float], keys: list[str]) -> dict[str, Any]:
+    """Factors, the calibrated model, the metrics it gives, and whether every target is met."""
+    check_request(model, targets, keys)
+    evaluations = []
+
+    def residuals(log_factors: np.ndarray) -> np.ndarray:
+        candidate = apply(model, dict(zip(keys, np.exp(log_factors))))
+        got = compute(candidate, solve(candidate))
+        evaluations.append(1)
+        return np.array([(got[m] if got[m] is not None else np.nan) / t - 1 for m, t in targets.items()])
+
+    # Starts: the scenario's own values, then each key three times larger or smaller in
+    # turn (the metrics are peaks over samples: a local search can stall); the best wins.
+    starts = [np.zeros(len(keys))] + [np.log(3.0) * sign * np.eye(len(keys))[i]
+                                      for i in range(len(keys)) for sign in (1, -1)]
+    best = None
+    for start in starts:
+        solution = scipy.optimize.least_squares(residuals, start, bounds=(np.log(0.01), np.log(100.0)),
+                                                diff_step=1e-4, xtol=1e-10, ftol=1e-10, max_nfev=100)
+        if best is None or solution.cost < best.cost:
+            best = solution
+        if np.max(np.abs(best.fun)) <= TOLERANCE / 2:
+            break
+    solution = best
+    factors = dict(zip(keys, np.exp(solution.x)))
+    calibrated = apply(model, factors)
+    got = compute(calibrated, solve(calibrated))
+    met = {m: abs(got[m] / t - 1) <= TOLERANCE for m, t in targets.items()}
+    return {"factors": {k: float(v) for k, v in factors.items()}, "model": calibrated, "metrics": got, "met": met,
+            "all_met": all(met.values()), "evaluations": len(evaluations), "status": solution.message}

@@ -1,0 +1,47 @@
+"""crashval calibrate: reaches reachable targets, says so when targets are out of reach."""
+
+import pytest
+
+import reference
+from comparisons.calibrate import calibrate
+from comparisons.cli import main
+
+
+def test_calibrates_stiffness_to_a_crush_and_verifies_on_every_engine(tmp_path, capsys):
+    out = tmp_path / "cal.toml"
+    code = main(["calibrate", "--preset", "seed", "--vary", "vehicle.stiffness", "--target", "max_crush_mm=1000",
+                 "--out", str(out)])
+    assert code == 0
+    m = reference.load_file(out)
+    got = reference.compute(m, reference.solve(m))
+    assert got["max_crush_mm"] == pytest.approx(1000, rel=0.01)
+    assert m.stiffness[0] == pytest.approx(8e5 * 3.457, rel=1e-3)  # measured factor 3.45717
+    assert "every run agrees with the reference" in capsys.readouterr().out
+
+
+def test_calibrates_a_plastic_car_to_its_permanent_crush():
+    m = reference.load_preset("seed-plastic")
+    result = calibrate(m, {"permanent_crush_mm": 300.0}, ["vehicle.crush.yield_force"])
+    assert result["all_met"] and result["metrics"]["permanent_crush_mm"] == pytest.approx(300, rel=0.01)
+    assert result["factors"]["vehicle.crush.yield_force"] > 1  # less permanent crush needs a higher yield
+
+
+def test_unreachable_targets_are_said_so_and_exit_1(tmp_path, capsys):
+    # A linear chain cannot crush 400 mm at 20 g: a_max x_max >= v^2 for a linear spring.
+    code = main(["calibrate", "--preset", "seed", "--vary", "vehicle.stiffness", "--target", "max_crush_mm=400",
+                 "--target", "peak_deceleration_g=20", "--out", str(tmp_path / "c.toml")])
+    assert code == 1
+    assert "NOT met" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("argv, field", [
+    (["--vary", "vehicle.stiffness", "--target", "crush=400"], "--target: unknown metric 'crush'"),
+    (["--vary", "vehicle.stiffness", "--target", "max_crush_mm=abc"], "--target"),
+    (["--vary", "wheels", "--target", "max_crush_mm=400"], "--vary: unknown key 'wheels'"),
+    (["--vary", "vehicle.crush.yield_force", "--target", "max_crush_mm=400"], "no [[vehicle.crush]] law"),
+    (["--target", "max_crush_mm=400"], "--vary: give each key once, at least one"),
+])
+def test_bad_calibration_request_is_exit_2(tmp_path, capsys, argv, field):
+    assert main(["calibrate", "--preset", "seed", *argv, "--out", str(tmp_path / "c.toml")]) == 2
+    err = capsys.readouterr().err
+    assert field in err and err.count("\n") == 1 and not (tmp_path / "c.toml").exists()
