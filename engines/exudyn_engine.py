@@ -57,8 +57,6 @@ def settings(variant: str) -> ExudynSettings:
 
 def run(model: Model, config: ExudynSettings) -> Trajectory:
     """Simulate `model` with fixed steps of model.step s, every step recorded."""
-    if not model.is_linear:
-        raise NotImplementedError("the Exudyn adapter does not build elastic-plastic springs yet")
     import exudyn as exu
     from exudyn import itemInterface as ii
 
@@ -70,9 +68,14 @@ def run(model: Model, config: ExudynSettings) -> Trajectory:
     for node, m in zip(nodes, model.masses):
         mbs.AddObject(ii.ObjectMass1D(nodeNumber=node, mass=m))
     markers = [mbs.AddMarker(ii.MarkerNodeCoordinate(nodeNumber=node, coordinate=0)) for node in nodes]
+    plastic = _Plastic(model) if not model.is_linear else None
     for i, (k, c) in enumerate(zip(model.stiffness, model.damping)):
+        law = plastic.force_function(i) if plastic and model.crush[i] is not None else 0
         mbs.AddObject(ii.ObjectConnectorCoordinateSpringDamper(
-            markerNumbers=[markers[i], markers[i + 1]], stiffness=k, damping=c, offset=0.0))
+            markerNumbers=[markers[i], markers[i + 1]], stiffness=k, damping=c, offset=0.0,
+            springForceUserFunction=law))
+    if plastic:
+        mbs.SetPreStepUserFunction(plastic.commit)
     ground = mbs.AddNode(ii.NodePointGround(referenceCoordinates=[0.0, 0.0, 0.0]))
     ground_marker = mbs.AddMarker(ii.MarkerNodeCoordinate(nodeNumber=ground, coordinate=0))
     data = mbs.AddNode(ii.NodeGenericData(numberOfDataCoordinates=3, initialCoordinates=[0.0, 0.0, 0.0]))
@@ -131,6 +134,8 @@ def run(model: Model, config: ExudynSettings) -> Trajectory:
                                 "discontinuous.maxIterations": config.iterations,
                                 "adaptiveStep": False, "automaticStepSize": False,
                                 "wall": "ObjectConnectorCoordinateSpringDamperExt limit stop",
+                                "crush": ("springForceUserFunction (held force) + PreStepUserFunction (commits "
+                                          "the sets once a step)") if plastic else "none",
                                 "messages": printed.getvalue().strip()})
 
 
@@ -138,3 +143,36 @@ def _variant(config: ExudynSettings) -> str:
     if config.start == "staggered":
         return SE_START
     return "" if config.solver == DEFAULT_SOLVER else config.solver
+
+
+class _Plastic:
+    """Elastic-plastic springs in Exudyn: each plastic segment's force is a Python
+    springForceUserFunction returning the held force (reference.crush) with the segment's
+    committed set, and a PreStepUserFunction commits the sets once a step from the
+    coordinates at its start, as the reference's integrators do. Python runs once per
+    spring per force evaluation: the cost is measured in benchmarks/bench_engines.py."""
+
+    def __init__(self, model: Model):
+        from reference.crush import held_force, pack
+
+        self.model = model
+        self.crush = pack(model.crush, model.n - 1)
+        self.held = held_force.py_func  # called with Python floats: no dispatch per call
+        self.k = list(model.stiffness)
+        self.active = [i for i, law in enumerate(model.crush) if law is not None]
+
+    def force_function(self, i: int):
+        held, k, crush = self.held, self.k[i], self.crush
+
+        def force(mbs, t, item, du, dv, stiffness, damping, offset):
+            return -held(i, -du, k, crush)[0] + damping * dv  # Exudyn's f_SD > 0 pulls, as a stretch
+        return force
+
+    def commit(self, mbs, t) -> bool:
+        u = mbs.systemData.GetODE2Coordinates()
+        p = self.crush[6]
+        for i in self.active:
+            d = -(u[i + 1] - u[i])
+            force = self.held(i, d, self.k[i], self.crush)[0]
+            p[i] = d - force / self.k[i]
+        return True

@@ -29,6 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from reference import Model, Trajectory
+from reference.crush import pack, step_forces
 
 CONTACTS = ("native", "exact")
 EXACT_CONTACT_DAMPING = -1000.0  # N s/m in the URDF; measured: -1e6 gives the same history
@@ -87,8 +88,6 @@ def _urdf(model: Model, contact_damping: float) -> str:
 
 def run(model: Model, config: PyBulletSettings) -> Trajectory:
     """Simulate `model` with fixed steps of model.step s, every step recorded."""
-    if not model.is_linear:
-        raise NotImplementedError("the PyBullet adapter does not build elastic-plastic springs yet")
     import pybullet as p
 
     dt, steps, n = model.step, model.n_steps, model.n
@@ -122,6 +121,10 @@ def run(model: Model, config: PyBulletSettings) -> Trajectory:
 
         k = np.concatenate(([0.0], model.stiffness))
         c = np.concatenate(([0.0], model.damping))
+        # Elastic-plastic springs: the held force from the stretch at the step's start, with
+        # the set committed there, as the reference does (reference.crush.step_forces).
+        crush = None if model.is_linear else pack(model.crush, n - 1)
+        springs = np.empty(n - 1)
         # One step past the end: a_j = (v_{j+1} - v_j) / dt is the acceleration Bullet used.
         q = np.empty((steps + 2, n))
         qd = np.empty((steps + 2, n))
@@ -132,8 +135,11 @@ def run(model: Model, config: PyBulletSettings) -> Trajectory:
             qd[j] = [s[1] for s in states]
             if j == steps + 1:
                 break
-            p.setJointMotorControlArray(car, joints, p.TORQUE_CONTROL,
-                                        forces=(-k * q[j] - c * qd[j]).tolist(), physicsClientId=cid)
+            torques = -k * q[j] - c * qd[j]
+            if crush is not None:
+                step_forces(q[j, 1:], k[1:], crush, springs)
+                torques[1:] = -springs - c[1:] * qd[j, 1:]
+            p.setJointMotorControlArray(car, joints, p.TORQUE_CONTROL, forces=torques.tolist(), physicsClientId=cid)
             p.stepSimulation(physicsClientId=cid)
             force[j] = sum(cp[9] for cp in p.getContactPoints(car, wall, physicsClientId=cid))
         version = str(p.getAPIVersion(physicsClientId=cid))

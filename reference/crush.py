@@ -186,3 +186,18 @@ def scaled(law: CrushLaw, elastic: float = 1.0, yield_: float = 1.0, hardening: 
         return tuple(out)
 
     return CrushLaw(compression=curve(law.compression), tension=curve(law.tension))
+
+
+@njit(cache=True)
+def step_forces(s, k, crush, out):
+    """For an engine that applies the springs itself once a step: commit each plastic
+    spring's set from its stretch s (m) at the step's start, and write every spring's
+    stretch-convention force k s, held to its curves (N, > 0 pulling), into `out`."""
+    cn, p = crush[2], crush[6]
+    for i in range(k.shape[0]):
+        if cn[i] > 0:
+            force, _ = held_force(i, -s[i], k[i], crush)
+            p[i] = -s[i] - force / k[i]
+            out[i] = -force
+        else:
+            out[i] = k[i] * s[i]

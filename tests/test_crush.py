@@ -86,13 +86,13 @@ def test_linear_models_are_untouched_by_the_law():
     assert front["coefficient_of_restitution"] == pytest.approx(0.722, abs=0.01)
 
 
-def test_exact_solution_and_engines_refuse_plastic_models(tmp_path, capsys):
+def test_exact_solution_refuses_plastic_models(tmp_path, capsys):
     m = reference.load_preset("seed-plastic")
     with pytest.raises(ValueError, match="linear models only"):
         reference.solve(m, "exact")
     assert main(["run", "--preset", "seed-plastic", "--method", "exact", "--out", str(tmp_path / "x")]) == 2
-    assert main(["run", "--preset", "seed-plastic", "--engines", "exudyn", "--out", str(tmp_path / "y")]) == 1
-    assert "UNSUPPORTED (the Exudyn adapter does not build elastic-plastic springs yet)" in capsys.readouterr().err
+    assert main(["converge", "--preset", "seed-plastic", "--out", str(tmp_path / "y")]) == 2
+    assert "linear models only" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize("crush, field", [

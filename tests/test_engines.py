@@ -9,7 +9,7 @@ from comparisons.compare import compare
 from comparisons.tolerances import basis
 from conftest import metrics, model, trajectory
 
-SCENARIOS = ["seed", "seed-front", "unequal-gap"]
+SCENARIOS = ["seed", "seed-front", "unequal-gap", "seed-plastic"]
 ENGINE_RUNS = ["exudyn", "exudyn:se-start", "pybullet", "pybullet:exact"]
 
 
@@ -26,7 +26,7 @@ def test_engine_within_its_tolerance(scenario, run_name):
     assert not failed
 
 
-@pytest.mark.parametrize("scenario", ["seed", "unequal-gap"])
+@pytest.mark.parametrize("scenario", ["seed", "unequal-gap", "seed-plastic"])
 @pytest.mark.parametrize("run_name", ["exudyn", "pybullet:exact"])
 @pytest.mark.parametrize("key", ["peak_contact_force_kN", "max_front_penetration_mm"])
 def test_same_positions_as_the_reference_to_1e6(scenario, run_name, key):
@@ -111,3 +111,13 @@ def test_unknown_runs_are_refused():
         engines.parse("pybullet:hard")
     assert engines.canonical("exudyn:velocityverlet") == "exudyn"
     assert engines.canonical("pybullet:native") == "pybullet"
+
+
+def test_plastic_springs_in_exudyn_are_the_reference_half_step_verlet_exactly():
+    # The held force in a springForceUserFunction, the sets committed in a pre-step
+    # function: the reference's velocity-verlet-half-step with the same law, to rounding.
+    vv = reference.solve(model("seed-plastic"), "velocity-verlet-half-step")
+    ex = trajectory("seed-plastic", "exudyn")
+    assert np.abs(ex.x - vv.x).max() < 1e-11
+    assert metrics("seed-plastic", "exudyn")["permanent_crush_mm"] == pytest.approx(
+        metrics("seed-plastic", "reference")["permanent_crush_mm"], rel=1e-9)
