@@ -209,6 +209,35 @@ def differences(model: Model, trajs: dict[str, Trajectory]):
     return _finish(fig, axes, "Differences from the reference")
 
 
+def crush_curves(model: Model, trajs: dict[str, Trajectory]):
+    """Figure 8 (plastic models): force (kN) against deflection (mm) of the front, middle and
+    rear springs over the run: loading along the crush curve, unloading along the elastic
+    slope; the area a loop encloses is plastic work."""
+    from reference.crush import curve_force
+    from reference.metrics import permanent_sets
+
+    springs = {"front spring": 0, "middle spring": (model.n - 1) // 2, "rear spring": model.n - 2}
+    fig, axes = plt.subplots(1, 3, figsize=(15, 5), dpi=DPI)
+    for ax, (where, j) in zip(axes, springs.items()):
+        for i, traj in enumerate(trajs.values()):
+            _, held = permanent_sets(model, traj)
+            d = -(np.diff(traj.x, axis=1)[:, j] - model.rest_lengths[j])
+            ax.plot(d * 1e3, held[:, j] / 1e3, label=label(traj), **style(i))
+        law = model.crush[j]
+        if law is not None:
+            d_grid = np.linspace(0.0, max(1e-3, ax.get_xlim()[1] / 1e3), 200)
+            f_grid = [curve_force.py_func(np.array([p[0] for p in law.compression]),
+                                          np.array([p[1] for p in law.compression]), len(law.compression), x)
+                      for x in d_grid]
+            ax.plot(d_grid * 1e3, np.asarray(f_grid) / 1e3, color="grey", linewidth=1, linestyle=(0, (4, 2)),
+                    label="crush curve", zorder=0)
+        ax.set_xlabel("deflection (mm, > 0 compression)")
+        ax.set_ylabel("spring force (kN, > 0 compression)")
+        ax.set_title(f"{where} (segment {j})", fontsize=10)
+    axes[0].legend(fontsize=7)
+    return _finish(fig, axes, "8. Force-deflection of the springs: crush and hysteresis")
+
+
 FIGURES = [
     ("fig1_displacement.png", displacements), ("fig2_velocity.png", velocities), ("fig3_energy.png", energy),
     ("fig4_wall_force_crush.png", wall_and_crush), ("fig5_space_time.png", space_time),
@@ -225,7 +254,7 @@ def render(model: Model, trajs: dict[str, Trajectory], folder, overlay=None) -> 
     from pathlib import Path
 
     names = []
-    for filename, make in FIGURES:
+    for filename, make in FIGURES + ([] if model.is_linear else [("fig8_crush_curves.png", crush_curves)]):
         fig = make(model, trajs, overlay) if make in OVERLAID and overlay else make(model, trajs)
         fig.savefig(Path(folder) / filename)
         plt.close(fig)

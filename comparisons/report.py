@@ -37,6 +37,9 @@ CAPTIONS = {
     "fig6_phase_space.png": "Displacement, velocity and time of the front, middle and rear masses.",
     "fig7_differences.png": "Run minus reference, each row on its own scale: wall force (N) and the front "
                             "mass's displacement (m).",
+    "fig8_crush_curves.png": "Elastic-plastic springs: force against deflection over the run. Loading follows "
+                             "the crush curve (grey dashed), unloading the elastic slope; the area each loop "
+                             "encloses is the plastic work the energy balance counts.",
 }
 
 CSS = """

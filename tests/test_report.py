@@ -95,3 +95,10 @@ def test_report_of_a_bad_folder_is_exit_2(tmp_path, capsys, damage):
     assert main(["report", str(tmp_path)]) == 2
     err = capsys.readouterr().err
     assert err.startswith("crashval: error: results_dir:") and err.count("\n") == 1
+
+
+def test_plastic_report_plots_the_hysteresis_loops(tmp_path):
+    assert main(["run", "--preset", "seed-plastic", "--engines", "pybullet:exact", "--out", str(tmp_path)]) == 0
+    page = (tmp_path / "index.html").read_text()
+    assert len(_images(page)) == len(FIGURES) + 1 and "fig8_crush_curves.png" in page
+    assert (tmp_path / "fig8_crush_curves.png").stat().st_size > 10_000
