@@ -45,7 +45,7 @@ def check_request(model: Model, targets: dict[str, float], keys: list[str]) -> N
     for key in keys:
         if key not in KEYS:
             raise ModelError("--vary", f"unknown key {key!r}; allowed: {', '.join(KEYS)}")
-        if key.startswith("vehicle.crush") and model.is_linear:
+        if key.startswith("vehicle.crush") and not model.has_crush:
             raise ModelError("--vary", f"{key}: this scenario has no [[vehicle.crush]] law to vary")
     if len(set(keys)) != len(keys) or not keys:
         raise ModelError("--vary", "give each key once, at least one")

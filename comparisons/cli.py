@@ -171,7 +171,7 @@ def cmd_run(args: argparse.Namespace, argv: list[str] | None = None) -> int:
     except ValueError as exc:
         raise BadInput(f"--method: {exc}") from None
     if args.method == "exact" and not model.is_linear:
-        raise BadInput("--method: exact covers linear models only; this scenario has elastic-plastic springs")
+        raise BadInput("--method: exact covers linear models only (no crush laws, no occupant)")
     out = _out(args, Path("reports") / model.name)
     results, trajectories = run_all(model, names, progress=_progress, reference_method=args.method)
     results["command"] = "crashval " + " ".join(shlex.quote(a) for a in (argv if argv is not None else sys.argv[1:]))
@@ -213,7 +213,7 @@ def cmd_converge(args: argparse.Namespace) -> int:
     model = _model(args)
     if not model.is_linear:
         raise BadInput("scenario: the convergence study measures errors against the exact solution, which covers "
-                       "linear models only; this scenario has elastic-plastic springs")
+                       "linear models only (no crush laws, no occupant)")
     steps = _steps(args.steps, model)
     runs = _study_runs(args.runs)
     out = _out(args, Path("reports") / model.name)

@@ -254,7 +254,7 @@ def render(model: Model, trajs: dict[str, Trajectory], folder, overlay=None) -> 
     from pathlib import Path
 
     names = []
-    for filename, make in FIGURES + ([] if model.is_linear else [("fig8_crush_curves.png", crush_curves)]):
+    for filename, make in FIGURES + ([("fig8_crush_curves.png", crush_curves)] if model.has_crush else []):
         fig = make(model, trajs, overlay) if make in OVERLAID and overlay else make(model, trajs)
         fig.savefig(Path(folder) / filename)
         plt.close(fig)

@@ -57,6 +57,8 @@ def settings(variant: str) -> ExudynSettings:
 
 def run(model: Model, config: ExudynSettings) -> Trajectory:
     """Simulate `model` with fixed steps of model.step s, every step recorded."""
+    if model.occupant is not None:
+        raise NotImplementedError("this adapter does not build the occupant and belt yet")
     import exudyn as exu
     from exudyn import itemInterface as ii
 
@@ -68,7 +70,7 @@ def run(model: Model, config: ExudynSettings) -> Trajectory:
     for node, m in zip(nodes, model.masses):
         mbs.AddObject(ii.ObjectMass1D(nodeNumber=node, mass=m))
     markers = [mbs.AddMarker(ii.MarkerNodeCoordinate(nodeNumber=node, coordinate=0)) for node in nodes]
-    plastic = _Plastic(model) if not model.is_linear else None
+    plastic = _Plastic(model) if model.has_crush else None
     for i, (k, c) in enumerate(zip(model.stiffness, model.damping)):
         law = plastic.force_function(i) if plastic and model.crush[i] is not None else 0
         mbs.AddObject(ii.ObjectConnectorCoordinateSpringDamper(

@@ -88,6 +88,8 @@ def _urdf(model: Model, contact_damping: float) -> str:
 
 def run(model: Model, config: PyBulletSettings) -> Trajectory:
     """Simulate `model` with fixed steps of model.step s, every step recorded."""
+    if model.occupant is not None:
+        raise NotImplementedError("this adapter does not build the occupant and belt yet")
     import pybullet as p
 
     dt, steps, n = model.step, model.n_steps, model.n
@@ -123,7 +125,7 @@ def run(model: Model, config: PyBulletSettings) -> Trajectory:
         c = np.concatenate(([0.0], model.damping))
         # Elastic-plastic springs: the held force from the stretch at the step's start, with
         # the set committed there, as the reference does (reference.crush.step_forces).
-        crush = None if model.is_linear else pack(model.crush, n - 1)
+        crush = pack(model.crush, n - 1) if model.has_crush else None
         springs = np.empty(n - 1)
         # One step past the end: a_j = (v_{j+1} - v_j) / dt is the acceleration Bullet used.
         q = np.empty((steps + 2, n))

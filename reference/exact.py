@@ -118,7 +118,8 @@ def _advance(model: Model, G, flow, z: np.ndarray, state: bool, t: float, t_end:
 def solve_exact(model: Model, times: np.ndarray | None = None) -> Trajectory:
     """The exact solution of `model`, sampled at `times` (s; default the model's step grid)."""
     if not model.is_linear:
-        raise ValueError("the exact solution covers linear models only; this one has elastic-plastic springs")
+        raise ValueError("the exact solution covers linear models only; this one has "
+                         + ("elastic-plastic springs" if model.has_crush else "an occupant on a belt"))
     if times is None:
         times = np.arange(model.n_steps + 1) * model.step
     times = np.asarray(times, dtype=float)

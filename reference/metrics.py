@@ -40,6 +40,11 @@ DEFINITIONS: dict[str, tuple[str, str]] = {
     "rebound_velocity_m_per_s": ("m/s", "largest centre-of-mass velocity away from the wall over the run "
                                  "(0 if the car never moves back)"),
     "coefficient_of_restitution": ("-", "rebound velocity / the centre of mass's initial speed"),
+    "peak_occupant_deceleration_g": ("g", "largest deceleration of the occupant (acceleration away from "
+                                     "the wall) / 9.80665; null without an occupant"),
+    "occupant_travel_mm": ("mm", "largest forward travel of the occupant relative to its anchor mass; "
+                           "null without an occupant"),
+    "belt_peak_force_kN": ("kN", "largest belt force; null without an occupant"),
     # As crash tests report accelerations: filtered by SAE J211's channel frequency classes.
     "peak_front_deceleration_cfc60_g": ("g", "largest deceleration of the front mass after an SAE J211 "
                                         "CFC 60 filter (the class for vehicle structure accelerations)"),
@@ -54,7 +59,8 @@ DEFINITIONS: dict[str, tuple[str, str]] = {
 }
 # Metrics that may be None (not defined for the run; compute_with_notes says why).
 OPTIONAL = ("olc_rear_g", "peak_front_deceleration_cfc60_g", "peak_front_deceleration_cfc180_g",
-            "peak_rear_deceleration_cfc60_g", "peak_rear_deceleration_cfc180_g")
+            "peak_rear_deceleration_cfc60_g", "peak_rear_deceleration_cfc180_g",
+            "peak_occupant_deceleration_g", "occupant_travel_mm", "belt_peak_force_kN")
 
 
 @dataclass(frozen=True, eq=False)
@@ -85,8 +91,25 @@ def energies(model: Model, traj: Trajectory) -> Energies:
     sets, held = permanent_sets(model, traj)
     spring = 0.5 * (held**2) @ (1.0 / k) if model.n > 1 else np.zeros(len(traj.t))  # F^2 / 2 k_e
     plastic = np.concatenate(([0.0], np.cumsum(np.sum(0.5 * (held[1:] + held[:-1]) * np.diff(sets, axis=0), axis=1))))
-    return Energies(kinetic=0.5 * (traj.v**2) @ m, spring=spring,
+    kinetic = 0.5 * (traj.v**2) @ m
+    if model.occupant is not None:  # its kinetic energy, the belt's spring energy and damper work
+        o = model.occupant
+        kinetic = kinetic + 0.5 * o.mass * traj.occupant_v**2
+        e, rate, tension = belt_state(model, traj)
+        spring = spring + 0.5 * o.stiffness * np.where(e > 0, e, 0.0) ** 2
+        power = np.where(tension > 0, o.damping * rate**2, 0.0)
+        work = work + np.concatenate(([0.0], np.cumsum(0.5 * (power[1:] + power[:-1]) * np.diff(traj.t))))
+    return Energies(kinetic=kinetic, spring=spring,
                     wall=0.5 * model.wall_stiffness * penetration**2, damper_work=work, plastic_work=plastic)
+
+
+def belt_state(model: Model, traj: Trajectory) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The belt's extension beyond its slack e (m), its rate (m/s) and its force (N, >= 0)."""
+    o = model.occupant
+    e = traj.x[:, o.anchor] - traj.occupant_x - o.slack
+    rate = traj.v[:, o.anchor] - traj.occupant_v
+    tension = np.where(e > 0, np.clip(o.stiffness * e + o.damping * rate, 0.0, None), 0.0)
+    return e, rate, tension
 
 
 def permanent_sets(model: Model, traj: Trajectory) -> tuple[np.ndarray, np.ndarray]:
@@ -165,6 +188,7 @@ def compute_with_notes(model: Model, traj: Trajectory) -> tuple[dict[str, float 
         "energy_plastic_pct": 100.0 * e.plastic_work[-1] / ke0,
         "rebound_velocity_m_per_s": rebound,
         "coefficient_of_restitution": rebound / abs(float(com[0])),
+        **occupant_metrics(model, traj),
     }
     notes: dict[str, str] = {}
     filtered, notes_filtered = filtered_decelerations(traj)
@@ -173,7 +197,22 @@ def compute_with_notes(model: Model, traj: Trajectory) -> tuple[dict[str, float 
     values["olc_rear_g"], why = occupant_load_criterion(traj)
     if why:
         notes["olc_rear_g"] = why
+    if model.occupant is None:
+        for key in ("peak_occupant_deceleration_g", "occupant_travel_mm", "belt_peak_force_kN"):
+            notes[key] = "no occupant in this scenario"
     return {key: (None if value is None else float(value)) for key, value in values.items()}, notes
+
+
+def occupant_metrics(model: Model, traj: Trajectory) -> dict[str, float | None]:
+    """The occupant's peak deceleration (g), forward travel relative to its anchor (mm) and
+    the belt's peak force (kN); None without an occupant."""
+    if model.occupant is None or traj.occupant_x is None:
+        return dict.fromkeys(("peak_occupant_deceleration_g", "occupant_travel_mm", "belt_peak_force_kN"))
+    j = model.occupant.anchor
+    forward = -((traj.occupant_x - traj.x[:, j]) - (traj.occupant_x[0] - traj.x[0, j]))
+    return {"peak_occupant_deceleration_g": float(np.max(traj.occupant_a)) / STANDARD_GRAVITY,
+            "occupant_travel_mm": max(0.0, float(np.max(forward))) * 1e3,
+            "belt_peak_force_kN": float(np.max(belt_state(model, traj)[2])) / 1e3}
 
 
 def filtered_decelerations(traj: Trajectory) -> tuple[dict[str, float | None], dict[str, str]]:

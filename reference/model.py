@@ -36,6 +36,19 @@ class ModelError(ValueError):
 
 
 @dataclass(frozen=True)
+class Occupant:
+    """An occupant of `mass` kg belted to mass `anchor` (index, 0 = front), starting where
+    the anchor is and at its speed. Belt: it pulls with k (e) + c (e') when the occupant has
+    moved `slack` m or more forward of the anchor (e = that excess), never pushes."""
+
+    mass: float
+    anchor: int
+    slack: float
+    stiffness: float
+    damping: float
+
+
+@dataclass(frozen=True)
 class Model:
     """A validated crash model, SI units. Build it with `reference.scenario.load_*`.
 
@@ -59,6 +72,7 @@ class Model:
     crush: tuple = ()  # per segment a reference.crush.CrushLaw or None (linear); () all linear
     wall_damping: float = 0.0
     wall_bonded: bool = False
+    occupant: Occupant | None = None
     description: str = field(default="", compare=False)
 
     def __post_init__(self) -> None:
@@ -84,6 +98,14 @@ class Model:
                     _check(abs(law.elastic / self.stiffness[i] - 1) < 1e-9, "vehicle.crush",
                            f"segment {i}: the curve's elastic slope {law.elastic:g} N/m must be "
                            f"vehicle.stiffness {self.stiffness[i]:g} N/m")
+        if self.occupant is not None:
+            o = self.occupant
+            _positive("occupant.mass", o.mass, "kg")
+            _check(isinstance(o.anchor, int) and 0 <= o.anchor < n, "occupant.anchor",
+                   f"must be a mass index from 0 to {n - 1}, got {o.anchor!r}")
+            _non_negative("occupant.slack", o.slack, "m")
+            _positive("occupant.stiffness", o.stiffness, "N/m")
+            _non_negative("occupant.damping", o.damping, "N s/m")
         _positive("impact.speed", self.speed, "m/s")
         _check(self.moving in ("all", "front"), "impact.moving",
                f"must be \"all\" or \"front\", got {self.moving!r}")
@@ -101,9 +123,15 @@ class Model:
 
     # Derived quantities, all SI.
     @property
+    def has_crush(self) -> bool:
+        """Some spring is elastic-plastic."""
+        return any(self.crush)
+
+    @property
     def is_linear(self) -> bool:
-        """No elastic-plastic spring: the model is piecewise linear (the exact solution applies)."""
-        return not any(self.crush)
+        """No elastic-plastic spring and no occupant: piecewise linear in the wall alone (the
+        exact solution applies)."""
+        return not self.has_crush and self.occupant is None
 
     @property
     def n(self) -> int:
@@ -140,8 +168,11 @@ class Model:
 
     @property
     def initial_kinetic_energy(self) -> float:
-        """J."""
-        return float(0.5 * np.sum(self.mass * self.v0**2))
+        """J, the occupant's included (it starts at its anchor's speed)."""
+        chain = float(0.5 * np.sum(self.mass * self.v0**2))
+        if self.occupant is None:
+            return chain
+        return chain + 0.5 * self.occupant.mass * float(self.v0[self.occupant.anchor]) ** 2
 
     @property
     def n_steps(self) -> int:

@@ -39,7 +39,7 @@ from pathlib import Path
 from typing import Any
 
 from .crush import CrushLaw
-from .model import MAX_CELLS, Model, ModelError
+from .model import MAX_CELLS, Model, ModelError, Occupant
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -54,6 +54,7 @@ _SCHEMA: dict[str, Any] = {
     "vehicle": {"masses": "masses", "total_mass": float, "length": float,
                 "stiffness": "segments", "damping": "segments", "crush": "crush"},
     "impact": {"speed": float, "moving": str},
+    "occupant": {"mass": float, "anchor": "index", "slack": float, "stiffness": float, "damping": float},
     "wall": {"stiffness": float, "gap": float},
     "time": {"duration": float, "step": float},
 }
@@ -67,7 +68,8 @@ _EXPECTED = {
     "time.step": "s > 0",
 }
 _OPTIONAL = {"name", "description", "impact.moving", "wall.gap", "vehicle.total_mass", "vehicle.length",
-             "vehicle.crush"}
+             "vehicle.crush", "occupant.mass", "occupant.anchor", "occupant.slack", "occupant.stiffness",
+             "occupant.damping"}
 _CRUSH_KEYS = {"segments", "yield_force", "hardening", "compression", "tension"}
 
 
@@ -146,6 +148,7 @@ def from_dict(data: dict[str, Any], default_name: str = "scenario") -> Model:
         length=flat.get("vehicle.length", 0.0),
         stiffness=tuple(stiffness),
         crush=crush,
+        occupant=_occupant(flat, n),
         damping=_per_segment(flat["vehicle.damping"], n, "vehicle.damping"),
         speed=flat["impact.speed"],
         moving=flat.get("impact.moving", "all"),
@@ -197,6 +200,19 @@ def _crush_laws(entries: list[dict[str, Any]], stiffness: list[float], n: int) -
     return tuple(laws)
 
 
+def _occupant(flat: dict[str, Any], n: int) -> Occupant | None:
+    """[occupant]: mass, slack, stiffness required; anchor (default the rear mass) and damping optional."""
+    keys = [k for k in flat if k.startswith("occupant.")]
+    if not keys:
+        return None
+    for key in ("mass", "slack", "stiffness"):
+        if f"occupant.{key}" not in flat:
+            raise ModelError(f"occupant.{key}", "missing (mass kg, slack m, stiffness N/m are required)")
+    return Occupant(mass=flat["occupant.mass"], anchor=flat.get("occupant.anchor", n - 1),
+                    slack=flat["occupant.slack"], stiffness=flat["occupant.stiffness"],
+                    damping=flat.get("occupant.damping", 0.0))
+
+
 def _points(where: str, value: Any) -> tuple[tuple[float, float], ...]:
     if not (isinstance(value, list) and all(isinstance(p, list) and len(p) == 2 and all(_is_number(x) for x in p)
                                             for p in value)):
@@ -208,13 +224,19 @@ def to_dict(model: Model) -> dict[str, Any]:
     """The scenario table of a Model (lists written out), the inverse of `from_dict`."""
     vehicle: dict[str, Any] = {"masses": list(model.masses), "length": model.length,
                                "stiffness": list(model.stiffness), "damping": list(model.damping)}
-    if not model.is_linear:
+    if model.has_crush:
         vehicle["crush"] = [{"segments": [i], "compression": [list(p) for p in law.compression],
                              **({"tension": [list(p) for p in law.tension]} if law.tension else {})}
                             for i, law in enumerate(model.crush) if law is not None]
+    extra = {}
+    if model.occupant is not None:
+        o = model.occupant
+        extra["occupant"] = {"mass": o.mass, "anchor": o.anchor, "slack": o.slack, "stiffness": o.stiffness,
+                             "damping": o.damping}
     return {
         "name": model.name,
         "vehicle": vehicle,
+        **extra,
         "impact": {"speed": model.speed, "moving": model.moving},
         "wall": {"stiffness": model.wall_stiffness, "gap": model.gap},
         "time": {"duration": model.duration, "step": model.step},
@@ -292,6 +314,10 @@ def _typed(where: str, value: Any, kind: Any) -> Any:
         if isinstance(value, list) and all(_is_number(v) for v in value):
             return [float(v) for v in value]
         raise ModelError(where, f"must be an integer count or a list of kg, got {value!r}")
+    if kind == "index":
+        if isinstance(value, int) and not isinstance(value, bool):
+            return value
+        raise ModelError(where, f"must be an integer mass index, got {value!r}")
     if kind == "crush":
         if isinstance(value, list) and all(isinstance(v, dict) for v in value):
             return value

@@ -31,6 +31,9 @@ class Trajectory:
     variant: str = ""
     versions: dict[str, str] = field(default_factory=dict)
     settings: dict[str, Any] = field(default_factory=dict)
+    occupant_x: np.ndarray | None = None  # m, (N+1,): the occupant's absolute position, if any
+    occupant_v: np.ndarray | None = None  # m/s
+    occupant_a: np.ndarray | None = None  # m/s^2
 
     def __post_init__(self) -> None:
         samples = self.t.shape[0]
@@ -53,6 +56,7 @@ class Trajectory:
 
 
 _ARRAYS = ("t", "x", "v", "a", "wall_force")
+_OCCUPANT = ("occupant_x", "occupant_v", "occupant_a")
 
 
 def save(path, trajectories: dict[str, Trajectory]) -> None:
@@ -60,7 +64,8 @@ def save(path, trajectories: dict[str, Trajectory]) -> None:
     their engine, variant, versions and settings as JSON."""
     import json
 
-    arrays = {f"run{i}_{key}": getattr(traj, key) for i, traj in enumerate(trajectories.values()) for key in _ARRAYS}
+    arrays = {f"run{i}_{key}": getattr(traj, key) for i, traj in enumerate(trajectories.values())
+              for key in _ARRAYS + _OCCUPANT if getattr(traj, key) is not None}
     meta = [{"name": name, "engine": t.engine, "variant": t.variant, "versions": t.versions, "settings": t.settings}
             for name, t in trajectories.items()]
     np.savez_compressed(path, meta=np.array(json.dumps(meta)), **arrays)
@@ -72,7 +77,8 @@ def load(path) -> dict[str, Trajectory]:
 
     with np.load(path) as data:
         meta = json.loads(str(data["meta"]))
-        return {m["name"]: Trajectory(**{key: data[f"run{i}_{key}"] for key in _ARRAYS},
+        return {m["name"]: Trajectory(**{key: data[f"run{i}_{key}"] for key in _ARRAYS + _OCCUPANT
+                                         if f"run{i}_{key}" in data},
                                       engine=m["engine"], variant=m["variant"], versions=m["versions"],
                                       settings=m["settings"])
                 for i, m in enumerate(meta)}

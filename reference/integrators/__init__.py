@@ -17,10 +17,13 @@ from ..model import Model
 from ..trajectory import Trajectory
 from . import (forward_euler, generalized_alpha, newmark, rk4, semi_implicit_euler, velocity_verlet,
                velocity_verlet_half_step)
-from .forces import parameters
+from .forces import initial_state, parameters
+
+TRIDIAGONAL = ("velocity-verlet", "newmark", "generalized-alpha")  # they solve with the chain's band
 from .velocity_verlet_half_step import staggered_start
 
-__all__ = ["DEFAULT_METHOD", "EXACT", "METHODS", "ORDERS", "check_method", "integrate", "method_names", "parameters",
+__all__ = ["DEFAULT_METHOD", "EXACT", "METHODS", "ORDERS", "check_method", "initial_state", "integrate",
+           "method_names", "parameters",
            "solve", "staggered_start"]
 
 METHODS = {"semi-implicit-euler": semi_implicit_euler, "forward-euler": forward_euler,
@@ -56,7 +59,10 @@ def check_method(method: str) -> str:
 def integrate(model: Model, method: str, x: np.ndarray, v: np.ndarray, steps: int, dt: float):
     """Run `method` from (x m, v m/s) for `steps` steps of dt s; return (X, V, A, W)."""
     check_method(method)
-    n = model.n
+    if model.occupant is not None and (method in TRIDIAGONAL or method.startswith(_RHO)):
+        raise ValueError(f"method {method!r} does not take an occupant yet (its solver assumes the chain's band); "
+                         f"use {', '.join(m for m in METHODS if m not in TRIDIAGONAL)}")
+    n = x.shape[0]
     X, V, A = (np.empty((steps + 1, n)) for _ in range(3))
     W = np.empty(steps + 1)
     args = (x.copy(), v.copy(), dt, steps, *parameters(model), X, V, A, W)
@@ -74,8 +80,11 @@ def solve(model: Model, method: str = DEFAULT_METHOD) -> Trajectory:
         from ..exact import solve_exact
 
         return solve_exact(model)
-    X, V, A, W = integrate(model, method, model.x0, model.v0, model.n_steps, model.step)
-    return Trajectory(t=np.arange(model.n_steps + 1) * model.step, x=X, v=V, a=A, wall_force=W,
+    X, V, A, W = integrate(model, method, *initial_state(model), model.n_steps, model.step)
+    n = model.n
+    occupant = {} if model.occupant is None else {"occupant_x": X[:, n], "occupant_v": V[:, n], "occupant_a": A[:, n]}
+    return Trajectory(t=np.arange(model.n_steps + 1) * model.step, x=X[:, :n], v=V[:, :n], a=A[:, :n],
+                      wall_force=W, **occupant,
                       engine="reference", variant="" if method == DEFAULT_METHOD else method,
                       versions={"numba": numba.__version__, "numpy": np.__version__},
                       settings={"method": method, "dt": model.step})

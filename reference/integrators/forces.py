@@ -16,21 +16,25 @@ def in_contact(x, bonded):
 
 
 @njit(cache=True, fastmath=False)
-def accelerations(x, v, m, k, c, rest, kw, cw, bonded, crush, a):
+def accelerations(x, v, m, k, c, rest, kw, cw, bonded, crush, belt, a):
     """Write accelerations (m/s^2) of state (x m, v m/s) into `a`; return the wall force, N.
 
     Spring i joins masses i and i+1: f = k_i (x_{i+1} - x_i - rest_i) + c_i (v_{i+1} - v_i),
     +f on mass i, -f on mass i+1. Wall on mass 0: F = k_w p - c_w v_0 for p = -x_0 > 0,
     clamped at >= 0 (a wall only pushes); a bonded wall acts for any p, unclamped. An
     elastic-plastic spring (crush[2][i] > 0 points) gives k_i s held to its curves with its
-    committed set (reference.crush) in place of k_i s.
+    committed set (reference.crush) in place of k_i s. With an occupant (belt =
+    (anchor, slack, k_b, c_b), the occupant the last entry of x, after the chain's masses):
+    e = x_anchor - x_occupant - slack, T = k_b e + c_b e' when e > 0, held at >= 0, +T on the
+    occupant and -T on the anchor.
     """
     n = x.shape[0]
     for i in range(n):
         a[i] = 0.0
+    springs = rest.shape[0]  # the chain's; an occupant, if any, comes after it
     if crush is not None:  # some spring is elastic-plastic
         cn = crush[2]
-        for i in range(n - 1):
+        for i in range(springs):
             s = x[i + 1] - x[i] - rest[i]
             if cn[i] > 0:
                 held, _ = held_force(i, -s, k[i], crush)
@@ -40,7 +44,7 @@ def accelerations(x, v, m, k, c, rest, kw, cw, bonded, crush, a):
             a[i] += f
             a[i + 1] -= f
     else:  # all linear: crush is None, and numba compiles this branch alone
-        for i in range(n - 1):
+        for i in range(springs):
             f = k[i] * (x[i + 1] - x[i] - rest[i]) + c[i] * (v[i + 1] - v[i])
             a[i] += f
             a[i + 1] -= f
@@ -52,19 +56,27 @@ def accelerations(x, v, m, k, c, rest, kw, cw, bonded, crush, a):
         if wall < 0.0:
             wall = 0.0
     a[0] += wall
+    if belt is not None:
+        j, o = int(belt[0]), n - 1
+        e = x[j] - x[o] - belt[1]
+        if e > 0.0:
+            tension = belt[2] * e + belt[3] * (v[j] - v[o])
+            if tension > 0.0:
+                a[o] += tension
+                a[j] -= tension
     for i in range(n):
         a[i] /= m[i]
     return wall
 
 
 @njit(cache=True)
-def record(j, x, v, m, k, c, rest, kw, cw, bonded, crush, X, V, A, W):
+def record(j, x, v, m, k, c, rest, kw, cw, bonded, crush, belt, X, V, A, W):
     """Store state j, (x m, v m/s), with its accelerations A[j] and wall force W[j] (the
     forces of that state); return A[j]. For the first and last samples: inside a step loop
     its call costs more than the step (measured 1.4 -> 3.0 ms a seed run)."""
     X[j] = x
     V[j] = v
-    W[j] = accelerations(x, v, m, k, c, rest, kw, cw, bonded, crush, A[j])
+    W[j] = accelerations(x, v, m, k, c, rest, kw, cw, bonded, crush, belt, A[j])
     return A[j]
 
 
@@ -102,11 +114,31 @@ def chain_matrix(m_coef, k_coef, c_coef, m, k, c, kw, cw, wall_on, diag, off):
         diag[0] += k_coef * kw + c_coef * cw
 
 
+def belt_parameters(model: Model):
+    """(anchor, slack m, k_b N/m, c_b N s/m) of the occupant's belt, or None."""
+    o = model.occupant
+    return None if o is None else (float(o.anchor), float(o.slack), float(o.stiffness), float(o.damping))
+
+
+def masses_with_occupant(model: Model) -> np.ndarray:
+    """The chain's masses, kg, and the occupant's after them if there is one."""
+    return model.mass if model.occupant is None else np.append(model.mass, model.occupant.mass)
+
+
 def parameters(model: Model) -> tuple:
     """The arrays and scalars `accelerations` takes after (x, v), in its order. The crush
     state (reference.crush.pack; fresh, zero sets at each call) is None for a linear model:
     numba then compiles the kernels without it, and passing its arrays into every force
     call would cost 3.8x on the seed run (measured 1.45 -> 5.45 ms)."""
-    return (model.mass, np.asarray(model.stiffness, dtype=float), np.asarray(model.damping, dtype=float),
-            model.rest_lengths, float(model.wall_stiffness), float(model.wall_damping), bool(model.wall_bonded),
-            None if model.is_linear else pack(model.crush, model.n - 1))
+    return (masses_with_occupant(model), np.asarray(model.stiffness, dtype=float),
+            np.asarray(model.damping, dtype=float), model.rest_lengths, float(model.wall_stiffness),
+            float(model.wall_damping), bool(model.wall_bonded),
+            pack(model.crush, model.n - 1) if model.has_crush else None, belt_parameters(model))
+
+
+def initial_state(model: Model) -> tuple[np.ndarray, np.ndarray]:
+    """(x m, v m/s) at t = 0: the chain's, then the occupant's (at its anchor, at its speed)."""
+    if model.occupant is None:
+        return model.x0, model.v0
+    j = model.occupant.anchor
+    return np.append(model.x0, model.x0[j]), np.append(model.v0, model.v0[j])

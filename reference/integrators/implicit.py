@@ -22,7 +22,7 @@ MAX_NEWTON = 20
 
 
 @njit(cache=True)
-def integrate_family(x, v, dt, n_steps, m, k, c, rest, kw, cw, bonded, crush, X, V, A, W,
+def integrate_family(x, v, dt, n_steps, m, k, c, rest, kw, cw, bonded, crush, belt, X, V, A, W,
                      alpha_m, alpha_f, beta, gamma):
     """Advance (x m, v m/s) n_steps of dt s in place with parameters (alpha_m, alpha_f,
     beta, gamma), filling X, V, A (N+1, n) and W (N+1,)."""
@@ -31,14 +31,14 @@ def integrate_family(x, v, dt, n_steps, m, k, c, rest, kw, cw, bonded, crush, X,
     acc, f_old, rhs, delta = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
     diag, off = np.empty(n), np.empty(max(n - 1, 1))
     kt = np.empty(max(n - 1, 1))
-    record(0, x, v, m, k, c, rest, kw, cw, bonded, crush, X, V, A, W)
+    record(0, x, v, m, k, c, rest, kw, cw, bonded, crush, belt, X, V, A, W)
     for j in range(n_steps):
         commit(x, k, rest, crush)  # the permanent sets, once a step, from its start
         a = A[j]
         for i in range(n):
             xp[i] = x[i] + dt * v[i] + dt * dt * (0.5 - beta) * a[i]
             vp[i] = v[i] + dt * (1.0 - gamma) * a[i]
-        accelerations(x, v, m, k, c, rest, kw, cw, bonded, crush, acc)  # F(x_j, v_j): a_j is algorithmic
+        accelerations(x, v, m, k, c, rest, kw, cw, bonded, crush, belt, acc)  # F(x_j, v_j): a_j is algorithmic
         for i in range(n):
             f_old[i] = m[i] * acc[i]
         new = A[j + 1]
@@ -48,7 +48,7 @@ def integrate_family(x, v, dt, n_steps, m, k, c, rest, kw, cw, bonded, crush, X,
             for i in range(n):
                 xt[i] = xp[i] + beta * dt * dt * new[i]
                 vt[i] = vp[i] + gamma * dt * new[i]
-            accelerations(xt, vt, m, k, c, rest, kw, cw, bonded, crush, acc)
+            accelerations(xt, vt, m, k, c, rest, kw, cw, bonded, crush, belt, acc)
             tangent(xt, k, rest, crush, kt)
             size = 0.0
             for i in range(n):
@@ -67,7 +67,7 @@ def integrate_family(x, v, dt, n_steps, m, k, c, rest, kw, cw, bonded, crush, X,
         for i in range(n):
             x[i] = xp[i] + beta * dt * dt * new[i]
             v[i] = vp[i] + gamma * dt * new[i]
-        W[j + 1] = accelerations(x, v, m, k, c, rest, kw, cw, bonded, crush, acc)
+        W[j + 1] = accelerations(x, v, m, k, c, rest, kw, cw, bonded, crush, belt, acc)
         X[j + 1] = x
         V[j + 1] = v
 

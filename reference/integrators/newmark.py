@@ -8,6 +8,6 @@ from __future__ import annotations
 from .implicit import integrate_family
 
 
-def integrate(x, v, dt, n_steps, m, k, c, rest, kw, cw, bonded, crush, X, V, A, W):
+def integrate(x, v, dt, n_steps, m, k, c, rest, kw, cw, bonded, crush, belt, X, V, A, W):
     """Advance (x m, v m/s) n_steps of dt s in place, filling X, V, A (N+1, n) and W (N+1,)."""
-    integrate_family(x, v, dt, n_steps, m, k, c, rest, kw, cw, bonded, crush, X, V, A, W, 0.0, 0.0, 0.25, 0.5)
+    integrate_family(x, v, dt, n_steps, m, k, c, rest, kw, cw, bonded, crush, belt, X, V, A, W, 0.0, 0.0, 0.25, 0.5)

@@ -14,7 +14,7 @@ from .forces import accelerations, record
 
 
 @njit(cache=True)
-def integrate(x, v, dt, n_steps, m, k, c, rest, kw, cw, bonded, crush, X, V, A, W):
+def integrate(x, v, dt, n_steps, m, k, c, rest, kw, cw, bonded, crush, belt, X, V, A, W):
     """Advance (x m, v m/s) n_steps of dt s in place, filling X, V, A (N+1, n) and W (N+1,)."""
     n = x.shape[0]
     for j in range(n_steps):
@@ -23,8 +23,8 @@ def integrate(x, v, dt, n_steps, m, k, c, rest, kw, cw, bonded, crush, X, V, A, 
         X[j] = x
         V[j] = v
         a = A[j]
-        W[j] = accelerations(x, v, m, k, c, rest, kw, cw, bonded, crush, a)
+        W[j] = accelerations(x, v, m, k, c, rest, kw, cw, bonded, crush, belt, a)
         for i in range(n):
             v[i] += a[i] * dt
             x[i] += v[i] * dt
-    record(n_steps, x, v, m, k, c, rest, kw, cw, bonded, crush, X, V, A, W)
+    record(n_steps, x, v, m, k, c, rest, kw, cw, bonded, crush, belt, X, V, A, W)

@@ -20,25 +20,25 @@ from .forces import accelerations, chain_matrix, in_contact, record, solve_tridi
 
 
 @njit(cache=True)
-def integrate(x, v, dt, n_steps, m, k, c, rest, kw, cw, bonded, crush, X, V, A, W):
+def integrate(x, v, dt, n_steps, m, k, c, rest, kw, cw, bonded, crush, belt, X, V, A, W):
     """Advance (x m, v m/s) n_steps of dt s in place, filling X, V, A (N+1, n) and W (N+1,)."""
     n = x.shape[0]
     zero = np.zeros(n)
     fx, rhs = np.empty(n), np.empty(n)
     diag, off = np.empty(n), np.empty(max(n - 1, 1))
-    record(0, x, v, m, k, c, rest, kw, cw, bonded, crush, X, V, A, W)
+    record(0, x, v, m, k, c, rest, kw, cw, bonded, crush, belt, X, V, A, W)
     for j in range(n_steps):
         commit(x, k, rest, crush)  # the permanent sets, once a step, from its start
         a = A[j]
         for i in range(n):
             x[i] += dt * v[i] + 0.5 * dt * dt * a[i]
             rhs[i] = m[i] * (v[i] + 0.5 * dt * a[i])
-        accelerations(x, zero, m, k, c, rest, kw, 0.0, bonded, crush, fx)  # position forces only
+        accelerations(x, zero, m, k, c, rest, kw, 0.0, bonded, crush, belt, fx)  # position forces only
         for i in range(n):
             rhs[i] += 0.5 * dt * m[i] * fx[i]
         wall_on = in_contact(x, bonded) and cw > 0.0
         chain_matrix(1.0, 0.0, 0.5 * dt, m, k, c, kw, cw, wall_on, diag, off)
         solve_tridiagonal(off, diag, off, rhs, v)
-        W[j + 1] = accelerations(x, v, m, k, c, rest, kw, cw, bonded, crush, A[j + 1])
+        W[j + 1] = accelerations(x, v, m, k, c, rest, kw, cw, bonded, crush, belt, A[j + 1])
         X[j + 1] = x
         V[j + 1] = v

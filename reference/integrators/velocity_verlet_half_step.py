@@ -22,10 +22,10 @@ from .forces import accelerations, record
 
 
 @njit(cache=True)
-def integrate(x, v, dt, n_steps, m, k, c, rest, kw, cw, bonded, crush, X, V, A, W):
+def integrate(x, v, dt, n_steps, m, k, c, rest, kw, cw, bonded, crush, belt, X, V, A, W):
     """Advance (x m, v m/s) n_steps of dt s in place, filling X, V, A (N+1, n) and W (N+1,)."""
     n = x.shape[0]
-    record(0, x, v, m, k, c, rest, kw, cw, bonded, crush, X, V, A, W)
+    record(0, x, v, m, k, c, rest, kw, cw, bonded, crush, belt, X, V, A, W)
     for j in range(n_steps):
         commit(x, k, rest, crush)  # the permanent sets, once a step, from its start
         a = A[j]
@@ -33,7 +33,7 @@ def integrate(x, v, dt, n_steps, m, k, c, rest, kw, cw, bonded, crush, X, V, A, 
             v[i] += 0.5 * dt * a[i]
             x[i] += dt * v[i]
         a = A[j + 1]
-        W[j + 1] = accelerations(x, v, m, k, c, rest, kw, cw, bonded, crush, a)
+        W[j + 1] = accelerations(x, v, m, k, c, rest, kw, cw, bonded, crush, belt, a)
         for i in range(n):
             v[i] += 0.5 * dt * a[i]
         X[j + 1] = x
@@ -48,6 +48,8 @@ def staggered_start(model) -> np.ndarray:
     """
     from .forces import parameters
 
+    if model.occupant is not None:
+        raise ValueError("the staggered start is for the chain alone (no occupant)")
     n, dt = model.n, model.step
     a0 = np.empty(n)
     accelerations(model.x0, model.v0, *parameters(model), a0)
