@@ -57,8 +57,6 @@ def settings(variant: str) -> ExudynSettings:
 
 def run(model: Model, config: ExudynSettings) -> Trajectory:
     """Simulate `model` with fixed steps of model.step s, every step recorded."""
-    if model.occupant is not None:
-        raise NotImplementedError("this adapter does not build the occupant and belt yet")
     import exudyn as exu
     from exudyn import itemInterface as ii
 
@@ -87,6 +85,19 @@ def run(model: Model, config: ExudynSettings) -> Trajectory:
         useLimitStops=True, limitStopsLower=-model.gap, limitStopsUpper=1e10,
         limitStopsStiffness=model.wall_stiffness, limitStopsDamping=model.wall_damping))
 
+    occupant = model.occupant
+    if occupant is not None:  # one more Node1D at its anchor; the belt a limit stop past the slack
+        j = occupant.anchor
+        occ_node = mbs.AddNode(ii.Node1D(referenceCoordinates=[x0[j]], initialCoordinates=[0.0],
+                                         initialVelocities=[v0[j]]))
+        mbs.AddObject(ii.ObjectMass1D(nodeNumber=occ_node, mass=occupant.mass))
+        occ_marker = mbs.AddMarker(ii.MarkerNodeCoordinate(nodeNumber=occ_node, coordinate=0))
+        belt_data = mbs.AddNode(ii.NodeGenericData(numberOfDataCoordinates=3, initialCoordinates=[0.0, 0.0, 0.0]))
+        mbs.AddObject(ii.ObjectConnectorCoordinateSpringDamperExt(
+            markerNumbers=[markers[j], occ_marker], nodeNumber=belt_data, stiffness=0.0, damping=0.0,
+            useLimitStops=True, limitStopsLower=-occupant.slack, limitStopsUpper=1e10,
+            limitStopsStiffness=occupant.stiffness, limitStopsDamping=occupant.damping))
+
     def sensor(**kw):
         return mbs.AddSensor(ii.SensorNode(storeInternal=True, writeToFile=False, **kw))
 
@@ -96,6 +107,8 @@ def run(model: Model, config: ExudynSettings) -> Trajectory:
     s_a = [sensor(nodeNumber=node, outputVariableType=out.Coordinates_tt) for node in nodes]
     s_f = mbs.AddSensor(ii.SensorObject(objectNumber=wall, outputVariableType=out.Force,
                                         storeInternal=True, writeToFile=False))
+    s_o = [sensor(nodeNumber=occ_node, outputVariableType=kind)
+           for kind in (out.Coordinates, out.Coordinates_t, out.Coordinates_tt)] if occupant is not None else []
     mbs.Assemble()
 
     steps = model.n_steps
@@ -128,7 +141,11 @@ def run(model: Model, config: ExudynSettings) -> Trajectory:
     if t.shape[0] != steps + 1:
         raise RuntimeError(f"Exudyn recorded {t.shape[0]} samples, expected {steps + 1}")
     force = -mbs.GetSensorStoredData(s_f)[:, 1]  # Exudyn's Force is negative in compression
-    return Trajectory(t=t, x=x0 + stored(s_x), v=stored(s_v), a=stored(s_a), wall_force=force,
+    extra = {}
+    if occupant is not None:
+        xo, vo, ao = (mbs.GetSensorStoredData(q)[:, 1] for q in s_o)
+        extra = {"occupant_x": x0[occupant.anchor] + xo, "occupant_v": vo, "occupant_a": ao}
+    return Trajectory(t=t, x=x0 + stored(s_x), v=stored(s_v), a=stored(s_a), wall_force=force, **extra,
                       engine="exudyn", variant=_variant(config),
                       versions={"exudyn": exu.__version__},
                       settings={"solver": SOLVERS[config.solver], "start": config.start,
@@ -138,6 +155,7 @@ def run(model: Model, config: ExudynSettings) -> Trajectory:
                                 "wall": "ObjectConnectorCoordinateSpringDamperExt limit stop",
                                 "crush": ("springForceUserFunction (held force) + PreStepUserFunction (commits "
                                           "the sets once a step)") if plastic else "none",
+                                "belt": "CoordinateSpringDamperExt limit stop at -slack" if occupant else "none",
                                 "messages": printed.getvalue().strip()})
 
 

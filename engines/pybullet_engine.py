@@ -83,13 +83,18 @@ def _urdf(model: Model, contact_damping: float) -> str:
         joints.append(f'<joint name="j{i}" type="prismatic"><parent link="{"base" if i == 0 else f"m{i - 1}"}"/>'
                       f'<child link="m{i}"/><origin xyz="{_num(offset)} 0 0"/><axis xyz="1 0 0"/>'
                       f'<limit lower="1" upper="-1" effort="0" velocity="1e9"/></joint>')
+    if model.occupant is not None:  # one more link, its joint the occupant's travel from its anchor
+        o = model.occupant
+        links.append(f'<link name="occupant"><inertial><mass value="{_num(o.mass)}"/>'
+                     f'<inertia ixx="1" iyy="1" izz="1" ixy="0" ixz="0" iyz="0"/></inertial></link>')
+        joints.append(f'<joint name="belt" type="prismatic"><parent link="m{o.anchor}"/><child link="occupant"/>'
+                      f'<origin xyz="0 0 0"/><axis xyz="1 0 0"/>'
+                      f'<limit lower="1" upper="-1" effort="0" velocity="1e9"/></joint>')
     return '<?xml version="1.0"?><robot name="chain">' + "".join(links + joints) + "</robot>"
 
 
 def run(model: Model, config: PyBulletSettings) -> Trajectory:
     """Simulate `model` with fixed steps of model.step s, every step recorded."""
-    if model.occupant is not None:
-        raise NotImplementedError("this adapter does not build the occupant and belt yet")
     import pybullet as p
 
     dt, steps, n = model.step, model.n_steps, model.n
@@ -107,7 +112,8 @@ def run(model: Model, config: PyBulletSettings) -> Trajectory:
             with open(path, "w") as f:
                 f.write(_urdf(model, contact_damping))
             car = p.loadURDF(path, useFixedBase=True, physicsClientId=cid)
-        joints = list(range(n))
+        occupant = model.occupant
+        joints = list(range(n + (occupant is not None)))
         # Body-level settings go in their own call, or Bullet applies them to the base only.
         p.changeDynamics(car, -1, linearDamping=0, angularDamping=0, physicsClientId=cid)
         for j in joints:
@@ -116,20 +122,20 @@ def run(model: Model, config: PyBulletSettings) -> Trajectory:
         if config.contact == "native":
             p.changeDynamics(car, 0, contactStiffness=model.wall_stiffness, contactDamping=0.0,
                              lateralFriction=0, restitution=0, physicsClientId=cid)
-        p.setJointMotorControlArray(car, joints, p.VELOCITY_CONTROL, forces=[0.0] * n, physicsClientId=cid)
-        qd0 = np.diff(model.v0, prepend=0.0)  # relative joint velocities
+        p.setJointMotorControlArray(car, joints, p.VELOCITY_CONTROL, forces=[0.0] * len(joints), physicsClientId=cid)
+        qd0 = np.append(np.diff(model.v0, prepend=0.0), 0.0)  # relative joint velocities; the occupant at its anchor's
         for j in joints:
             p.resetJointState(car, j, 0.0, float(qd0[j]), physicsClientId=cid)
 
-        k = np.concatenate(([0.0], model.stiffness))
-        c = np.concatenate(([0.0], model.damping))
+        k = np.concatenate(([0.0], model.stiffness, [0.0] * (occupant is not None)))
+        c = np.concatenate(([0.0], model.damping, [0.0] * (occupant is not None)))
         # Elastic-plastic springs: the held force from the stretch at the step's start, with
         # the set committed there, as the reference does (reference.crush.step_forces).
         crush = pack(model.crush, n - 1) if model.has_crush else None
         springs = np.empty(n - 1)
         # One step past the end: a_j = (v_{j+1} - v_j) / dt is the acceleration Bullet used.
-        q = np.empty((steps + 2, n))
-        qd = np.empty((steps + 2, n))
+        q = np.empty((steps + 2, len(joints)))
+        qd = np.empty((steps + 2, len(joints)))
         force = np.zeros(steps + 1)
         for j in range(steps + 2):
             states = p.getJointStates(car, joints, physicsClientId=cid)
@@ -139,8 +145,12 @@ def run(model: Model, config: PyBulletSettings) -> Trajectory:
                 break
             torques = -k * q[j] - c * qd[j]
             if crush is not None:
-                step_forces(q[j, 1:], k[1:], crush, springs)
-                torques[1:] = -springs - c[1:] * qd[j, 1:]
+                step_forces(q[j, 1:n], k[1:n], crush, springs)
+                torques[1:n] = -springs - c[1:n] * qd[j, 1:n]
+            if occupant is not None:  # the belt pulls the occupant back (+x) once past its slack
+                extension = -q[j, n] - occupant.slack
+                tension = occupant.stiffness * extension - occupant.damping * qd[j, n] if extension > 0 else 0.0
+                torques[n] = max(0.0, tension)
             p.setJointMotorControlArray(car, joints, p.TORQUE_CONTROL, forces=torques.tolist(), physicsClientId=cid)
             p.stepSimulation(physicsClientId=cid)
             force[j] = sum(cp[9] for cp in p.getContactPoints(car, wall, physicsClientId=cid))
@@ -148,10 +158,14 @@ def run(model: Model, config: PyBulletSettings) -> Trajectory:
     finally:
         p.disconnect(physicsClientId=cid)
 
-    x = model.x0 + np.cumsum(q, axis=1)
-    v = np.cumsum(qd, axis=1)
+    x = model.x0 + np.cumsum(q[:, :n], axis=1)
+    v = np.cumsum(qd[:, :n], axis=1)
     a = np.diff(v, axis=0) / dt
-    return Trajectory(t=np.arange(steps + 1) * dt, x=x[:-1], v=v[:-1], a=a, wall_force=force,
+    extra = {}
+    if occupant is not None:
+        xo, vo = x[:, occupant.anchor] + q[:, n], v[:, occupant.anchor] + qd[:, n]
+        extra = {"occupant_x": xo[:-1], "occupant_v": vo[:-1], "occupant_a": np.diff(vo) / dt}
+    return Trajectory(t=np.arange(steps + 1) * dt, x=x[:-1], v=v[:-1], a=a, wall_force=force, **extra,
                       engine="pybullet", variant="" if config.contact == "native" else config.contact,
                       versions={"pybullet": _version(), "pybullet_api": version},
                       settings={"contact": config.contact, "dt": dt, "steps": steps, "numSubSteps": 0,

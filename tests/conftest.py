@@ -10,6 +10,7 @@ ROOT = Path(__file__).resolve().parent.parent
 SCENARIOS = {"seed": lambda: reference.load_preset("seed"),
              "seed-front": lambda: reference.load_preset("seed-front"),
              "seed-plastic": lambda: reference.load_preset("seed-plastic"),
+             "seed-occupant": lambda: reference.load_preset("seed-occupant"),
              "unequal-gap": lambda: reference.load_file(ROOT / "scenarios" / "unequal-gap.toml")}
 
 

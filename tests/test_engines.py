@@ -9,8 +9,9 @@ from comparisons.compare import compare
 from comparisons.tolerances import basis
 from conftest import metrics, model, trajectory
 
-SCENARIOS = ["seed", "seed-front", "unequal-gap", "seed-plastic"]
+SCENARIOS = ["seed", "seed-front", "unequal-gap", "seed-plastic", "seed-occupant"]
 ENGINE_RUNS = ["exudyn", "exudyn:se-start", "pybullet", "pybullet:exact"]
+NO_STAGGERED_START = {"seed-occupant"}  # the staggered start is for the chain alone
 
 
 def _compare(scenario, run_name):
@@ -21,12 +22,16 @@ def _compare(scenario, run_name):
 @pytest.mark.parametrize("scenario", SCENARIOS)
 @pytest.mark.parametrize("run_name", ENGINE_RUNS)
 def test_engine_within_its_tolerance(scenario, run_name):
+    if run_name == "exudyn:se-start" and scenario in NO_STAGGERED_START:
+        with pytest.raises(ValueError, match="chain alone"):
+            trajectory(scenario, run_name)
+        return
     result = _compare(scenario, run_name)
     failed = {k: (e["value"], e["reference"], e["tolerance"]) for k, e in result.items() if not e["ok"]}
     assert not failed
 
 
-@pytest.mark.parametrize("scenario", ["seed", "unequal-gap", "seed-plastic"])
+@pytest.mark.parametrize("scenario", ["seed", "unequal-gap", "seed-plastic", "seed-occupant"])
 @pytest.mark.parametrize("run_name", ["exudyn", "pybullet:exact"])
 @pytest.mark.parametrize("key", ["peak_contact_force_kN", "max_front_penetration_mm"])
 def test_same_positions_as_the_reference_to_1e6(scenario, run_name, key):
@@ -36,7 +41,7 @@ def test_same_positions_as_the_reference_to_1e6(scenario, run_name, key):
     assert metrics(scenario, run_name)[key] == pytest.approx(metrics(scenario, "reference")[key], rel=1e-6)
 
 
-@pytest.mark.parametrize("scenario", SCENARIOS)
+@pytest.mark.parametrize("scenario", [s for s in SCENARIOS if s not in NO_STAGGERED_START])
 @pytest.mark.parametrize("run_name", ["exudyn:se-start", "pybullet:exact"])
 @pytest.mark.parametrize("key", ["peak_contact_force_kN", "max_front_penetration_mm"])
 def test_same_model_as_the_reference_to_1e6_on_every_scenario(scenario, run_name, key):
@@ -121,3 +126,15 @@ def test_plastic_springs_in_exudyn_are_the_reference_half_step_verlet_exactly():
     assert np.abs(ex.x - vv.x).max() < 1e-11
     assert metrics("seed-plastic", "exudyn")["permanent_crush_mm"] == pytest.approx(
         metrics("seed-plastic", "reference")["permanent_crush_mm"], rel=1e-9)
+
+
+@pytest.mark.parametrize("run_name", ["exudyn", "pybullet:exact"])
+@pytest.mark.parametrize("key", ["belt_peak_force_kN", "occupant_travel_mm", "peak_occupant_deceleration_g"])
+def test_occupant_metrics_agree_to_1e6(run_name, key):
+    # Exudyn's belt is a limit stop at -slack (it matches the reference's held belt force to
+    # 9e-13 m in the occupant's position); Bullet's is the occupant link's joint force.
+    # Exudyn's velocities sit half a step apart, so its belt force (which has a damper) is
+    # checked through its mechanism, the within-tolerance test above.
+    if run_name == "exudyn" and key == "belt_peak_force_kN":
+        return
+    assert metrics("seed-occupant", run_name)[key] == pytest.approx(metrics("seed-occupant", "reference")[key], rel=1e-6)
