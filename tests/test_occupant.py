@@ -33,12 +33,27 @@ def test_occupant_metrics_are_null_without_one():
     assert got["belt_peak_force_kN"] is None and notes["belt_peak_force_kN"] == "no occupant in this scenario"
 
 
-def test_banded_methods_and_the_exact_solution_refuse_an_occupant():
-    for method in ("newmark", "generalized-alpha", "velocity-verlet"):
-        with pytest.raises(ValueError, match="does not take an occupant yet"):
-            reference.solve(model("seed-occupant"), method)
+@pytest.mark.parametrize("method", ["newmark", "generalized-alpha", "velocity-verlet", "rk4"])
+def test_every_method_carries_the_occupant(method):
+    # Against semi-implicit Euler at the same step: the methods' own errors at dt 1e-5 s.
+    m = model("seed-occupant")
+    got = reference.compute(m, reference.solve(m, method))
+    se = metrics("seed-occupant", "reference")
+    for key in ("peak_occupant_deceleration_g", "occupant_travel_mm", "belt_peak_force_kN"):
+        assert got[key] == pytest.approx(se[key], rel=1e-3), key
+    assert got["energy_balance_error_pct"] < 0.01
+
+
+def test_banded_methods_need_the_rear_anchor_and_the_exact_solution_refuses():
+    import dataclasses
+
+    m = model("seed-occupant")
+    front_belted = dataclasses.replace(m, occupant=dataclasses.replace(m.occupant, anchor=3))
+    with pytest.raises(ValueError, match="belted to the rear mass only"):
+        reference.solve(front_belted, "newmark")
+    assert reference.compute(front_belted, reference.solve(front_belted))["belt_peak_force_kN"] > 0
     with pytest.raises(ValueError, match="an occupant on a belt"):
-        reference.solve(model("seed-occupant"), "exact")
+        reference.solve(m, "exact")
 
 
 @pytest.mark.parametrize("text, field", [

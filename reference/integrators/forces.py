@@ -99,19 +99,37 @@ def solve_tridiagonal(lower, diag, upper, rhs, out):
 
 
 @njit(cache=True)
-def chain_matrix(m_coef, k_coef, c_coef, m, k, c, kw, cw, wall_on, diag, off):
+def chain_matrix(m_coef, k_coef, c_coef, m, k, c, kw, cw, wall_on, diag, off, belt=None, belt_on=False):
     """Fill diag and off (symmetric tridiagonal) with m_coef M + k_coef K + c_coef C, the
-    wall's stiffness and damping on the front mass when `wall_on`."""
+    wall's stiffness and damping on the front mass when `wall_on`, and an occupant's belt
+    (the last entry, belted to the one before it) when `belt_on`."""
     n = m.shape[0]
     for i in range(n):
         diag[i] = m_coef * m[i]
     for i in range(n - 1):
+        off[i] = 0.0
+    for i in range(k.shape[0]):  # the chain's springs; an occupant comes after the chain
         s = k_coef * k[i] + c_coef * c[i]
         diag[i] += s
         diag[i + 1] += s
         off[i] = -s
     if wall_on:
         diag[0] += k_coef * kw + c_coef * cw
+    if belt is not None and belt_on:
+        s = k_coef * belt[2] + c_coef * belt[3]
+        diag[n - 2] += s
+        diag[n - 1] += s
+        off[n - 2] = -s
+
+
+@njit(cache=True)
+def belt_taut(x, v, belt):
+    """Whether the belt pulls at state (x, v): past its slack, with a positive force."""
+    if belt is None:
+        return False
+    j, o = int(belt[0]), x.shape[0] - 1
+    e = x[j] - x[o] - belt[1]
+    return e > 0.0 and belt[2] * e + belt[3] * (v[j] - v[o]) > 0.0
 
 
 def belt_parameters(model: Model):

@@ -16,7 +16,7 @@ import numpy as np
 from numba import njit
 
 from ..crush import commit, tangent
-from .forces import accelerations, chain_matrix, in_contact, record, solve_tridiagonal
+from .forces import accelerations, belt_taut, chain_matrix, in_contact, record, solve_tridiagonal
 
 MAX_NEWTON = 20
 
@@ -30,7 +30,7 @@ def integrate_family(x, v, dt, n_steps, m, k, c, rest, kw, cw, bonded, crush, be
     xp, vp, xt, vt = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
     acc, f_old, rhs, delta = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
     diag, off = np.empty(n), np.empty(max(n - 1, 1))
-    kt = np.empty(max(n - 1, 1))
+    kt = np.empty(max(k.shape[0], 1))
     record(0, x, v, m, k, c, rest, kw, cw, bonded, crush, belt, X, V, A, W)
     for j in range(n_steps):
         commit(x, k, rest, crush)  # the permanent sets, once a step, from its start
@@ -56,7 +56,7 @@ def integrate_family(x, v, dt, n_steps, m, k, c, rest, kw, cw, bonded, crush, be
                            - (1.0 - alpha_f) * m[i] * acc[i] - alpha_f * f_old[i])
                 size = max(size, abs(new[i]))
             chain_matrix(1.0 - alpha_m, (1.0 - alpha_f) * beta * dt * dt, (1.0 - alpha_f) * gamma * dt,
-                         m, kt, c, kw, cw, in_contact(xt, bonded), diag, off)
+                         m, kt, c, kw, cw, in_contact(xt, bonded), diag, off, belt, belt_taut(xt, vt, belt))
             solve_tridiagonal(off, diag, off, rhs, delta)
             change = 0.0
             for i in range(n):

@@ -16,7 +16,7 @@ import numpy as np
 from numba import njit
 
 from ..crush import commit
-from .forces import accelerations, chain_matrix, in_contact, record, solve_tridiagonal
+from .forces import accelerations, belt_taut, chain_matrix, in_contact, record, solve_tridiagonal
 
 
 @njit(cache=True)
@@ -37,7 +37,9 @@ def integrate(x, v, dt, n_steps, m, k, c, rest, kw, cw, bonded, crush, belt, X, 
         for i in range(n):
             rhs[i] += 0.5 * dt * m[i] * fx[i]
         wall_on = in_contact(x, bonded) and cw > 0.0
-        chain_matrix(1.0, 0.0, 0.5 * dt, m, k, c, kw, cw, wall_on, diag, off)
+        # The belt's damper joins the implicit solve when the belt is past its slack (its
+        # spring part is among the position forces above).
+        chain_matrix(1.0, 0.0, 0.5 * dt, m, k, c, kw, cw, wall_on, diag, off, belt, belt_taut(x, zero, belt))
         solve_tridiagonal(off, diag, off, rhs, v)
         W[j + 1] = accelerations(x, v, m, k, c, rest, kw, cw, bonded, crush, belt, A[j + 1])
         X[j + 1] = x
