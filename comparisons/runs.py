@@ -20,8 +20,8 @@ from importlib.metadata import PackageNotFoundError, version
 from typing import Any, Callable
 
 import engines
-from reference import (DEFAULT_METHOD, DIVERGENCE_ENERGY_FACTOR, Model, Trajectory, compute_with_notes, divergence_time,
-                       max_energy_ratio, natural_frequencies, stable_step)
+from reference import (DEFAULT_METHOD, DIVERGENCE_ENERGY_FACTOR, Model, Trajectory, compute_with_notes, divergence,
+                       natural_frequencies, stable_step)
 from reference.scenario import to_dict
 
 from . import ratings
@@ -78,8 +78,7 @@ def run_all(model: Model, names: list[str], progress: Callable[[str], None] = la
         wall_time = time.perf_counter() - start
         entry = {"engine": traj.engine, "variant": traj.variant, "settings": traj.settings,
                  "versions": traj.versions, "wall_time_s": wall_time}
-        diverged = divergence_time(model, traj)
-        entry["max_energy_ratio"] = max_energy_ratio(model, traj)
+        diverged, entry["max_energy_ratio"] = divergence(model, traj)
         where = (f"step {model.step:g} s is above the stability limit {limit:.6g} s of semi-implicit "
                  f"Euler (2 / omega_max)" if model.step > limit else f"step {model.step:g} s")
         if diverged is not None:

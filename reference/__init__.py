@@ -4,12 +4,14 @@ Imports nothing else of crashval's; every engine and comparison builds on it.
 """
 
 from .integrators import DEFAULT_METHOD, METHODS, ORDERS, check_method, method_names, solve, staggered_start
-from .metrics import (DEFINITIONS, DIVERGENCE_ENERGY_FACTOR, OPTIONAL, Energies, compute, compute_with_notes, divergence_time, energies,
-                      max_energy_ratio, occupant_load_criterion)
+from .metrics import (DEFINITIONS, DIVERGENCE_ENERGY_FACTOR, OPTIONAL, Energies, compute, compute_with_notes,
+                      divergence, divergence_time, energies, max_energy_ratio, occupant_load_criterion)
 from .model import STANDARD_GRAVITY, Model, ModelError, natural_frequencies, stable_step
 from .scenario import load_file, load_preset, load_text, preset_names, preset_text
 from .trajectory import Trajectory
 
-__all__ = ["DEFAULT_METHOD", "DEFINITIONS", "ORDERS", "check_method", "method_names", "DIVERGENCE_ENERGY_FACTOR", "METHODS", "STANDARD_GRAVITY", "Energies", "Model", "ModelError",
-           "Trajectory", "compute", "compute_with_notes", "divergence_time", "energies", "load_file", "load_preset",
-           "load_text", "max_energy_ratio", "occupant_load_criterion", "OPTIONAL", "natural_frequencies", "preset_names", "preset_text", "solve", "stable_step", "staggered_start"]
+__all__ = ["DEFAULT_METHOD", "DEFINITIONS", "DIVERGENCE_ENERGY_FACTOR", "METHODS", "OPTIONAL", "ORDERS",
+           "STANDARD_GRAVITY", "Energies", "Model", "ModelError", "Trajectory", "check_method", "compute",
+           "compute_with_notes", "divergence", "divergence_time", "energies", "load_file", "load_preset", "load_text",
+           "max_energy_ratio", "method_names", "natural_frequencies", "occupant_load_criterion", "preset_names",
+           "preset_text", "solve", "stable_step", "staggered_start"]

@@ -68,13 +68,15 @@ class Energies:
     """Energy histories, J, shape (N+1,): kinetic, spring (elastic, recoverable), wall
     (penalty), the cumulative damper work (trapezoidal rule on the damper power
     sum c_i (dv_i)^2) and the cumulative plastic work (trapezoidal rule on the held force
-    times the growth of each permanent set; 0 for linear springs)."""
+    times the growth of each permanent set; 0 for linear springs); and those permanent
+    sets, m, shape (N+1, n-1), as replayed from the positions (permanent_sets)."""
 
     kinetic: np.ndarray
     spring: np.ndarray
     wall: np.ndarray
     damper_work: np.ndarray
     plastic_work: np.ndarray
+    sets: np.ndarray
 
     @property
     def total(self) -> np.ndarray:
@@ -99,8 +101,8 @@ def energies(model: Model, traj: Trajectory) -> Energies:
         spring = spring + 0.5 * o.stiffness * np.where(e > 0, e, 0.0) ** 2
         power = np.where(tension > 0, o.damping * rate**2, 0.0)
         work = work + np.concatenate(([0.0], np.cumsum(0.5 * (power[1:] + power[:-1]) * np.diff(traj.t))))
-    return Energies(kinetic=kinetic, spring=spring,
-                    wall=0.5 * model.wall_stiffness * penetration**2, damper_work=work, plastic_work=plastic)
+    return Energies(kinetic=kinetic, spring=spring, wall=0.5 * model.wall_stiffness * penetration**2,
+                    damper_work=work, plastic_work=plastic, sets=sets)
 
 
 def belt_state(model: Model, traj: Trajectory) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -134,23 +136,28 @@ def permanent_sets(model: Model, traj: Trajectory) -> tuple[np.ndarray, np.ndarr
 DIVERGENCE_ENERGY_FACTOR = 10.0
 
 
-def max_energy_ratio(model: Model, traj: Trajectory) -> float:
-    """Largest (KE + spring PE + wall PE) / KE_0 over the run (inf if non-finite)."""
+def divergence(model: Model, traj: Trajectory) -> tuple[float | None, float]:
+    """(the first time, s, at which the run is non-finite or its KE + PE exceeds
+    DIVERGENCE_ENERGY_FACTOR x KE_0, None if never; and the largest (KE + PE) / KE_0 over
+    the run, inf if non-finite), from one pass over the energies."""
+    finite = np.isfinite(traj.x).all(axis=1) & np.isfinite(traj.v).all(axis=1)
     with np.errstate(all="ignore"):
         e = energies(model, traj)
         ratio = (e.kinetic + e.spring + e.wall) / model.initial_kinetic_energy
-    return float(np.max(np.where(np.isfinite(ratio), ratio, np.inf)))
+    ratio = np.where(finite & np.isfinite(ratio), ratio, np.inf)
+    bad = ~(ratio <= DIVERGENCE_ENERGY_FACTOR)
+    return (float(traj.t[np.argmax(bad)]) if bad.any() else None), float(np.max(ratio))
+
+
+def max_energy_ratio(model: Model, traj: Trajectory) -> float:
+    """Largest (KE + spring PE + wall PE) / KE_0 over the run (inf if non-finite)."""
+    return divergence(model, traj)[1]
 
 
 def divergence_time(model: Model, traj: Trajectory) -> float | None:
     """First time, s, at which the run is non-finite or its KE + PE exceeds
     DIVERGENCE_ENERGY_FACTOR x KE_0; None if never."""
-    finite = np.isfinite(traj.x).all(axis=1) & np.isfinite(traj.v).all(axis=1)
-    with np.errstate(all="ignore"):
-        e = energies(model, traj)
-        mechanical = e.kinetic + e.spring + e.wall
-    bad = ~finite | ~(mechanical <= DIVERGENCE_ENERGY_FACTOR * model.initial_kinetic_energy)
-    return float(traj.t[np.argmax(bad)]) if bad.any() else None
+    return divergence(model, traj)[0]
 
 
 def compute(model: Model, traj: Trajectory) -> dict[str, float | None]:
@@ -168,7 +175,6 @@ def compute_with_notes(model: Model, traj: Trajectory) -> tuple[dict[str, float 
     x_front, x_rear = traj.x[:, 0], traj.x[:, -1]
     com = traj.v @ model.mass / model.total_mass
     rebound = max(0.0, float(np.max(com)))
-    sets, _ = permanent_sets(model, traj)
     values = {
         "peak_contact_force_kN": force[peak] / 1e3,
         "peak_contact_force_time_s": float(traj.t[peak]),
@@ -184,7 +190,7 @@ def compute_with_notes(model: Model, traj: Trajectory) -> tuple[dict[str, float 
         "energy_balance_error_pct": 100.0 * float(np.max(np.abs(e.total - ke0))) / ke0,
         "wall_impulse_Ns": float(np.trapezoid(force, traj.t)),
         "final_com_velocity_m_per_s": float(traj.v[-1] @ model.mass) / model.total_mass,
-        "permanent_crush_mm": float(np.sum(sets[-1])) * 1e3,
+        "permanent_crush_mm": float(np.sum(e.sets[-1])) * 1e3,
         "energy_plastic_pct": 100.0 * e.plastic_work[-1] / ke0,
         "rebound_velocity_m_per_s": rebound,
         "coefficient_of_restitution": rebound / abs(float(com[0])),
