@@ -26,19 +26,8 @@ import scipy.linalg
 import scipy.optimize
 
 from .integrators.forces import accelerations, parameters
-from .model import Model, natural_frequencies, stiffness_matrix
+from .model import Model, damping_matrix, natural_frequencies, stiffness_matrix
 from .trajectory import Trajectory
-
-
-def damping_matrix(model: Model, wall: bool) -> np.ndarray:
-    """Damping matrix C (N s/m, n x n), with the wall's damper on the front mass if `wall`."""
-    n = model.n
-    C = np.zeros((n, n))
-    for i, c in enumerate(model.damping):
-        C[i:i + 2, i:i + 2] += c * np.array([[1.0, -1.0], [-1.0, 1.0]])
-    if wall:
-        C[0, 0] += model.wall_damping
-    return C
 
 
 def augmented(model: Model, contact: bool) -> np.ndarray:

@@ -199,6 +199,17 @@ def stiffness_matrix(model: Model, wall: bool = True) -> np.ndarray:
     return K
 
 
+def damping_matrix(model: Model, wall: bool) -> np.ndarray:
+    """Damping matrix C (N s/m, n x n), with the wall's damper on the front mass if `wall`."""
+    n = model.n
+    C = np.zeros((n, n))
+    for i, c in enumerate(model.damping):
+        C[i:i + 2, i:i + 2] += c * np.array([[1.0, -1.0], [-1.0, 1.0]])
+    if wall:
+        C[0, 0] += model.wall_damping
+    return C
+
+
 def natural_frequencies(model: Model, wall: bool = True) -> np.ndarray:
     """Undamped natural frequencies omega (rad/s, ascending) from K phi = omega^2 M phi."""
     w2 = scipy.linalg.eigh(stiffness_matrix(model, wall), np.diag(model.mass), eigvals_only=True)

@@ -5,8 +5,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from reference import Model, Trajectory
-from reference.exact import damping_matrix
-from reference.model import stiffness_matrix
+from reference.model import damping_matrix, stiffness_matrix
 
 
 def solve_ivp_events(model: Model, times: np.ndarray, rtol: float = 1e-13) -> Trajectory:

@@ -18,7 +18,8 @@ import numpy as np
 from numba import njit
 
 from ..crush import commit
-from .forces import accelerations, record
+from ..model import damping_matrix
+from .forces import accelerations, parameters, record
 
 
 @njit(cache=True)
@@ -46,16 +47,11 @@ def staggered_start(model) -> np.ndarray:
     the damping matrix and a_0 = F(x_0, v_0) / m. A verification device (it puts the two
     methods on one grid), not a physical initial condition.
     """
-    from .forces import parameters
-
     if model.occupant is not None:
         raise ValueError("the staggered start is for the chain alone (no occupant)")
     n, dt = model.n, model.step
     a0 = np.empty(n)
     accelerations(model.x0, model.v0, *parameters(model), a0)
-    C = np.zeros((n, n))
-    for i, c in enumerate(model.damping):
-        C[i:i + 2, i:i + 2] += c * np.array([[1.0, -1.0], [-1.0, 1.0]])
-    # No wall term: at t = 0 the penetration is -gap <= 0, so the wall does not act.
+    C = damping_matrix(model, wall=False)  # at t = 0 the penetration is -gap <= 0: the wall does not act
     shift = np.linalg.solve(np.eye(n) - dt / 2 * C / model.mass[:, None], dt / 2 * a0)
     return model.v0 + shift
