@@ -25,6 +25,7 @@ from typing import Any, Callable
 import numpy as np
 
 import engines
+from comparisons import ratings
 from reference import DEFINITIONS, Model, Trajectory, compute, method_names, solve
 
 SAFETY_FACTOR = 1.25  # Celik et al. for three grids
@@ -56,12 +57,10 @@ def contact_free(model: Model) -> Model:
 def history_errors(model: Model, traj: Trajectory, exact: Trajectory) -> dict[str, float]:
     """Max and RMS error of the wall force (over the exact peak force) and of the
     displacements of every mass (over the exact largest displacement); dimensionless."""
-    f_scale = float(np.max(np.abs(exact.wall_force))) or 1.0
-    u, u_exact = traj.x - model.x0, exact.x - model.x0
-    u_scale = float(np.max(np.abs(u_exact))) or 1.0
-    df, du = (traj.wall_force - exact.wall_force) / f_scale, (u - u_exact) / u_scale
-    return {"wall_force_max": float(np.max(np.abs(df))), "wall_force_rms": float(np.sqrt(np.mean(df**2))),
-            "displacement_max": float(np.max(np.abs(du))), "displacement_rms": float(np.sqrt(np.mean(du**2)))}
+    force = ratings.errors(exact.wall_force, traj.wall_force)
+    displacement = ratings.errors(exact.x - model.x0, traj.x - model.x0)
+    return {"wall_force_max": force["max_error"], "wall_force_rms": force["rms_error"],
+            "displacement_max": displacement["max_error"], "displacement_rms": displacement["rms_error"]}
 
 
 def observed_order(steps: list[float], errors: list[float]) -> dict[str, float | None]:
