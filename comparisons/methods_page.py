@@ -6,8 +6,6 @@ Every sentence that states a result takes its number from the data on the page.
 
 from __future__ import annotations
 
-import base64
-import html
 from pathlib import Path
 from typing import Any
 
@@ -16,14 +14,11 @@ import numpy as np
 from reference import ORDERS, Model, Trajectory, energies
 
 from .figures import DPI, plt
+from .report import CSS, escape, figure_html, html_table
 
 NOMINAL = {"reference": 1, **{f"reference:{m}": p for m, p in ORDERS.items()},
            "exudyn": 1, "exudyn:expliciteuler": 1, "exudyn:rk44": 4, "exudyn:generalizedalpha": 2,
            "exudyn:trapezoidalindex2": 2, "pybullet": 1, "pybullet:exact": 1}
-
-
-def _e(x: Any) -> str:
-    return html.escape(str(x))
 
 
 def _fmt(x: float | None, digits: int = 3) -> str:
@@ -122,23 +117,13 @@ def energy_figure(model: Model, trajs: dict[str, Trajectory], path: Path) -> dic
     return largest
 
 
-def _img(path: Path, caption: str) -> str:
-    data = base64.b64encode(path.read_bytes()).decode("ascii")
-    return (f"<figure><img src='data:image/png;base64,{data}' alt='{_e(path.name)}'>"
-            f"<figcaption>{_e(caption)} <a href='{_e(path.name)}'>{_e(path.name)}</a></figcaption></figure>")
-
-
 def _table(header: list[str], rows: list[list[str]]) -> str:
-    head = "".join(f"<th>{_e(h)}</th>" for h in header)
-    body = "".join("<tr>" + "".join(f"<td>{c}</td>" for c in r) + "</tr>" for r in rows)
-    return f"<table><tr>{head}</tr>{body}</table>"
+    return html_table(header, rows, numeric_from=len(header))  # text cells throughout
 
 
 def build(model: Model, seed: dict[str, Any], smooth: dict[str, Any], stability: dict[str, Any],
           trajs: dict[str, Trajectory], folder: Path) -> Path:
     """Write methods.html and its figures into `folder`; return its path."""
-    from .report import CSS
-
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     convergence_figure(seed, smooth, folder / "methods_convergence.png")
@@ -150,7 +135,7 @@ def build(model: Model, seed: dict[str, Any], smooth: dict[str, Any], stability:
     rows = []
     for name, entry in seed.items():
         free = smooth.get(name, {}).get("histories", {}).get("displacement_max", {})
-        rows.append([f"<code>{_e(name)}</code>", _e(NOMINAL.get(name, "?")), _fmt(free.get("order")),
+        rows.append([f"<code>{escape(name)}</code>", escape(NOMINAL.get(name, "?")), _fmt(free.get("order")),
                      _fmt(entry["histories"]["displacement_max"]["order"]),
                      _fmt(entry["histories"]["wall_force_max"]["order"]),
                      _fmt(entry["metrics"]["peak_contact_force_kN"]["order"]),
@@ -164,9 +149,9 @@ def build(model: Model, seed: dict[str, Any], smooth: dict[str, Any], stability:
     gci_rows = []
     for name, entry in seed.items():
         g = entry["metrics"]["peak_contact_force_kN"]["gci"]
-        gci_rows.append([f"<code>{_e(name)}</code>", _fmt(g.get("p")), _fmt(g.get("extrapolated"), 9),
+        gci_rows.append([f"<code>{escape(name)}</code>", _fmt(g.get("p")), _fmt(g.get("extrapolated"), 9),
                          _fmt(g.get("gci_fine21")), _fmt(g.get("asymptotic_ratio")),
-                         _e(g.get("note", "oscillatory" if g.get("oscillatory") else ""))])
+                         escape(g.get("note", "oscillatory" if g.get("oscillatory") else ""))])
     gci_table = _table(["run", "observed p", "extrapolated peak force (kN)", "GCI_fine (21)",
                         "GCI_32 / (r^p GCI_21)", "note"], gci_rows)
 
@@ -174,11 +159,11 @@ def build(model: Model, seed: dict[str, Any], smooth: dict[str, Any], stability:
     for case, c in stability["cases"].items():
         for method, r in c["methods"].items():
             if "observed_s" in r:
-                st_rows.append([_e(case), f"<code>{_e(method)}</code>", _fmt(r["predicted_s"], 6),
+                st_rows.append([escape(case), f"<code>{escape(method)}</code>", _fmt(r["predicted_s"], 6),
                                 _fmt(r["observed_s"], 6), f"{100 * (r['observed_over_predicted'] - 1):+.3f} %",
                                 _fmt(r["omega_h_at_limit"], 4)])
             elif "bounded" in r:
-                st_rows.append([_e(case), f"<code>{_e(method)}</code>", "none (unconditionally stable)",
+                st_rows.append([escape(case), f"<code>{escape(method)}</code>", "none (unconditionally stable)",
                                 f"bounded at {r['bounded_at_s']:g} s: {r['bounded']}", "",
                                 f"rho(G) = {r['spectral_radius_at']:.6f}"])
     st_table = _table(["case", "method", "predicted limit (s)", "observed limit (s)", "observed - predicted",
@@ -212,25 +197,25 @@ def build(model: Model, seed: dict[str, Any], smooth: dict[str, Any], stability:
                f"{se['observed_s']:.5g} s on the bonded-wall model (omega_max dt = {se['omega_h_at_limit']:.4g}), "
                f"{se['observed_s'] / model.step:.0f} times the seed's step, yet at that step it is far from accurate.")
     pages = ["<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'>"
-             f"<title>crashval: what the method and step do ({_e(model.name)})</title><style>{CSS}</style></head><body>",
-             f"<h1>What the method and step do: {_e(model.name)}</h1>",
+             f"<title>crashval: what the method and step do ({escape(model.name)})</title><style>{CSS}</style></head><body>",
+             f"<h1>What the method and step do: {escape(model.name)}</h1>",
              "<p>A time step is how far a method jumps at once. A smaller step costs more work and, in a convergent "
              "method, gives a smaller error; the <i>order</i> says how fast: halving the step divides the error by "
              "2 for order 1, 4 for order 2, 16 for order 4. Errors here are against the exact solution of the "
              "same model, sampled on each run's own grid.</p>",
-             "<ul>" + "".join(f"<li>{_e(s)}</li>" for s in say) + "</ul>",
-             "<h2>Observed order</h2>", f"<p>Steps: {_e(', '.join(f'{h:g}' for h in steps))} s (scenario); "
-             f"{_e(', '.join(f'{h:g}' for h in smooth_steps))} s (contact-free). The order is from the two finest "
+             "<ul>" + "".join(f"<li>{escape(s)}</li>" for s in say) + "</ul>",
+             "<h2>Observed order</h2>", f"<p>Steps: {escape(', '.join(f'{h:g}' for h in steps))} s (scenario); "
+             f"{escape(', '.join(f'{h:g}' for h in smooth_steps))} s (contact-free). The order is from the two finest "
              "steps.</p>", order_table,
-             _img(folder / "methods_convergence.png", "Errors against the exact solution, log-log, with slopes 1, 2, 4."),
+             figure_html(folder / "methods_convergence.png", "Errors against the exact solution, log-log, with slopes 1, 2, 4."),
              "<h2>Grid Convergence Index of the peak wall force</h2>",
              "<p>Celik et al. (2008): from the three finest steps, the observed order p, the extrapolated value, "
              "GCI_fine = 1.25 |relative change| / (r^p - 1), and the asymptotic-range check GCI_32 / (r^p GCI_21), "
              "near 1 in the asymptotic range.</p>", gci_table,
              "<h2>Work and precision</h2>",
-             _img(folder / "methods_work_precision.png", "Each run's wall-force error against its wall time."),
+             figure_html(folder / "methods_work_precision.png", "Each run's wall-force error against its wall time."),
              "<h2>Energy behaviour</h2>",
-             _img(folder / "methods_energy.png", "Energy error over the run at the finest step."),
+             figure_html(folder / "methods_energy.png", "Energy error over the run at the finest step."),
              "<h2>Stability</h2>",
              f"<p>omega_max = {stability['omega_max_rad_per_s']:.2f} rad/s with the wall spring, "
              f"{stability['omega_max_without_wall_rad_per_s']:.2f} rad/s without. The seed's wall acts only in "

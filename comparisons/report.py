@@ -65,10 +65,10 @@ SECTIONS = {"summary": "Summary in the seed's terms", "metrics": "Every metric",
 
 
 def _h2(key: str) -> str:
-    return f"<h2 id='{key}'>{_e(SECTIONS[key])}</h2>"
+    return f"<h2 id='{key}'>{escape(SECTIONS[key])}</h2>"
 
 
-def _e(text: Any) -> str:
+def escape(text: Any) -> str:
     return html.escape(str(text))
 
 
@@ -76,9 +76,9 @@ def _num(value: float | None, digits: int = 6) -> str:
     return "not defined" if value is None else f"{value:.{digits}g}"
 
 
-def _table(header: list[str], rows: list[list[str]], numeric_from: int = 1) -> str:
+def html_table(header: list[str], rows: list[list[str]], numeric_from: int = 1) -> str:
     """Rows of already-escaped HTML cells; a cell given as (html, css class) gets that class."""
-    out = ["<table><tr>" + "".join(f"<th>{_e(h)}</th>" for h in header) + "</tr>"]
+    out = ["<table><tr>" + "".join(f"<th>{escape(h)}</th>" for h in header) + "</tr>"]
     for row in rows:
         cells = []
         for i, cell in enumerate(row):
@@ -89,19 +89,27 @@ def _table(header: list[str], rows: list[list[str]], numeric_from: int = 1) -> s
     return "\n".join(out + ["</table>"])
 
 
+def figure_html(path: Path, caption: str) -> str:
+    """A PNG embedded in the page (so the page stands alone), captioned, linked to its file."""
+    data = base64.b64encode(Path(path).read_bytes()).decode("ascii")
+    name = Path(path).name
+    return (f"<figure><img src='data:image/png;base64,{data}' alt='{escape(name)}'>"
+            f"<figcaption>{escape(caption)} <a href='{escape(name)}'>{escape(name)}</a></figcaption></figure>")
+
+
 def _seed_terms(results: dict[str, Any]) -> str:
-    rows = [[_e(name)] + [_num(r["metrics"].get(k)) if r["metrics"] else _e(r["status"]) for k, _ in SEED_TERMS]
+    rows = [[escape(name)] + [_num(r["metrics"].get(k)) if r["metrics"] else escape(r["status"]) for k, _ in SEED_TERMS]
             for name, r in results["runs"].items()]
     header = ["run"] + [f"{label} ({DEFINITIONS[k][0]})" for k, label in SEED_TERMS]
-    return _table(header, rows)
+    return html_table(header, rows)
 
 
 def _all_metrics(results: dict[str, Any]) -> str:
     runs = results["runs"]
-    rows = [[f"<code>{_e(k)}</code>", _e(unit), _e(definition)]
-            + [_num(r["metrics"][k]) if k in r["metrics"] else _e(r["status"]) for r in runs.values()]
+    rows = [[f"<code>{escape(k)}</code>", escape(unit), escape(definition)]
+            + [_num(r["metrics"][k]) if k in r["metrics"] else escape(r["status"]) for r in runs.values()]
             for k, (unit, definition) in DEFINITIONS.items()]
-    return _table(["metric", "unit", "definition"] + list(runs), rows, numeric_from=3)
+    return html_table(["metric", "unit", "definition"] + list(runs), rows, numeric_from=3)
 
 
 def _verdict_class(entry: dict[str, Any]) -> str:
@@ -119,11 +127,11 @@ def _comparison(results: dict[str, Any]) -> str:
         return "<p>Only the reference ran: nothing to compare.</p>"
     rows = []
     for key in DEFINITIONS:
-        row = [f"<code>{_e(key)}</code>"]
+        row = [f"<code>{escape(key)}</code>"]
         for n in others:
             e = results["comparison"].get(n, {}).get(key)
             if e is None:
-                row.append((_e(results["runs"][n]["status"]), "num bad"))
+                row.append((escape(results["runs"][n]["status"]), "num bad"))
                 continue
             if e["abs_diff"] is None:
                 row.append(("ok (not defined)" if e["ok"] else "FAIL (defined in one run only)", _verdict_class(e)))
@@ -136,12 +144,12 @@ def _comparison(results: dict[str, Any]) -> str:
     legend = ("<p class='small'>Each cell: verdict, relative difference from the reference / relative "
               "tolerance. Colour: dark green under a tenth of the tolerance, light green under half, "
               "amber up to the tolerance, red outside it.</p>")
-    return legend + _table(["metric"] + others, rows)
+    return legend + html_table(["metric"] + others, rows)
 
 
 def _bases(results: dict[str, Any]) -> str:
-    items = [f"<li><b>{_e(n)}</b> ({_e(r['tolerance_basis']['kind'])}, safety {r['tolerance_basis']['safety']:g}): "
-             f"{_e(r['tolerance_basis']['reason'])}.</li>" for n, r in results["runs"].items() if "tolerance_basis" in r]
+    items = [f"<li><b>{escape(n)}</b> ({escape(r['tolerance_basis']['kind'])}, safety {r['tolerance_basis']['safety']:g}): "
+             f"{escape(r['tolerance_basis']['reason'])}.</li>" for n, r in results["runs"].items() if "tolerance_basis" in r]
     if not items:
         return ""
     return ("<p>tolerance = safety &times; |predicted &minus; reference| + 10<sup>&minus;6</sup> &times; |reference| "
@@ -165,20 +173,20 @@ def _causes(results: dict[str, Any]) -> str:
         if name.startswith("pybullet") and runs[name]["settings"].get("contact") == "native":
             k_dt = results["scenario"]["wall"]["stiffness"] * results["scenario"]["time"]["step"]
             items.append(
-                f"<b>{_e(name)}: Bullet's contact acts as an extra damper k<sub>w</sub>&thinsp;dt = {k_dt:.3g} N&thinsp;s/m.</b> "
+                f"<b>{escape(name)}: Bullet's contact acts as an extra damper k<sub>w</sub>&thinsp;dt = {k_dt:.3g} N&thinsp;s/m.</b> "
                 f"Bullet solves the soft contact implicitly, from the penetration at the end of the step. Peak "
                 f"force {_diff_text(f, 'kN')} ({100 * (f['value'] / f['reference'] - 1):+.3f} %); the reference "
                 f"with that damper predicts {(f['predicted'] - f['reference']):+.4g} kN. The energy that damper "
                 f"removes shows up as a balance error of {bal['value']:.3g} % (reference {bal['reference']:.3g} %), "
                 "because the model has no such damper.")
         elif name.startswith("pybullet"):
-            items.append(f"<b>{_e(name)}: the URDF contact with damping &minus;1000 N&thinsp;s/m</b> makes Bullet "
+            items.append(f"<b>{escape(name)}: the URDF contact with damping &minus;1000 N&thinsp;s/m</b> makes Bullet "
                          "apply the explicit penalty force, as the reference does. This is an implementation detail "
                          f"of Bullet's solver, not physics. Peak force differs by {f['rel_diff']:.1e} (relative).")
         elif name.startswith("exudyn") and solver == "VelocityVerlet":
             start = runs[name]["settings"].get("start")
             items.append(
-                f"<b>{_e(name)}: velocity Verlet samples velocities half a step from semi-implicit Euler.</b> "
+                f"<b>{escape(name)}: velocity Verlet samples velocities half a step from semi-implicit Euler.</b> "
                 f"Final kinetic energy {_diff_text(ke, 'J', 1e3)} (predicted {1e3 * (ke['predicted'] - ke['reference']):+.4g} J, "
                 f"from v + dt/2 a); energy balance error {bal['value']:.3g} % against the reference's "
                 f"{bal['reference']:.3g} % (velocity Verlet's energy error is second order without dampers). "
@@ -186,16 +194,16 @@ def _causes(results: dict[str, Any]) -> str:
                    if start == "staggered" else "Its positions are the reference's when a<sub>0</sub> = 0; here ")
                 + f"peak force differs by {f['rel_diff']:.1e} (relative).")
         elif solver == "ExplicitEuler":
-            items.append(f"<b>{_e(name)}: forward Euler gains energy</b> on an undamped oscillator at any step. "
+            items.append(f"<b>{escape(name)}: forward Euler gains energy</b> on an undamped oscillator at any step. "
                          f"Its energy balance error is {bal['value']:.3g} % (reference {bal['reference']:.3g} %), "
                          f"and its peak force {_diff_text(f, 'kN')}.")
         else:
-            items.append(f"<b>{_e(name)}: another method for the same model.</b> It differs by its own and the "
+            items.append(f"<b>{escape(name)}: another method for the same model.</b> It differs by its own and the "
                          f"reference's discretisation error: peak force {_diff_text(f, 'kN')}, energy balance "
                          f"error {bal['value']:.3g} % (reference {bal['reference']:.3g} %).")
     for name, r in runs.items():
         if r["status"] != "ok":
-            items.append(f"<b>{_e(name)}: {_e(r['status'])}.</b> {_e(r.get('error', ''))}")
+            items.append(f"<b>{escape(name)}: {escape(r['status'])}.</b> {escape(r.get('error', ''))}")
     return "<ul>" + "".join(f"<li>{i}</li>" for i in items) + "</ul>" if items else "<p>No other runs.</p>"
 
 
@@ -208,40 +216,40 @@ def _claims(results: dict[str, Any]) -> str:
                              else f"&gt; {lo:g} {u}" if lo is not None else f"&lt; {hi:g} {u}")
     rows = []
     for c in rows_data:
-        row = [f"{_e(c['claim'])}<br><span class='small'>{_e(c['source'])}</span>", fmt(c["low"], c["high"], _e(c["unit"])),
-               _e(c["definition"])]
+        row = [f"{escape(c['claim'])}<br><span class='small'>{escape(c['source'])}</span>", fmt(c["low"], c["high"], escape(c["unit"])),
+               escape(c["definition"])]
         for reading in ("all", "front"):
             inside = c["inside"][reading]
             remark = c.get("remarks", {}).get(reading)
-            row.append((f"{c['values'][reading]:.4g} {_e(c['unit'])} {'inside' if inside else 'outside'}"
-                        + (f"<br><span class='small'>{_e(remark)}</span>" if remark else ""),
+            row.append((f"{c['values'][reading]:.4g} {escape(c['unit'])} {'inside' if inside else 'outside'}"
+                        + (f"<br><span class='small'>{escape(remark)}</span>" if remark else ""),
                         "num in" if inside else "num out"))
         rows.append(row)
     neither = sorted({c["claim"] for c in rows_data if not any(c["inside"].values())}
                      - {c["claim"] for c in rows_data if any(c["inside"].values())})
     only = {r: sorted({c["claim"] for c in rows_data if c["inside"][r] and not c["inside"]["front" if r == "all" else "all"]})
             for r in ("all", "front")}
-    plain = [f"<li><b>No reading and no definition reproduces:</b> {_e('; '.join(neither))}.</li>"] if neither else []
-    plain += [f"<li>Only with <code>moving = \"{r}\"</code>: {_e('; '.join(v))}.</li>" for r, v in only.items() if v]
+    plain = [f"<li><b>No reading and no definition reproduces:</b> {escape('; '.join(neither))}.</li>"] if neither else []
+    plain += [f"<li>Only with <code>moving = \"{r}\"</code>: {escape('; '.join(v))}.</li>" for r, v in only.items() if v]
     plain.append("<li>The seed's method section sets \"initial velocities ... to zero for all masses except "
                  "the front mass\", yet its 100.8 kJ is the whole vehicle at 12 m/s (its text also says "
                  "1440 kg, which would give 103.7 kJ). The two readings cannot both hold.</li>")
     note = ("<p class='small'>Each claim is evaluated with the reference at the seed's parameters, under both "
             "readings of its text and under every metric definition its words allow.</p>")
-    return (note + _table(["claim (where)", "claimed", "definition used", "moving = all", "moving = front"], rows,
+    return (note + html_table(["claim (where)", "claimed", "definition used", "moving = all", "moving = front"], rows,
                           numeric_from=3) + "<ul>" + "".join(plain) + "</ul>")
 
 
 def _facts(results: dict[str, Any], model: Model) -> str:
     runs = results["runs"]
-    text = lambda s: (_e(s), "")  # noqa: E731  (wrapping text, not a number)
-    rows = [[_e(n), _e(r["status"]), f"{r.get('wall_time_s', float('nan')):.3f}",
+    text = lambda s: (escape(s), "")  # noqa: E731  (wrapping text, not a number)
+    rows = [[escape(n), escape(r["status"]), f"{r.get('wall_time_s', float('nan')):.3f}",
              text(", ".join(f"{k} {v}" for k, v in r.get("versions", {}).items())),
              text("; ".join(f"{k}={v}" for k, v in r.get("settings", {}).items()))] for n, r in runs.items()]
-    return (_table(["run", "status", "wall time (s)", "versions", "settings"], rows, numeric_from=2)
-            + f"<p>crashval {_e(results['crashval_version'])}, run {_e(results['created'])}. Reproduce: "
-            f"<code>{_e(results.get('command', 'crashval run'))}</code></p>"
-            + f"<p>Scenario:</p><pre>{_e(to_toml(model))}</pre>")
+    return (html_table(["run", "status", "wall time (s)", "versions", "settings"], rows, numeric_from=2)
+            + f"<p>crashval {escape(results['crashval_version'])}, run {escape(results['created'])}. Reproduce: "
+            f"<code>{escape(results.get('command', 'crashval run'))}</code></p>"
+            + f"<p>Scenario:</p><pre>{escape(to_toml(model))}</pre>")
 
 
 def build(results: dict[str, Any], trajectories: dict[str, Trajectory], folder: Path,
@@ -255,13 +263,13 @@ def build(results: dict[str, Any], trajectories: dict[str, Trajectory], folder: 
     shown = {n: t for n, t in trajectories.items() if results["runs"][n]["status"] == "ok"}
     overlay = {n: r["histories"] for n, r in baseline["runs"].items()} if baseline else None
     images = figures.render(model, shown, folder, overlay) if shown else []
-    body = [f"<h1>crashval: {_e(model.name)}</h1>"]
+    body = [f"<h1>crashval: {escape(model.name)}</h1>"]
     if model.description:
-        body.append(f"<p>{_e(model.description[0].upper() + model.description[1:])}.</p>")
-    body.append(f"<p>{_e(scenario_line(results))}</p>")
+        body.append(f"<p>{escape(model.description[0].upper() + model.description[1:])}.</p>")
+    body.append(f"<p>{escape(scenario_line(results))}</p>")
     body.append(check_html)
-    body.append(f"<p class='verdict {'pass' if results['ok'] else 'fail'}'>{_e(verdict(results))}</p>")
-    body.append("<nav class='small'>" + " &middot; ".join(f"<a href='#{k}'>{_e(t)}</a>" for k, t in SECTIONS.items())
+    body.append(f"<p class='verdict {'pass' if results['ok'] else 'fail'}'>{escape(verdict(results))}</p>")
+    body.append("<nav class='small'>" + " &middot; ".join(f"<a href='#{k}'>{escape(t)}</a>" for k, t in SECTIONS.items())
                 + "</nav>")
     body += [_h2("summary"), _seed_terms(results), _h2("metrics"), _all_metrics(results),
              _h2("comparison"), _comparison(results), _bases(results)]
@@ -270,21 +278,18 @@ def build(results: dict[str, Any], trajectories: dict[str, Trajectory], folder: 
                  "<p>ISO/TS 18571 (TU Graz's objective_rating_metrics) of each run's wall force, front "
                  "displacement and rear velocity against the reference's, resampled at 10 kHz; grades: excellent "
                  "&gt; 0.94, good &gt; 0.8, fair &gt; 0.58, else poor. Errors are normalised by the reference's "
-                 "largest value.</p>", _table(RATING_HEADER, rating_rows(results["ratings"]), numeric_from=2)]
+                 "largest value.</p>", html_table(RATING_HEADER, rating_rows(results["ratings"]), numeric_from=2)]
     notes = sorted({part for c in results["comparison"].values() for e in c.values()
                     for part in (e.get("note") or "").split("; ") if part})
     if notes:
-        body.append("<ul>" + "".join(f"<li>{_e(n)}</li>" for n in notes) + "</ul>")
+        body.append("<ul>" + "".join(f"<li>{escape(n)}</li>" for n in notes) + "</ul>")
     body += [_h2("causes"), _causes(results), _h2("figures")]
-    for name in images:
-        data = base64.b64encode((folder / name).read_bytes()).decode("ascii")
-        body.append(f"<figure><img src='data:image/png;base64,{data}' alt='{_e(name)}'>"
-                    f"<figcaption>{_e(CAPTIONS[name])} <a href='{_e(name)}'>{_e(name)}</a></figcaption></figure>")
+    body += [figure_html(folder / name, CAPTIONS[name]) for name in images]
     if not images:
         body.append("<p>No run finished: nothing to plot.</p>")
     body += [_h2("claims"), _claims(results), _h2("facts"), _facts(results, model)]
     page = ("<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'>"
-            f"<meta name='viewport' content='width=device-width, initial-scale=1'><title>crashval: {_e(model.name)}</title>"
+            f"<meta name='viewport' content='width=device-width, initial-scale=1'><title>crashval: {escape(model.name)}</title>"
             f"<style>{CSS}</style></head><body>\n" + "\n".join(body) + "\n</body></html>\n")
     index = folder / "index.html"
     index.write_text(page)
