@@ -81,15 +81,13 @@ def preset_names() -> list[str]:
 
 def load_preset(name: str) -> Model:
     """The shipped preset `name` as a Model; ModelError if there is none."""
-    if name not in preset_names():
-        raise ModelError("--preset", f"unknown preset {name!r}; allowed: {', '.join(preset_names())}")
-    text = resources.files(__package__).joinpath("presets", f"{name}.toml").read_text()
-    return load_text(text, default_name=name)
+    return load_text(preset_text(name), default_name=name)
 
 
 def preset_text(name: str) -> str:
-    """The TOML text of preset `name`."""
-    load_preset(name)  # validates the name
+    """The TOML text of preset `name`; ModelError if there is none."""
+    if name not in preset_names():
+        raise ModelError("--preset", f"unknown preset {name!r}; allowed: {', '.join(preset_names())}")
     return resources.files(__package__).joinpath("presets", f"{name}.toml").read_text()
 
 
