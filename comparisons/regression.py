@@ -296,6 +296,9 @@ def junit_xml(cases: list[dict[str, Any]], suite: str) -> str:
     return '<?xml version="1.0" encoding="utf-8"?>\n' + ET.tostring(root, encoding="unicode") + "\n"
 
 
+CELL_HEADER = ["run", "quantity", "baseline", "now", "difference", "tolerance", "difference / tolerance"]
+
+
 def _cells(c: dict[str, Any]) -> list[str]:
     if c["kind"] == "metric" and "diff" in c:
         unit = c["unit"]
@@ -328,28 +331,24 @@ def markdown(cases: list[dict[str, Any]], baseline_path: str, doc: dict[str, Any
     out += ["Engine and crashval versions against the baseline:", ""]
     out += [f"- {line}" for line in versions] or ["- unchanged"]
     out += ["", "Scenario against the baseline's:", ""] + ([f"- {line}" for line in scenario] or ["- unchanged"])
-    header = ["run", "quantity", "baseline", "now", "difference", "tolerance", "difference / tolerance"]
     if moved:
-        out += ["", "## What moved (worst first)", "", _table(header, [_cells(c) for c in moved])]
+        out += ["", "## What moved (worst first)", "", _table(CELL_HEADER, [_cells(c) for c in moved])]
         out += ["", "Messages:", ""] + [f"- {c['run']} {c['quantity']}: {c['message']}" for c in moved]
-    out += ["", "## Everything that held", "", _table(header, [_cells(c) for c in held]) if held else "nothing", ""]
+    out += ["", "## Everything that held", "", _table(CELL_HEADER, [_cells(c) for c in held]) if held else "nothing", ""]
     return "\n".join(out)
 
 
 def check_html(cases: list[dict[str, Any]], baseline_path: str, versions: list[str], scenario: list[str]) -> str:
     """The check's verdict, changes and moved quantities, for the top of the HTML report."""
-    import html
+    from .report import escape as e
+    from .report import html_table
 
     moved = [c for c in cases if not c["ok"]]
-    e = html.escape
     parts = [f"<h2 id='check'>Check against the baseline</h2><p class='verdict {'fail' if moved else 'pass'}'>"
              + (f"FAIL: {len(moved)} of {len(cases)} moved" if moved else f"PASS: all {len(cases)} held")
              + f" (baseline <code>{e(baseline_path)}</code>; grey dotted lines in figures 1, 2 and 4)</p>"]
     parts.append("<ul>" + "".join(f"<li>{e(x)}</li>" for x in versions + scenario) + "</ul>" if versions or scenario
                  else "<p>Versions and scenario as in the baseline.</p>")
     if moved:
-        rows = "".join("<tr>" + "".join(f"<td>{e(str(x))}</td>" for x in _cells(c)) + "</tr>" for c in moved)
-        head = "".join(f"<th>{h}</th>" for h in ["run", "quantity", "baseline", "now", "difference", "tolerance",
-                                                  "difference / tolerance"])
-        parts.append(f"<table><tr>{head}</tr>{rows}</table>")
+        parts.append(html_table(CELL_HEADER, [[e(x) for x in _cells(c)] for c in moved], numeric_from=len(CELL_HEADER)))
     return "\n".join(parts)
