@@ -16,7 +16,12 @@ $(BIN)/crashval: pyproject.toml
 run: $(BIN)/crashval
 	$(BIN)/crashval run --preset seed
 
+# ruff first (seconds), then every test, the slow ones too (what CI runs). A quicker loop
+# while working: $(BIN)/python -m pytest -m "not slow". Regenerate the pinned expected
+# values on purpose with $(BIN)/python -m pytest --force-regen, then review the diff of
+# tests/expected.json.
 test: $(BIN)/crashval
+	$(BIN)/ruff check .
 	$(BIN)/python -m pytest
 
 bench: $(BIN)/crashval
@@ -26,7 +31,8 @@ bench: $(BIN)/crashval
 	$(BIN)/python benchmarks/bench_sweep.py
 
 # numba's cache (cache=True) is keyed on each function's own file: after editing a compiled
-# helper (reference/integrators/forces.py), the cached callers in other files are stale.
+# helper (reference/integrators/forces.py), the cached callers in other files are stale;
+# after a module is renamed or moved, its cache names the old module.
 clean:
 	rm -rf $(VENV) reports/seed reports/seed-front reports/test-artifacts
 	find . -name '*.nbi' -o -name '*.nbc' | xargs rm -f

@@ -8,9 +8,9 @@ once-a-step commit cost.
 
 Each time is the best of N runs after three warm-up runs: the first pays numba's
 compilation or cache load and the engines' imports, and the next ones let the allocator
-settle (the seed's histories are 5 MB a run; the first few dozen runs take up to 2x longer while
-glibc still maps fresh pages for them). The first run after compilation is printed too. Every run records the full histories: every mass,
-every step. The issue's target: the reference's seed run under 5 ms.
+settle (the seed's histories are 5 MB a run; the first few dozen runs take up to 2x longer
+while glibc still maps fresh pages for them). The first run after compilation is printed
+too. Every run records the full histories: every mass, every step. The issue's target: the reference's seed run under 5 ms.
 """
 
 from __future__ import annotations
@@ -19,8 +19,7 @@ import argparse
 import dataclasses
 import time
 
-import engines
-import reference
+from crashval import engines, reference
 
 TARGET_S = 5e-3
 
@@ -49,7 +48,7 @@ def main() -> None:
     start = time.perf_counter()
     reference.solve(model)
     first = time.perf_counter() - start
-    times = {name: best_time(lambda: engines.run(model, name), args.repeat) for name in runs}
+    times = {name: best_time(lambda name=name: engines.run(model, name), args.repeat) for name in runs}
     metrics_time = best_time(lambda: reference.compute(model, engines.run(model, "reference")), args.repeat) \
         - times["reference"]
     for name, t in times.items():

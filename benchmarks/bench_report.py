@@ -11,23 +11,20 @@ import tempfile
 import time
 from pathlib import Path
 
-from comparisons import report
-from comparisons.runs import run_all, run_names
-from reference import load_preset
+import crashval
 
 TARGET_S = 15.0
 
 
 def main() -> None:
-    model = load_preset("seed")
     start = time.perf_counter()
-    results, trajectories = run_all(model, run_names(None))
+    results = crashval.run("seed")
     run_time = time.perf_counter() - start
     with tempfile.TemporaryDirectory() as tmp:
         start = time.perf_counter()
-        report.build(results, trajectories, Path(tmp))
+        results.report(Path(tmp))
         build = time.perf_counter() - start
-    print(f"seed: runs {run_time:.2f} s, report (7 figures + index.html) {build:.2f} s, "
+    print(f"seed: runs {run_time:.2f} s, report (8 figures + index.html) {build:.2f} s, "
           f"{build / run_time:.1f} x the runs")
     print(f"target: report under {TARGET_S:g} s: {'met' if build < TARGET_S else 'NOT met'} ({build:.2f} s)")
 

@@ -19,10 +19,10 @@ import time
 
 import numba
 
-import reference
-from reference import batch
-from comparisons import sweep
-from comparisons.store import Store
+from crashval import reference
+from crashval.comparisons.sweep import chunk, spec
+from crashval.comparisons.sweep.store import Store
+from crashval.reference import batch
 
 TARGET = (10_000, 10.0)  # variants, s
 
@@ -31,7 +31,7 @@ def sweep_time(varies, how, dask=None) -> float:
     with tempfile.TemporaryDirectory() as tmp:
         store = Store(os.path.join(tmp, "s.sqlite"), [v.name for v in varies], {"bench": how})
         start = time.perf_counter()
-        sweep.run(reference.load_preset("seed"), varies, how, store, dask=dask, progress=_Quiet)
+        chunk.run(reference.load_preset("seed"), varies, how, store, dask=dask, progress=_Quiet)
         elapsed = time.perf_counter() - start
         store.close()
     return elapsed
@@ -51,11 +51,11 @@ def main() -> None:
     args = parser.parse_args()
     side = max(1, round(args.variants ** (1 / 3)))
     seed = reference.load_preset("seed")
-    varies = [sweep.parse_vary(f"vehicle.stiffness=4e5:1.6e6:{side}", seed),
-              sweep.parse_vary(f"impact.speed=8:20:{side}", seed),
-              sweep.parse_vary(f"vehicle.damping=100:2000:{side}", seed)]
+    varies = [spec.parse_vary(f"vehicle.stiffness=4e5:1.6e6:{side}", seed),
+              spec.parse_vary(f"impact.speed=8:20:{side}", seed),
+              spec.parse_vary(f"vehicle.damping=100:2000:{side}", seed)]
     count = side ** 3
-    sweep.run_chunk(reference.scenario.to_dict(seed), varies, list(enumerate(sweep.sample(varies, "grid")))[:8])
+    chunk.run_chunk(reference.scenario.to_dict(seed), varies, list(enumerate(spec.sample(varies, "grid")))[:8])
     cores = numba.config.NUMBA_NUM_THREADS
     rates = {}
     for threads in sorted({1, cores}):
@@ -63,7 +63,7 @@ def main() -> None:
         rates[f"batch kernel, {threads} core{'s' * (threads > 1)}"] = count / sweep_time(varies, "grid")
     numba.set_num_threads(cores)
     rates["batch kernel, Dask LocalCluster (incl. start)"] = count / sweep_time(varies, "grid", dask="local")
-    loop = [sweep.build(reference.scenario.to_dict(seed), varies, p) for p in sweep.sample(varies, "grid")[:200]]
+    loop = [spec.build(reference.scenario.to_dict(seed), varies, p) for p in spec.sample(varies, "grid")[:200]]
     start = time.perf_counter()
     for model in loop:
         reference.compute(model, reference.solve(model))

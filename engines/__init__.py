@@ -1,69 +1,101 @@
-"""Engine adapters, registered by name: each one function (model, settings) -> Trajectory.
+"""Engines, registered by name; the contract each keeps is written in `base.Engine`.
 
 A run is named `engine` or `engine:variant` (for example `exudyn:rk44`, `pybullet:exact`).
-The reference is registered too, so every run goes through the same door. The engines'
-own packages are imported only when a run starts.
+The reference is registered too, so every run goes through the same door. An engine's own
+package is imported only when one of its runs starts. A package outside crashval adds an
+engine through the entry-point group `crashval.engines` (an `Engine`, or a callable
+returning one), or at run time with `register`.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import Any, Callable
+from importlib.metadata import entry_points
+from typing import Any
 
-from reference import DEFAULT_METHOD, METHODS, Model, Trajectory, check_method, solve
+from crashval.reference import Model, Trajectory
 
-from . import exudyn_engine, pybullet_engine
+from . import exudyn_engine, pybullet_engine, reference_engine
+from .base import (
+    ANOTHER_METHOD,
+    DISCRETISATION,
+    IDENTICAL,
+    MECHANISM,
+    SAME_EQUATIONS,
+    Basis,
+    Engine,
+    Variant,
+    another_method,
+)
 
+ENTRY_POINT_GROUP = "crashval.engines"
 
-@dataclass(frozen=True)
-class ReferenceSettings:
-    """method: a key of reference.METHODS."""
+__all__ = ["ANOTHER_METHOD", "DISCRETISATION", "ENTRY_POINT_GROUP", "IDENTICAL", "MECHANISM", "SAME_EQUATIONS",
+           "Basis", "Engine", "UnknownRun", "Variant", "allowed_runs", "another_method", "canonical", "default_runs",
+           "parse", "register", "registry", "run", "study_runs", "unregister", "variant_of"]
 
-    method: str = DEFAULT_METHOD
-
-
-def _reference_settings(variant: str) -> ReferenceSettings:
-    return ReferenceSettings(method=check_method(variant or DEFAULT_METHOD))
-
-
-@dataclass(frozen=True)
-class Engine:
-    """name; variants: accepted variant names ("" is the default); settings: variant ->
-    settings object; run: (model, settings) -> Trajectory."""
-
-    name: str
-    variants: tuple[str, ...]
-    settings: Callable[[str], Any]
-    run: Callable[[Model, Any], Trajectory]
-
-
-REGISTRY: dict[str, Engine] = {
-    "reference": Engine("reference", tuple(m for m in METHODS if m != DEFAULT_METHOD),
-                        _reference_settings, lambda model, s: solve(model, s.method)),
-    "exudyn": Engine("exudyn", tuple(s for s in exudyn_engine.SOLVERS if s != exudyn_engine.DEFAULT_SOLVER)
-                     + (exudyn_engine.SE_START,),
-                     exudyn_engine.settings, exudyn_engine.run),
-    "pybullet": Engine("pybullet", ("exact",), pybullet_engine.settings, pybullet_engine.run),
-}
-
-DEFAULT_RUNS = ("reference", "exudyn", "pybullet", "pybullet:exact")
+_REGISTRY: dict[str, Engine] = {e.name: e for e in (reference_engine.ENGINE, exudyn_engine.ENGINE,
+                                                   pybullet_engine.ENGINE)}
+_PLUGINS: list[bool] = []  # loaded once, on first use
 
 
 class UnknownRun(ValueError):
     """A run name that no registered engine and variant answers to."""
 
 
+def register(engine: Engine) -> Engine:
+    """Add `engine` to the registry under its name (ValueError if the name is taken)."""
+    registry()
+    if engine.name in _REGISTRY:
+        raise ValueError(f"an engine named {engine.name!r} is registered already")
+    if not engine.variants or engine.variants[0].name != "":
+        raise ValueError(f"engine {engine.name!r}: its first variant must be the default, named \"\"")
+    _REGISTRY[engine.name] = engine
+    return engine
+
+
+def unregister(name: str) -> None:
+    """Remove the engine `name` (the reference stays: every comparison needs it)."""
+    if name == "reference":
+        raise ValueError("the reference cannot be unregistered")
+    _REGISTRY.pop(name, None)
+
+
+def registry() -> dict[str, Engine]:
+    """Every registered engine by name, the entry-point group's loaded on first use."""
+    if not _PLUGINS:
+        _PLUGINS.append(True)
+        for point in entry_points(group=ENTRY_POINT_GROUP):
+            engine = point.load()
+            register(engine if isinstance(engine, Engine) else engine())
+    return _REGISTRY
+
+
+def _names(engine: Engine) -> list[str]:
+    return [engine.name if not v.name else f"{engine.name}:{v.name}" for v in engine.variants]
+
+
 def allowed_runs() -> list[str]:
-    """Every accepted run name."""
-    return [name for e in REGISTRY.values() for name in [e.name] + [f"{e.name}:{v}" for v in e.variants]]
+    """Every accepted run name (parameterised families by their listed member)."""
+    return [name for e in registry().values() for name in _names(e)]
+
+
+def default_runs() -> list[str]:
+    """The runs `crashval run` makes when none are named, the reference first."""
+    return [name for e in registry().values() for v, name in zip(e.variants, _names(e)) if v.default]
+
+
+def study_runs() -> list[str]:
+    """The runs of `crashval converge` when none are named."""
+    return [name for e in registry().values() for v, name in zip(e.variants, _names(e)) if v.study]
 
 
 def parse(run_name: str) -> tuple[Engine, str, Any]:
     """`engine[:variant]` -> (engine, variant, settings); UnknownRun if not registered."""
     engine_name, _, variant = run_name.partition(":")
-    if engine_name not in REGISTRY:
+    engines = registry()
+    if engine_name not in engines:
         raise UnknownRun(f"unknown run {run_name!r}; allowed: {', '.join(allowed_runs())}")
-    engine = REGISTRY[engine_name]
+    engine = engines[engine_name]
     try:
         return engine, variant, engine.settings(variant)
     except ValueError as exc:
@@ -73,8 +105,16 @@ def parse(run_name: str) -> tuple[Engine, str, Any]:
 def canonical(run_name: str) -> str:
     """The run's name with a default variant dropped (`exudyn:velocityverlet` -> `exudyn`)."""
     engine, variant, config = parse(run_name)
-    default = engine.settings("")
-    return engine.name if config == default else f"{engine.name}:{variant}"
+    return engine.name if config == engine.settings("") else f"{engine.name}:{variant}"
+
+
+def variant_of(run_name: str) -> Variant:
+    """The facts (order, tolerance basis, cause) of a run; UnknownRun if not registered."""
+    engine, variant, _ = parse(canonical(run_name))
+    try:
+        return engine.variant(variant)
+    except KeyError:
+        raise UnknownRun(f"{run_name!r}: engine {engine.name!r} lists no facts for variant {variant!r}") from None
 
 
 def run(model: Model, run_name: str) -> Trajectory:

@@ -9,13 +9,17 @@ displacement reaches -gap: the limit stop's lower bound.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import io
 import sys
 from dataclasses import dataclass
 
 import numpy as np
 
-from reference import Model, Trajectory, staggered_start
+from crashval.reference import Model, Trajectory, compute, solve, staggered_start
+from crashval.reference.metrics import wall_force
+
+from .base import ANOTHER_METHOD, MECHANISM, Basis, Engine, Variant, another_method
 
 # Exudyn solver names accepted as variants (lower case) -> exudyn.DynamicSolverType name.
 SOLVERS = {s.lower(): s for s in ("VelocityVerlet", "ExplicitEuler", "ExplicitMidpoint", "RK33", "RK44",
@@ -60,6 +64,8 @@ def run(model: Model, config: ExudynSettings) -> Trajectory:
     import exudyn as exu
     from exudyn import itemInterface as ii
 
+    if config.start == "staggered" and model.occupant is not None:
+        raise NotImplementedError("the staggered start is for the chain alone (no occupant)")
     sc = exu.SystemContainer()  # must stay referenced while mbs lives
     mbs = sc.AddSystem()
     x0, v0 = model.x0, (staggered_start(model) if config.start == "staggered" else model.v0)
@@ -71,6 +77,7 @@ def run(model: Model, config: ExudynSettings) -> Trajectory:
     springs = [mbs.AddObject(ii.ObjectConnectorCoordinateSpringDamper(
         markerNumbers=[markers[i], markers[i + 1]], stiffness=k, damping=c, offset=0.0))
         for i, (k, c) in enumerate(zip(model.stiffness, model.damping))]
+    handles = []  # symbolic user functions: each must stay referenced while the system lives
     plastic = _Plastic(model, mbs, springs) if model.has_crush else None
     if plastic:
         mbs.SetPreStepUserFunction(plastic.commit)
@@ -83,7 +90,7 @@ def run(model: Model, config: ExudynSettings) -> Trajectory:
         wall = mbs.AddObject(ii.ObjectConnectorCoordinateSpringDamper(
             markerNumbers=[ground_marker, markers[0]], stiffness=model.wall_stiffness,
             damping=model.wall_damping, offset=0.0))
-        wall_law = _symbolic(mbs, wall, _one_sided(model.wall_stiffness, model.wall_damping, model.gap))
+        handles.append(_symbolic(mbs, wall, _one_sided(model.wall_stiffness, model.wall_damping, model.gap)))
     else:
         data = mbs.AddNode(ii.NodeGenericData(numberOfDataCoordinates=3, initialCoordinates=[0.0, 0.0, 0.0]))
         # The stop acts on (front displacement - ground) below -gap: penetration = -gap - u_front.
@@ -103,7 +110,7 @@ def run(model: Model, config: ExudynSettings) -> Trajectory:
             belt = mbs.AddObject(ii.ObjectConnectorCoordinateSpringDamper(
                 markerNumbers=[markers[j], occ_marker], stiffness=occupant.stiffness, damping=occupant.damping,
                 offset=0.0))
-            belt_law = _symbolic(mbs, belt, _one_sided(occupant.stiffness, occupant.damping, occupant.slack))
+            handles.append(_symbolic(mbs, belt, _one_sided(occupant.stiffness, occupant.damping, occupant.slack)))
         else:
             belt_data = mbs.AddNode(ii.NodeGenericData(numberOfDataCoordinates=3, initialCoordinates=[0.0, 0.0, 0.0]))
             mbs.AddObject(ii.ObjectConnectorCoordinateSpringDamperExt(
@@ -231,7 +238,7 @@ class _Plastic:
     def __init__(self, model: Model, mbs, springs: list[int]):
         from exudyn import symbolic as esym
 
-        from reference.crush import commit, pack
+        from crashval.reference.crush import commit, pack
 
         self.model, self.commit_sets = model, commit
         self.crush = pack(model.crush, model.n - 1)
@@ -262,3 +269,64 @@ class _Plastic:
         for i, variable in self.sets.items():
             variable.SetValue(float(p[i]))
         return True
+
+
+def _force_at_samples(model: Model, traj: Trajectory) -> Trajectory:
+    """`traj` with its wall force evaluated at its own sampled (x, v), as Exudyn's Force
+    sensor does. Exudyn's step uses the half-step velocity, its sample the full-step one:
+    with a wall damper the two differ by c_w dt/2 a_0 (without one they are equal)."""
+    if not model.wall_damping:
+        return traj
+    return dataclasses.replace(traj, wall_force=wall_force(model, traj.x[:, 0], traj.v[:, 0]))
+
+
+def _half_step_verlet(model: Model) -> dict[str, float | None]:
+    """The reference's half-step velocity Verlet, sampled as Exudyn samples."""
+    return compute(model, _force_at_samples(model, solve(model, "velocity-verlet-half-step")))
+
+
+def _half_step_velocities(model: Model) -> dict[str, float | None]:
+    """Semi-implicit Euler's positions with velocity Verlet's velocities: v + dt/2 a, and at
+    t = 0 the staggered start itself; sampled as Exudyn samples."""
+    traj = solve(model)
+    v = traj.v + model.step / 2 * traj.a
+    v[0] = staggered_start(model)
+    return compute(model, _force_at_samples(model, dataclasses.replace(traj, v=v)))
+
+
+def _velocity_verlet(model: Model, comparison: dict, settings: dict) -> tuple[str, str]:
+    f, ke, bal = (comparison[k] for k in ("peak_contact_force_kN", "final_kinetic_energy_kJ",
+                                          "energy_balance_error_pct"))
+    positions = ("Started on the reference's staggered grid, its positions are the reference's: "
+                 if settings.get("start") == "staggered" else "Its positions are the reference's when a_0 = 0; here ")
+    return ("velocity Verlet samples velocities half a step from semi-implicit Euler.",
+            f"Final kinetic energy {1e3 * (ke.value - ke.reference):+.4g} J (predicted "
+            f"{1e3 * (ke.predicted - ke.reference):+.4g} J, from v + dt/2 a); energy balance error {bal.value:.3g} % "
+            f"against the reference's {bal.reference:.3g} % (velocity Verlet's energy error is second order without "
+            f"dampers). {positions}peak force differs by {f.rel_diff:.1e} (relative).")
+
+
+def _forward_euler(model: Model, comparison: dict, settings: dict) -> tuple[str, str]:
+    f, bal = comparison["peak_contact_force_kN"], comparison["energy_balance_error_pct"]
+    return ("forward Euler gains energy on an undamped oscillator at any step.",
+            f"Its energy balance error is {bal.value:.3g} % (reference {bal.reference:.3g} %), and its peak force "
+            f"{f.value - f.reference:+.4g} kN.")
+
+
+ORDERS = {"velocityverlet": 1, "expliciteuler": 1, "explicitmidpoint": 2, "rk33": 3, "rk44": 4, "rk67": 6,
+          "generalizedalpha": 2, "trapezoidalindex2": 2}  # nominal; VelocityVerlet first order with dampers
+STUDIED = ("velocityverlet", "expliciteuler", "rk44", "generalizedalpha", "trapezoidalindex2")
+
+ENGINE = Engine(
+    "exudyn",
+    (Variant("", ORDERS[DEFAULT_SOLVER], Basis(
+        MECHANISM, "Exudyn's VelocityVerlet is the reference's velocity Verlet step for step (positions = "
+        "semi-implicit Euler's when a_0 = 0, velocities half a step apart; its Force sensor samples a wall damper "
+        "at the full-step velocity): predicted exactly by that integrator", _half_step_verlet, 1.0),
+        _velocity_verlet, default=True),)
+    + tuple(Variant(s, ORDERS[s], ANOTHER_METHOD, _forward_euler if s == "expliciteuler" else another_method,
+                    study=s in STUDIED) for s in SOLVERS if s != DEFAULT_SOLVER)
+    + (Variant(SE_START, ORDERS[DEFAULT_SOLVER], Basis(
+        MECHANISM, "VelocityVerlet started on semi-implicit Euler's staggered grid: the reference's positions "
+        "exactly, velocities v + dt/2 a", _half_step_velocities, 1.0), _velocity_verlet, study=False),),
+    settings, run, lambda name: "" if name == DEFAULT_SOLVER else name)

@@ -23,14 +23,17 @@ over that step, so it is sample j, as the reference's F(x_j).
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import tempfile
 from dataclasses import dataclass
 
 import numpy as np
 
-from reference import Model, Trajectory
-from reference.crush import pack, step_forces
+from crashval.reference import Model, Trajectory, compute, solve
+from crashval.reference.crush import pack, step_forces
+
+from .base import MECHANISM, SAME_EQUATIONS, Basis, Engine, Variant
 
 CONTACTS = ("native", "exact")
 EXACT_CONTACT_DAMPING = -1000.0  # N s/m in the URDF; measured: -1e6 gives the same history
@@ -188,3 +191,35 @@ def _version() -> str:
     from importlib.metadata import version
 
     return version("pybullet")
+
+
+def _contact_damper(model: Model) -> dict[str, float | None]:
+    """The reference with Bullet's implicit contact as an extra wall damper k_w dt."""
+    damped = dataclasses.replace(model, wall_damping=model.wall_damping + model.wall_stiffness * model.step)
+    return compute(model, solve(damped))
+
+
+def _native(model: Model, comparison: dict, settings: dict) -> tuple[str, str]:
+    f, bal = comparison["peak_contact_force_kN"], comparison["energy_balance_error_pct"]
+    return (f"Bullet's contact acts as an extra damper k_w dt = {model.wall_stiffness * model.step:.3g} N s/m.",
+            f"Bullet solves the soft contact implicitly, from the penetration at the end of the step. Peak force "
+            f"{f.value - f.reference:+.4g} kN ({100 * (f.value / f.reference - 1):+.3f} %); the reference with that "
+            f"damper predicts {f.predicted - f.reference:+.4g} kN. The energy that damper removes shows up as a "
+            f"balance error of {bal.value:.3g} % (reference {bal.reference:.3g} %), because the model has no such "
+            "damper.")
+
+
+def _exact(model: Model, comparison: dict, settings: dict) -> tuple[str, str]:
+    return ("the URDF contact with damping -1000 N s/m",
+            "makes Bullet apply the explicit penalty force, as the reference does. This is an implementation detail "
+            f"of Bullet's solver, not physics. Peak force differs by {comparison['peak_contact_force_kN'].rel_diff:.1e} "
+            "(relative).")
+
+
+ENGINE = Engine(
+    "pybullet",
+    (Variant("", 1, Basis(MECHANISM, "Bullet's native soft contact is solved implicitly and acts as an extra wall "
+                             "damper k_w dt: predicted by the reference with that damper (a first-order model of "
+                             "Bullet's solver), x2", _contact_damper, 2.0), _native, default=True),
+     Variant("exact", 1, SAME_EQUATIONS, _exact, default=True)),
+    settings, run, lambda name: "" if name == "native" else name)

@@ -59,7 +59,7 @@ class CrushLaw:
         return None
 
     @staticmethod
-    def bilinear(stiffness: float, yield_force: float, hardening: float = 0.0) -> "CrushLaw":
+    def bilinear(stiffness: float, yield_force: float, hardening: float = 0.0) -> CrushLaw:
         """The one-number form: elastic to `yield_force` N, then `hardening` N/m."""
         d_y = yield_force / stiffness
         return CrushLaw(compression=((d_y, yield_force), (d_y + 1.0, yield_force + hardening)))

@@ -94,7 +94,7 @@ def _advance(model: Model, G, flow, z: np.ndarray, state: bool, t: float, t_end:
         if model.wall_bonded or (_penetration(model, nxt) > 0) == state:
             return nxt, state
         # The change lies in (t, t_end): find it on the exact solution, restart there.
-        g = lambda tau: _penetration(model, scipy.linalg.expm(G[state] * tau) @ z)  # noqa: E731
+        g = lambda tau, G_s=G[state], z=z: _penetration(model, scipy.linalg.expm(G_s * tau) @ z)  # noqa: E731
         lo = h * 1e-9 if g(0.0) == 0.0 else 0.0  # starting on the wall: step off it a little first
         tau = scipy.optimize.brentq(g, lo, h, xtol=1e-16, rtol=4 * np.finfo(float).eps)
         z = scipy.linalg.expm(G[state] * tau) @ z

@@ -57,10 +57,6 @@ DEFINITIONS: dict[str, tuple[str, str]] = {
                    "defined: a rear mass starting at rest, or a record that ends before the free flight "
                    "does (the reason is kept in the run's notes)"),
 }
-# Metrics that may be None (not defined for the run; compute_with_notes says why).
-OPTIONAL = ("olc_rear_g", "peak_front_deceleration_cfc60_g", "peak_front_deceleration_cfc180_g",
-            "peak_rear_deceleration_cfc60_g", "peak_rear_deceleration_cfc180_g",
-            "peak_occupant_deceleration_g", "occupant_travel_mm", "belt_peak_force_kN")
 
 
 @dataclass(frozen=True, eq=False)
@@ -180,8 +176,8 @@ def divergence_time(model: Model, traj: Trajectory) -> float | None:
 
 
 def compute(model: Model, traj: Trajectory, names=None) -> dict[str, float | None]:
-    """The pinned metrics of `traj` (see DEFINITIONS), in their stated units; None for an
-    OPTIONAL metric that is not defined for the run. `names`: only these (the filtered
+    """The pinned metrics of `traj` (see DEFINITIONS), in their stated units; None for a
+    metric that is not defined for the run (compute_with_notes says why). `names`: only these (the filtered
     decelerations and the OLC, most of the cost, are then computed only if asked for)."""
     return compute_with_notes(model, traj, names)[0]
 

@@ -1,10 +1,10 @@
-from functools import lru_cache
+import json
+from functools import cache
 from pathlib import Path
 
 import pytest
 
-import engines
-import reference
+from crashval import engines, reference
 
 ROOT = Path(__file__).resolve().parent.parent
 SCENARIOS = {"seed": lambda: reference.load_preset("seed"),
@@ -16,18 +16,18 @@ SCENARIOS = {"seed": lambda: reference.load_preset("seed"),
              "kamal-like": lambda: reference.load_preset("kamal-like")}
 
 
-@lru_cache(maxsize=None)
+@cache
 def model(name: str) -> reference.Model:
     return SCENARIOS[name]()
 
 
-@lru_cache(maxsize=None)
+@cache
 def trajectory(scenario: str, run_name: str) -> reference.Trajectory:
     """One run per (scenario, run name) per session: the PyBullet runs take 0.5 s each."""
     return engines.run(model(scenario), run_name)
 
 
-@lru_cache(maxsize=None)
+@cache
 def metrics(scenario: str, run_name: str) -> dict:
     return reference.compute(model(scenario), trajectory(scenario, run_name))
 
@@ -49,8 +49,44 @@ def write_scenario(tmp_path):
 @pytest.fixture(scope="session")
 def seed_report(tmp_path_factory):
     """A finished `crashval run --preset seed` folder, built once per session."""
-    from comparisons.cli import main
+    from crashval.cli import main
 
     out = tmp_path_factory.mktemp("report") / "seed"
     assert main(["run", "--preset", "seed", "--out", str(out)]) == 0
     return out
+
+
+# Expected values that pin today's output live in one file, regenerated on purpose:
+#     python -m pytest --force-regen     (then review `git diff tests/expected.json`)
+# Each entry: the value, its tolerance (rel and/or abs) and why that tolerance.
+EXPECTED = Path(__file__).with_name("expected.json")
+
+
+def pytest_addoption(parser):
+    parser.addoption("--force-regen", action="store_true",
+                     help="rewrite the values in tests/expected.json with what the tests measure now")
+
+
+@pytest.fixture(scope="session")
+def _expected_file(request):
+    data = json.loads(EXPECTED.read_text())
+    yield data
+    if request.config.getoption("--force-regen"):
+        EXPECTED.write_text(json.dumps(data, indent=2, sort_keys=True) + "\n")
+
+
+@pytest.fixture
+def expected(request, _expected_file):
+    """expected(key, value): `value` within the tolerance tests/expected.json gives `key`;
+    with --force-regen, the file's value becomes `value` (and a changed one fails once, to be
+    reviewed, as pytest-regressions does)."""
+    def check(key: str, value: float) -> None:
+        entry = _expected_file[key]
+        if request.config.getoption("--force-regen"):
+            old, entry["value"] = entry["value"], value
+            if old != pytest.approx(value, rel=entry.get("rel", 0), abs=entry.get("abs", 0)):
+                pytest.fail(f"{key}: regenerated, {old} -> {value}")
+            return
+        assert value == pytest.approx(entry["value"], rel=entry.get("rel", 0), abs=entry.get("abs", 0)), \
+            f"{key}: {entry['why']}"
+    return check

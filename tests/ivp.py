@@ -4,8 +4,8 @@ restarted at every contact change found by its event location."""
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from reference import Model, Trajectory
-from reference.model import damping_matrix, stiffness_matrix
+from crashval.reference import Model, Trajectory
+from crashval.reference.model import damping_matrix, stiffness_matrix
 
 
 def solve_ivp_events(model: Model, times: np.ndarray, rtol: float = 1e-13) -> Trajectory:

@@ -9,7 +9,6 @@ import shutil
 from pathlib import Path
 
 import pytest
-
 from conftest import ROOT
 
 CHROMIUM = os.environ.get("CRASHVAL_CHROMIUM") or shutil.which("chromium") or "/usr/bin/chromium"
@@ -26,6 +25,7 @@ def _browser():
     return pytest.importorskip("playwright.sync_api")
 
 
+@pytest.mark.slow
 def test_report_opens_with_every_image_loaded_and_no_console_errors(seed_report):
     sync_api = _browser()
     ARTIFACTS.mkdir(parents=True, exist_ok=True)

@@ -2,12 +2,13 @@
 
 import pytest
 
-import reference
-from comparisons.calibrate import calibrate
-from comparisons.cli import main
+from crashval import reference
+from crashval.cli import main
+from crashval.comparisons.studies.calibrate import calibrate
 
 
-def test_calibrates_stiffness_to_a_crush_and_verifies_on_every_engine(tmp_path, capsys):
+@pytest.mark.slow
+def test_calibrates_stiffness_to_a_crush_and_verifies_on_every_engine(tmp_path, capsys, expected):
     out = tmp_path / "cal.toml"
     code = main(["calibrate", "--preset", "seed", "--vary", "vehicle.stiffness", "--target", "max_crush_mm=1000",
                  "--out", str(out)])
@@ -15,17 +16,18 @@ def test_calibrates_stiffness_to_a_crush_and_verifies_on_every_engine(tmp_path, 
     m = reference.load_file(out)
     got = reference.compute(m, reference.solve(m))
     assert got["max_crush_mm"] == pytest.approx(1000, rel=0.01)
-    assert m.stiffness[0] == pytest.approx(8e5 * 3.457, rel=1e-3)  # measured factor 3.45717
+    expected("calibrate.seed_stiffness_factor_for_1000mm", m.stiffness[0] / 8e5)
     assert "every run agrees with the reference" in capsys.readouterr().out
 
 
 def test_calibrates_a_plastic_car_to_its_permanent_crush():
     m = reference.load_preset("seed-plastic")
     result = calibrate(m, {"permanent_crush_mm": 300.0}, ["vehicle.crush.yield_force"])
-    assert result["all_met"] and result["metrics"]["permanent_crush_mm"] == pytest.approx(300, rel=0.01)
-    assert result["factors"]["vehicle.crush.yield_force"] > 1  # less permanent crush needs a higher yield
+    assert result.all_met and result.metrics["permanent_crush_mm"] == pytest.approx(300, rel=0.01)
+    assert result.factors["vehicle.crush.yield_force"] > 1  # less permanent crush needs a higher yield
 
 
+@pytest.mark.slow
 def test_the_seed_claims_calibration_meets_both_and_verifies_on_every_engine(tmp_path, capsys):
     # The acceptance line (about 2 minutes: some 2700 runs of the plastic chain).
     # The answer it gives is degenerate, and the shipped preset seed-claims says
@@ -52,8 +54,9 @@ def test_unreachable_targets_are_said_so_and_exit_1(tmp_path, capsys):
     assert "NOT met" in capsys.readouterr().out
 
 
+@pytest.mark.slow
 def test_a_group_of_segments_is_scaled_alone_and_calibrated():
-    from comparisons.calibrate import apply
+    from crashval.comparisons.studies.calibrate import apply
 
     m = reference.load_preset("seed-plastic")
     front = apply(m, {"vehicle.crush.yield_force@0:5": 2.0, "vehicle.stiffness@10:14": 3.0})
@@ -63,7 +66,7 @@ def test_a_group_of_segments_is_scaled_alone_and_calibrated():
     # Raising the front five alone reaches 400 mm (447 mm as shipped); not 300 mm: the best is 365 mm,
     # with the rear nine still crushing (measured).
     result = calibrate(m, {"permanent_crush_mm": 400.0}, ["vehicle.crush.yield_force@0:5"])
-    assert result["all_met"] and result["factors"]["vehicle.crush.yield_force@0:5"] > 1
+    assert result.all_met and result.factors["vehicle.crush.yield_force@0:5"] > 1
 
 
 @pytest.mark.parametrize("argv, field", [

@@ -9,8 +9,9 @@ from pathlib import Path
 
 import pytest
 
-from comparisons.cli import main
-from reference import DEFINITIONS
+from crashval import reference
+from crashval.cli import main
+from crashval.reference import DEFINITIONS
 
 RESULT_KEYS = {"engine", "variant", "settings", "versions", "wall_time_s", "metrics"}
 ENTRY_KEYS = {"reference", "value", "abs_diff", "rel_diff", "tolerance", "ok"}
@@ -54,14 +55,15 @@ def test_difference_outside_tolerance_exits_1(capsys, tmp_path):
 def test_allow_unstable_reports_divergence_not_a_result(capsys, write_scenario, tmp_path):
     path = write_scenario({"step = 1.0e-5": "step = 0.012", "duration = 0.15": "duration = 0.5"})
     code, _, err = run(capsys, "run", str(path), "--engines", "reference", "--out", str(tmp_path / "x"))
-    assert code == 2 and "time.step" in err and "stability limit 0.0079196 s" in err
+    limit = f"stability limit {reference.stable_step(reference.load_file(path)):.6g} s"  # 2 / omega_max
+    assert code == 2 and "time.step" in err and limit in err
     assert not (tmp_path / "x").exists()
     code, stdout, err = run(capsys, "run", str(path), "--engines", "reference", "--out", str(tmp_path / "x"),
                             "--allow-unstable")
     assert code == 1
     run_entry = json.loads((tmp_path / "x" / "results.json").read_text())["runs"]["reference"]
     assert run_entry["status"] == "diverged" and run_entry["metrics"] == {}
-    assert "stability limit 0.0079196 s" in run_entry["error"]
+    assert limit in run_entry["error"]
     assert re.search(r"\| peak_contact_force_kN +\| kN +\| diverged", stdout)
 
 

@@ -3,9 +3,9 @@
 import dataclasses
 
 import pytest
-
-import reference
 from conftest import metrics, model, trajectory
+
+from crashval import reference
 
 
 def test_filtered_peaks_lie_below_the_raw_peak_and_cfc180_nearer_it():

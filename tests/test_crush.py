@@ -4,12 +4,12 @@ import dataclasses
 
 import numpy as np
 import pytest
-
-import reference
-from comparisons import calibrate
-from comparisons.cli import main
 from conftest import model
-from reference.crush import CrushLaw, pack, replay
+
+from crashval import reference
+from crashval.cli import main
+from crashval.comparisons.studies import calibrate
+from crashval.reference.crush import CrushLaw, pack, replay
 
 # Tension: elastic to 8 kN over 1 cm from the set, then flat (a one-point curve would
 # extrapolate along its elastic segment and never yield).
@@ -79,12 +79,12 @@ def test_every_method_runs_the_law_to_the_same_crush(method):
     assert other["energy_balance_error_pct"] < 0.01
 
 
-def test_linear_models_are_untouched_by_the_law():
+def test_linear_models_are_untouched_by_the_law(expected):
     got = reference.compute(model("seed"), reference.solve(model("seed")))
     assert got["permanent_crush_mm"] == 0.0 and got["energy_plastic_pct"] == 0.0
     assert got["coefficient_of_restitution"] == 0.0  # the seed never moves back within 0.15 s
     front = reference.compute(model("seed-front"), reference.solve(model("seed-front")))
-    assert front["coefficient_of_restitution"] == pytest.approx(0.722, abs=0.01)
+    expected("seed-front.reference.coefficient_of_restitution", front["coefficient_of_restitution"])
 
 
 def test_exact_solution_refuses_plastic_models(tmp_path, capsys):
@@ -113,7 +113,7 @@ def test_bad_crush_law_is_exit_2(write_scenario, tmp_path, capsys, crush, field)
 
 
 def test_crush_round_trips_through_toml():
-    from reference.scenario import to_toml
+    from crashval.reference.scenario import to_toml
 
     m = reference.load_preset("seed-plastic")
     assert reference.load_text(to_toml(m)) == m

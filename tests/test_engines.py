@@ -1,13 +1,13 @@
 """Every engine against the reference, within its derived tolerance, on every scenario."""
 
+import re
+
 import numpy as np
 import pytest
-
-import engines
-import reference
-from comparisons.compare import compare
-from comparisons.tolerances import basis
 from conftest import metrics, model, trajectory
+
+from crashval import engines, reference
+from crashval.comparisons.verify.compare import compare
 
 SCENARIOS = ["seed", "seed-front", "unequal-gap", "seed-plastic", "seed-occupant", "seed-claims", "kamal-like"]
 ENGINE_RUNS = ["exudyn", "exudyn:se-start", "pybullet", "pybullet:exact"]
@@ -23,11 +23,11 @@ def _compare(scenario, run_name):
 @pytest.mark.parametrize("run_name", ENGINE_RUNS)
 def test_engine_within_its_tolerance(scenario, run_name):
     if run_name == "exudyn:se-start" and scenario in NO_STAGGERED_START:
-        with pytest.raises(ValueError, match="chain alone"):
+        with pytest.raises(NotImplementedError, match="chain alone"):
             trajectory(scenario, run_name)
         return
     result = _compare(scenario, run_name)
-    failed = {k: (e["value"], e["reference"], e["tolerance"]) for k, e in result.items() if not e["ok"]}
+    failed = {k: (e.value, e.reference, e.tolerance) for k, e in result.items() if not e.ok}
     assert not failed
 
 
@@ -77,7 +77,7 @@ def test_pybullet_native_differs_as_an_extra_contact_damper(scenario):
     # difference predicted by a k_w dt wall damper (measured: within 0.8 %). Not with a
     # wall damper: there the peak is the damper's jump c_w v at first touch (seed-claims).
     entry = _compare(scenario, "pybullet")["peak_contact_force_kN"]
-    diff, predicted = entry["value"] - entry["reference"], entry["predicted"] - entry["reference"]
+    diff, predicted = entry.value - entry.reference, entry.predicted - entry.reference
     assert predicted < 0 and diff < 0
     assert diff / predicted == pytest.approx(1, abs=0.01)
 
@@ -99,10 +99,11 @@ def test_every_trajectory_records_its_engine_versions_and_settings():
     assert "implementation detail" in trajectory("seed", "pybullet:exact").settings["note"]
 
 
-def test_seed_peak_time_is_flagged_as_fragile():
+def test_seed_peak_time_is_flagged_as_fragile(expected):
     # Two near-equal peaks (263.3 kN at 7 ms, 264.4 kN at 33 ms): the comparison says so.
-    note = _compare("seed", "pybullet")["peak_contact_force_time_s"].get("note", "")
-    assert "two near-equal force peaks" in note and "0.40 %" in note
+    note = _compare("seed", "pybullet")["peak_contact_force_time_s"].note or ""
+    assert "two near-equal force peaks" in note
+    expected("seed.two_peaks_apart_pct", float(re.search(r"\(([0-9.]+) % apart\)", note).group(1)))
 
 
 def test_an_exudyn_method_with_a_large_error_fails():
@@ -111,8 +112,8 @@ def test_an_exudyn_method_with_a_large_error_fails():
     traj = engines.run(m, "exudyn:expliciteuler")
     result = compare(m, "exudyn:expliciteuler", metrics("seed-front", "reference"), reference.compute(m, traj),
                      trajectory("seed-front", "reference"), traj)
-    assert basis("exudyn:expliciteuler").kind == "discretisation"
-    assert not result["energy_balance_error_pct"]["ok"]
+    assert engines.variant_of("exudyn:expliciteuler").basis.kind == "discretisation"
+    assert not result["energy_balance_error_pct"].ok
 
 
 def test_unknown_runs_are_refused():
@@ -137,13 +138,15 @@ def test_plastic_springs_in_exudyn_are_the_reference_half_step_verlet_exactly():
 @pytest.mark.parametrize("run_name", ["exudyn", "pybullet:exact"])
 @pytest.mark.parametrize("key", ["belt_peak_force_kN", "occupant_travel_mm", "peak_occupant_deceleration_g"])
 def test_occupant_metrics_agree_to_1e6(run_name, key):
-    # Exudyn's belt is a limit stop at -slack (it matches the reference's held belt force to
-    # 9e-13 m in the occupant's position); Bullet's is the occupant link's joint force.
-    # Exudyn's velocities sit half a step apart, so its belt force (which has a damper) is
-    # checked through its mechanism, the within-tolerance test above.
+    # Bullet's belt is the occupant link's joint force, semi-implicit Euler itself. Exudyn's
+    # is a limit stop at -slack: positions equal the reference's, velocities half a step
+    # apart, so its belt force (which has a damper) equals the reference's half-step
+    # velocity Verlet's, the integrator Exudyn's VelocityVerlet is.
+    expected = metrics("seed-occupant", "reference")[key]
     if run_name == "exudyn" and key == "belt_peak_force_kN":
-        return
-    assert metrics("seed-occupant", run_name)[key] == pytest.approx(metrics("seed-occupant", "reference")[key], rel=1e-6)
+        m = model("seed-occupant")
+        expected = reference.compute(m, reference.solve(m, "velocity-verlet-half-step"))[key]
+    assert metrics("seed-occupant", run_name)[key] == pytest.approx(expected, rel=1e-6)
 
 
 @pytest.mark.parametrize("run_name", ["reference", "exudyn", "pybullet", "pybullet:exact"])

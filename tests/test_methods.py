@@ -4,12 +4,12 @@ import json
 
 import numpy as np
 import pytest
-
-import reference
-from comparisons import convergence, stability
-from comparisons.cli import main
 from conftest import model
 from ivp import solve_ivp_events
+
+from crashval import reference
+from crashval.cli import main
+from crashval.comparisons.studies import convergence, stability
 
 SCENARIOS = ["seed", "seed-front", "unequal-gap"]
 
@@ -123,10 +123,16 @@ def test_bad_study_input_is_exit_2(capsys, tmp_path, argv, field):
 
 
 @pytest.mark.parametrize("method", ["exact", "rk4", "newmark"])
-def test_run_with_another_reference_method(tmp_path, capsys, method):
+def test_run_with_another_reference_method(tmp_path, capsys, method, expected):
+    # pybullet:exact computes semi-implicit Euler's sequence; against another reference
+    # method its tolerance absorbs that method's difference from the seed's (the identical
+    # basis predicts the seed's method), so it passes. It once accepted exit 0 or 1.
     assert main(["run", "--preset", "seed-front", "--engines", "pybullet:exact", "--method", method,
-                 "--out", str(tmp_path)]) in (0, 1)
+                 "--out", str(tmp_path)]) == 0
     results = json.loads((tmp_path / "results.json").read_text())
+    force = results["comparison"]["pybullet:exact"]["peak_contact_force_kN"]
+    expected("seed-front.semi-implicit-euler.peak_contact_force_kN", force["predicted"])
+    assert force["ok"]
     assert results["runs"]["reference"]["settings"]["method"] == method
-    # The continuous model's peak force, to the method's error at dt 1e-5 (notes: 238.050 kN).
-    assert results["runs"]["reference"]["metrics"]["peak_contact_force_kN"] == pytest.approx(238.050, rel=2e-6)
+    # The continuous model's peak force, to the method's error at dt 1e-5.
+    expected("seed-front.exact.peak_contact_force_kN", results["runs"]["reference"]["metrics"]["peak_contact_force_kN"])

@@ -2,10 +2,10 @@
 
 import numpy as np
 import pytest
-
-import reference
-from comparisons.cli import main
 from conftest import metrics, model, trajectory
+
+from crashval import reference
+from crashval.cli import main
 
 
 def test_belt_only_pulls_past_its_slack():

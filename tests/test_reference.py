@@ -5,9 +5,9 @@ import math
 
 import numpy as np
 import pytest
-
-import reference
 from conftest import metrics, model, trajectory
+
+from crashval import reference
 
 ONE_MASS = """
 [vehicle]
@@ -45,17 +45,16 @@ def test_one_mass_on_the_wall_spring_is_a_half_sine_pulse():
     assert traj.v[-1, 0] == pytest.approx(v, rel=(w * h) ** 2)
 
 
-def test_seed_matches_the_figures_measured_with_a_tight_ode_solve():
-    # shared/notes/engines.md: the continuous model gives 264.389 kN and 52.878 mm, the
-    # seed's method 264.383 kN and 52.877 mm at dt 1e-5 (first order: ~2e-5 relative).
+def test_seed_matches_the_figures_measured_with_a_tight_ode_solve(expected):
+    # shared/notes/engines.md: the continuous model's figures; the seed's method at dt 1e-5
+    # is first order (~2e-5 relative). The kinetic energies are exact: m v^2 / 2.
     got = metrics("seed", "reference")
-    assert got["peak_contact_force_kN"] == pytest.approx(264.389, rel=5e-5)
-    assert got["max_front_penetration_mm"] == pytest.approx(52.878, rel=5e-5)
-    assert got["peak_contact_force_time_s"] == pytest.approx(0.03303, abs=1e-5)
-    assert got["initial_kinetic_energy_kJ"] == pytest.approx(100.8, rel=1e-12)
+    for key in ("peak_contact_force_kN", "max_front_penetration_mm", "peak_contact_force_time_s"):
+        expected(f"seed.reference.{key}", got[key])
+    assert got["initial_kinetic_energy_kJ"] == pytest.approx(0.5 * 1400 * 12**2 / 1e3, rel=1e-12)
     front = metrics("seed-front", "reference")
-    assert front["peak_contact_force_kN"] == pytest.approx(238.050, rel=5e-5)
-    assert front["initial_kinetic_energy_kJ"] == pytest.approx(6.72, rel=1e-12)
+    expected("seed-front.reference.peak_contact_force_kN", front["peak_contact_force_kN"])
+    assert front["initial_kinetic_energy_kJ"] == pytest.approx(0.5 * 1400 / 15 * 12**2 / 1e3, rel=1e-12)
 
 
 @pytest.mark.parametrize("scenario", ["seed", "seed-front", "unequal-gap", "seed-claims"])

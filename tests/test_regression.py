@@ -8,11 +8,11 @@ import xml.etree.ElementTree as ET
 
 import numpy as np
 import pytest
-
-from comparisons import ratings
-from comparisons.cli import main
 from conftest import ROOT
-from reference import DEFINITIONS
+
+from crashval.cli import main
+from crashval.comparisons.verify import ratings
+from crashval.reference import DEFINITIONS
 
 
 @pytest.fixture(scope="module")
@@ -62,6 +62,14 @@ def test_perturbed_stiffness_fails_and_names_what_moved(small_baseline, write_sc
     assert "max_crush_mm" in moved and "history:wall_force" in moved
     assert text.index("## What moved") < text.index("## Everything that held")
     assert "initial_kinetic_energy_kJ" in text.split("## Everything that held")[1]  # k does not touch KE_0
+
+
+def test_check_records_its_own_command_line(small_baseline, tmp_path):
+    # Called in-process, it once recorded the caller's sys.argv (pytest's) instead.
+    argv = ["check", str(small_baseline), "--out", str(tmp_path / "r")]
+    assert main(argv) == 0
+    results = json.loads((tmp_path / "r" / "results.json").read_text())
+    assert results["command"] == "crashval " + " ".join(argv)
 
 
 def test_damping_up_5_percent_fails(small_baseline, write_scenario, tmp_path):

@@ -1,25 +1,27 @@
 """The HTML report: what it holds, for both presets and a one-engine run, and its rebuild."""
 
+import dataclasses
 import json
 import re
+import sys
 
 import pytest
-
-import engines
-from comparisons.cli import main
-from comparisons.figures import FIGURES
-from comparisons.report import SECTIONS
 from conftest import ROOT
+
+from crashval import engines
+from crashval.cli import main
+from crashval.comparisons.render.figures import FIGURES
+from crashval.comparisons.render.report import SECTIONS
 
 
 def _images(page: str) -> list[str]:
     return re.findall(r"<img src='data:image/png;base64,([A-Za-z0-9+/=]+)'", page)
 
 
-def test_seed_report_holds_every_section_figure_and_claim(seed_report):
+def test_seed_report_holds_every_section_figure_and_claim(seed_report, expected):
     page = (seed_report / "index.html").read_text()
-    for key in SECTIONS:
-        assert f"<h2 id='{key}'>" in page, key
+    for key in list(SECTIONS) + ["claims"]:  # the report's sections, and the seed's
+        assert f'<h2 id="{key}">' in page, key
     # The seed's figures, the difference plots, and the parameter claims' panels (seed scenarios).
     assert len(_images(page)) == len(FIGURES) + 1 and all(len(b) > 10_000 for b in _images(page))
     for filename in [f for f, _ in FIGURES] + ["fig9_parameter_claims.png"]:
@@ -36,9 +38,9 @@ def test_seed_report_holds_every_section_figure_and_claim(seed_report):
     assert "No reading and no definition reproduces" in page and "maximum crush depth 350-450 mm" in page
     force = next(c for c in claims if c["claim"] == "peak contact force 180-250 kN")
     assert force["inside"] == {"all": False, "front": True}
-    assert force["values"]["all"] == pytest.approx(264.383, rel=1e-5)
+    expected("seed.claims.peak_contact_force_all_kN", force["values"]["all"])
     # The known causes, each with its number.
-    assert "extra damper k<sub>w</sub>&thinsp;dt = 50 N&thinsp;s/m" in page
+    assert "extra damper k_w dt = 50 N s/m" in page
     assert "velocity Verlet samples velocities half a step" in page
     assert "implementation detail" in page
     # Nothing from a network: no external scripts, styles, fonts or images.
@@ -62,11 +64,32 @@ def test_one_engine_report_builds(tmp_path, runs):
         assert "Only the reference ran: nothing to compare." in page
 
 
-def test_report_of_another_car_says_the_seed_claims_do_not_apply(tmp_path):
+def _refuse_everything_in(monkeypatch, modules, why):
+    """Make every function defined in `modules` raise, wherever it is called from."""
+    import inspect
+
+    def refuse(*args, **kwargs):
+        raise AssertionError(why)
+
+    for module in modules:
+        for name, value in vars(module).items():
+            if inspect.isfunction(value) and value.__module__ == module.__name__:
+                monkeypatch.setattr(module, name, refuse)
+
+
+def test_another_car_calls_nothing_of_the_seed_material(tmp_path, monkeypatch):
+    # The seed's claims, calibrated car and parameter claims are an extension: a car that is
+    # not the seed's gets none of it computed or drawn, and results.json says null for it.
+    from crashval.comparisons import seed
+
+    _refuse_everything_in(monkeypatch, [seed, seed.claims, seed.parameter_claims, seed.sections],
+                          "the seed's material ran for another car")
     assert main(["run", str(ROOT / "scenarios" / "unequal-gap.toml"), "--engines", "exudyn",
                  "--out", str(tmp_path)]) == 0
-    assert json.loads((tmp_path / "results.json").read_text())["seed_claims"] is None
-    assert "not the seed's car" in (tmp_path / "index.html").read_text()
+    results = json.loads((tmp_path / "results.json").read_text())
+    assert all(results[key] is None for key in seed.KEYS)
+    page = (tmp_path / "index.html").read_text()
+    assert "The seed's claims" not in page and not (tmp_path / "fig9_parameter_claims.png").exists()
 
 
 def test_report_rebuilds_without_running_any_engine(seed_report, tmp_path, monkeypatch, capsys):
@@ -78,13 +101,23 @@ def test_report_rebuilds_without_running_any_engine(seed_report, tmp_path, monke
     for name, _ in FIGURES:
         (folder / name).unlink()
 
+    # Every integrator, the exact solution, the batch kernel and every engine refuse to run,
+    # under every name a module imported them by.
+    from crashval.reference import batch, exact, integrators
+
+    forbidden = {integrators.solve, integrators.integrate, exact.solve_exact, batch.run, engines.run}
+    forbidden |= {e.run for e in engines.registry().values()}
+
     def refuse(*args, **kwargs):
         raise AssertionError("crashval report ran an engine")
 
-    monkeypatch.setattr(engines, "run", refuse)
-    monkeypatch.setattr("comparisons.runs.run_all", refuse)
-    monkeypatch.setattr("reference.solve", refuse)
-    monkeypatch.setattr("comparisons.claims.solve", refuse)
+    for module in list(sys.modules.values()):
+        if getattr(module, "__name__", "").startswith("crashval"):
+            for name, value in list(vars(module).items()):
+                if callable(value) and any(value is f for f in forbidden):
+                    monkeypatch.setattr(module, name, refuse)
+    for engine in engines.registry().values():
+        monkeypatch.setitem(engines.registry(), engine.name, dataclasses.replace(engine, run=refuse))
     assert main(["report", str(folder)]) == 0
     assert (folder / "index.html").read_text() == (seed_report / "index.html").read_text()
 

@@ -12,11 +12,11 @@ import time
 import numpy as np
 import pytest
 
-import reference
-from comparisons import sweep
-from comparisons.cli import main
-from reference import batch
-from reference.scenario import to_dict
+from crashval import reference
+from crashval.cli import main
+from crashval.comparisons.sweep import chunk, spec
+from crashval.reference import batch
+from crashval.reference.scenario import to_dict
 
 SEED = reference.load_preset("seed")
 
@@ -47,30 +47,30 @@ def test_batch_kernel_equals_single_runs_to_1e9():
 
 def test_a_diverging_variant_is_a_row_with_its_limit_not_a_result():
     base = to_dict(SEED)
-    varies = [sweep.Vary("time.step", 1e-5, 2e-2, 2)]
-    rows = sweep.run_chunk(base, varies, list(enumerate(sweep.sample(varies, "grid"))))
+    varies = [spec.Vary("time.step", 1e-5, 2e-2, 2)]
+    rows = chunk.run_chunk(base, varies, list(enumerate(spec.sample(varies, "grid"))))
     assert [r["status"] for r in rows] == ["ok", "diverged"]
-    assert "stable below dt = 0.00792" in rows[1]["reason"] and rows[1]["metrics"] == {}
+    assert f"stable below dt = {reference.stable_step(SEED):.4g}" in rows[1]["reason"] and rows[1]["metrics"] == {}
 
 
 def test_an_invalid_variant_is_a_row_with_its_reason():
     base = to_dict(SEED)
-    varies = [sweep.Vary("vehicle.stiffness", -1e5, 8e5, 2)]
-    rows = sweep.run_chunk(base, varies, list(enumerate(sweep.sample(varies, "grid"))))
+    varies = [spec.Vary("vehicle.stiffness", -1e5, 8e5, 2)]
+    rows = chunk.run_chunk(base, varies, list(enumerate(spec.sample(varies, "grid"))))
     assert rows[0]["status"] == "invalid" and "vehicle.stiffness" in rows[0]["reason"]
     assert rows[1]["status"] == "ok"
 
 
 def test_plastic_variants_take_the_single_run_path_with_every_metric():
     base = to_dict(reference.load_preset("seed-plastic"))
-    varies = [sweep.Vary("impact.speed", 10.0, 12.0, 2)]
-    rows = sweep.run_chunk(base, varies, list(enumerate(sweep.sample(varies, "grid"))))
+    varies = [spec.Vary("impact.speed", 10.0, 12.0, 2)]
+    rows = chunk.run_chunk(base, varies, list(enumerate(spec.sample(varies, "grid"))))
     assert all(r["status"] == "ok" and r["metrics"]["peak_rear_deceleration_cfc60_g"] is not None for r in rows)
 
 
 def test_latin_hypercube_is_reproducible_and_spans_each_range():
-    varies = [sweep.Vary("impact.speed", 8.0, 20.0, 0), sweep.Vary("vehicle.stiffness", 0.5, 2.0, 0, scale=True)]
-    a, b = sweep.sample(varies, "lhs:40"), sweep.sample(varies, "lhs:40")
+    varies = [spec.Vary("impact.speed", 8.0, 20.0, 0), spec.Vary("vehicle.stiffness", 0.5, 2.0, 0, scale=True)]
+    a, b = spec.sample(varies, "lhs:40"), spec.sample(varies, "lhs:40")
     assert a == b and len(a) == 40
     speeds = sorted(p["impact.speed"] for p in a)
     # One point in each of the 40 strata of 0.3 m/s.
@@ -79,7 +79,7 @@ def test_latin_hypercube_is_reproducible_and_spans_each_range():
 
 def test_progress_prints_plain_lines_off_a_terminal():
     out = io.StringIO()
-    bar = sweep.Progress(total=10, done=0, stream=out, every=0.0)
+    bar = chunk.Progress(total=10, done=0, stream=out, every=0.0)
     bar.update(5)
     bar.update(5)
     lines = out.getvalue().splitlines()
@@ -95,6 +95,8 @@ def test_progress_prints_plain_lines_off_a_terminal():
     # An unreachable scheduler: refused after its 10 s connection timeout.
     (["--vary", "impact.speed=8:20:3", "--dask", "tcp://127.0.0.1:1"], "--dask: cannot reach"),
     ([], "--vary: give at least one"),
+    # Once a traceback (UnknownRun was not caught).
+    (["--vary", "impact.speed=8:20:3", "--verify", "3", "--engines", "nosuch"], "--engines: unknown run 'nosuch'"),
 ])
 def test_bad_sweep_request_is_exit_2(tmp_path, capsys, argv, field):
     out = tmp_path / "o"
@@ -119,11 +121,12 @@ SWEEP = ["sweep", "--preset", "seed", "--vary", "vehicle.stiffness*=0.5:2:30", "
          "--vary", "vehicle.damping=100:2000:4", "--chunk", "100"]
 
 
+@pytest.mark.slow
 def test_killed_five_times_and_resumed_gives_the_uninterrupted_contents(tmp_path):
     # The acceptance line: SIGKILL at random moments (seeded), five times, then a run to the
     # end; the file must hold exactly what one uninterrupted run writes.
     whole, resumed = tmp_path / "whole.sqlite", tmp_path / "resumed.sqlite"
-    cmd = [sys.executable, "-m", "comparisons.cli"]
+    cmd = [sys.executable, "-m", "crashval"]
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     out = ["--out", str(tmp_path / "o")]
     assert subprocess.run(cmd + SWEEP + out + ["--db", str(whole)], env=env, capture_output=True).returncode == 0
@@ -144,6 +147,7 @@ def test_killed_five_times_and_resumed_gives_the_uninterrupted_contents(tmp_path
     assert len(_contents(whole)[1]) == 2400
 
 
+@pytest.mark.slow
 def test_dask_local_gives_identical_results(tmp_path):
     local, dask = tmp_path / "local.sqlite", tmp_path / "dask.sqlite"
     argv = ["sweep", "--preset", "seed", "--vary", "vehicle.stiffness*=0.5:2:10", "--vary", "impact.speed=8:20:10",
@@ -171,7 +175,7 @@ def test_sweep_writes_its_report_and_verifies_engines_across_the_space(tmp_path,
 
 
 def test_the_seed_parameter_claims_are_answered_with_numbers():
-    from comparisons import parameter_claims
+    from crashval.comparisons.seed import parameter_claims
 
     data = parameter_claims.evaluate(SEED)
     grad, damp, speed = (data[k] for k in data)
@@ -183,7 +187,10 @@ def test_the_seed_parameter_claims_are_answered_with_numbers():
     assert grad["metrics"]["peak_deceleration_g"][-1] > grad["metrics"]["peak_deceleration_g"][4]
     text = " ".join(parameter_claims.findings(data))
     assert "not safer here" in text and "it rises, not falls" in text
-    assert parameter_claims.evaluate(reference.load_preset("kamal-like")) is None
+    from crashval.comparisons.extensions import EXTENSIONS
+
+    seed_material = EXTENSIONS[0]
+    assert seed_material.applies(SEED) and not seed_material.applies(reference.load_preset("kamal-like"))
 
 
 def test_all_metrics_adds_the_filtered_peaks_and_the_olc_equal_to_single_runs():
@@ -197,16 +204,17 @@ def test_all_metrics_adds_the_filtered_peaks_and_the_olc_equal_to_single_runs():
                 assert got[key] == pytest.approx(ref[key], rel=1e-9), key
 
 
-def test_crush_laws_are_swept_as_factors():
+def test_crush_laws_are_swept_as_factors(expected):
     plastic = reference.load_preset("seed-plastic")
-    vary = sweep.parse_vary("vehicle.crush.yield_force*=1:2:2", plastic)
-    rows = sweep.run_chunk(to_dict(plastic), [vary], list(enumerate(sweep.sample([vary], "grid"))))
+    vary = spec.parse_vary("vehicle.crush.yield_force*=1:2:2", plastic)
+    rows = chunk.run_chunk(to_dict(plastic), [vary], list(enumerate(spec.sample([vary], "grid"))))
     crush = [r["metrics"]["permanent_crush_mm"] for r in rows]
-    assert crush[0] == pytest.approx(447.485, rel=1e-5) and crush[1] < crush[0]  # a stronger car crushes less
+    expected("seed-plastic.reference.permanent_crush_mm", crush[0])
+    assert crush[1] < crush[0]  # a stronger car crushes less
     with pytest.raises(reference.ModelError, match="vary it as a factor"):
-        sweep.parse_vary("vehicle.crush.yield_force=1e5:2e5:2", plastic)
+        spec.parse_vary("vehicle.crush.yield_force=1e5:2e5:2", plastic)
     with pytest.raises(reference.ModelError, match="unknown key"):
-        sweep.parse_vary("vehicle.crush.yield_force*=1:2:2", SEED)
+        spec.parse_vary("vehicle.crush.yield_force*=1:2:2", SEED)
 
 
 def test_an_engine_outside_tolerance_over_the_space_is_exit_1(tmp_path, capsys):
@@ -225,3 +233,12 @@ def test_a_sweep_where_nothing_finishes_still_writes_its_page(tmp_path, capsys):
     assert "diverged: 4" in capsys.readouterr().out
     page = (out / "index.html").read_text()
     assert "nothing to plot" in page and "stable below dt" in page
+
+
+def test_verify_never_compares_the_reference_with_itself(tmp_path):
+    import crashval
+
+    result = crashval.sweep("seed", ["impact.speed=10:12:2"], out=tmp_path / "o", count=1,
+                            runs=["reference", "pybullet:exact"])
+    assert result.verification.runs == ("pybullet:exact",) and result.ok
+    assert {run for run, _ in result.verification.spreads} == {"pybullet:exact"}

@@ -1,7 +1,9 @@
 """Fixed-step integrators of the reference, one module each behind `solve`.
 
 Each module provides a compiled `integrate(x, v, dt, n_steps, *parameters, X, V, A, W)`
-that fills the histories; `solve` allocates them and wraps them in a Trajectory.
+that fills the histories, and declares its facts: ORDER (nominal, on smooth damped
+models), STABILITY (a class of .stability) and, where its limit is another method's,
+STABILITY_AS. `solve` allocates the histories and wraps them in a Trajectory.
 Method names: semi-implicit-euler (the seed's), forward-euler, velocity-verlet,
 velocity-verlet-half-step (Exudyn's scheme), rk4, newmark, generalized-alpha
 (rho_inf 0.9) and generalized-alpha-rhoR for another rho_inf R in [0, 1]; and "exact", the
@@ -15,22 +17,28 @@ import numpy as np
 
 from ..model import Model
 from ..trajectory import Trajectory
-from . import (forward_euler, generalized_alpha, newmark, rk4, semi_implicit_euler, velocity_verlet,
-               velocity_verlet_half_step)
+from . import (
+    forward_euler,
+    generalized_alpha,
+    newmark,
+    rk4,
+    semi_implicit_euler,
+    stability,
+    velocity_verlet,
+    velocity_verlet_half_step,
+)
 from .forces import initial_state, parameters
-
 from .velocity_verlet_half_step import staggered_start
 
-__all__ = ["DEFAULT_METHOD", "EXACT", "METHODS", "ORDERS", "check_method", "initial_state", "integrate",
-           "method_names", "parameters",
-           "solve", "staggered_start"]
+__all__ = ["DEFAULT_METHOD", "EXACT", "METHODS", "ORDERS", "STABILITY", "check_method", "family", "initial_state",
+           "integrate", "method_names", "parameters", "solve", "stability", "staggered_start"]
 
 METHODS = {"semi-implicit-euler": semi_implicit_euler, "forward-euler": forward_euler,
            "velocity-verlet": velocity_verlet, "velocity-verlet-half-step": velocity_verlet_half_step,
            "rk4": rk4, "newmark": newmark, "generalized-alpha": generalized_alpha}
 DEFAULT_METHOD = "semi-implicit-euler"
-ORDERS = {"semi-implicit-euler": 1, "forward-euler": 1, "velocity-verlet": 2, "velocity-verlet-half-step": 1,
-          "rk4": 4, "newmark": 2, "generalized-alpha": 2}  # nominal, on smooth damped models
+ORDERS = {name: module.ORDER for name, module in METHODS.items()}
+STABILITY = {name: module.STABILITY for name, module in METHODS.items()}
 _RHO = "generalized-alpha-rho"
 EXACT = "exact"  # not an integrator: reference.exact, sampled at the model's step
 
@@ -53,6 +61,11 @@ def check_method(method: str) -> str:
             return method
         raise ValueError(f"method {method!r}: rho_inf must be a number in [0, 1]")
     raise ValueError(f"unknown method {method!r}; allowed: {', '.join(method_names())}")
+
+
+def family(method: str) -> str:
+    """The METHODS key whose module integrates `method` (generalized-alpha-rhoR: generalized-alpha)."""
+    return "generalized-alpha" if method.startswith(_RHO) else method
 
 
 def integrate(model: Model, method: str, x: np.ndarray, v: np.ndarray, steps: int, dt: float):

@@ -5,7 +5,11 @@ radius at infinite frequency rho_inf (1: none, as Newmark; 0: the most).
 
 from __future__ import annotations
 
+from . import stability
 from .implicit import alpha_parameters, integrate_family
+
+ORDER = 2  # nominal, on smooth damped models
+STABILITY = stability.UNCONDITIONAL
 
 RHO_INF = 0.9  # the default, as Exudyn's generalized-alpha
 

@@ -5,7 +5,11 @@ Second order, unconditionally stable on linear models, no numerical damping.
 
 from __future__ import annotations
 
+from . import stability
 from .implicit import integrate_family
+
+ORDER = 2  # nominal, on smooth damped models
+STABILITY = stability.UNCONDITIONAL
 
 
 def integrate(x, v, dt, n_steps, m, k, c, rest, kw, cw, bonded, crush, belt, X, V, A, W):

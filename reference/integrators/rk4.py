@@ -10,7 +10,11 @@ import numpy as np
 from numba import njit
 
 from ..crush import commit
+from . import stability
 from .forces import accelerations, record
+
+ORDER = 4  # nominal, on smooth damped models
+STABILITY = stability.CONDITIONAL
 
 
 @njit(cache=True)

@@ -10,7 +10,11 @@ from __future__ import annotations
 from numba import njit
 
 from ..crush import commit
+from . import stability
 from .forces import accelerations, record
+
+ORDER = 1  # nominal, on smooth damped models
+STABILITY = stability.CONDITIONAL
 
 
 @njit(cache=True)

@@ -18,7 +18,11 @@ import numpy as np
 from numba import njit
 
 from ..crush import commit
+from . import stability
 from .forces import accelerations, belt_spring, belt_taut, chain_matrix, in_contact, record, solve_bordered
+
+ORDER = 2  # nominal, on smooth damped models
+STABILITY = stability.CONDITIONAL
 
 
 @njit(cache=True)

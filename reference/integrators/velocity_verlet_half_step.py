@@ -19,7 +19,14 @@ from numba import njit
 
 from ..crush import commit
 from ..model import damping_matrix
+from . import stability
 from .forces import accelerations, parameters, record
+
+ORDER = 1  # nominal, on smooth damped models
+STABILITY = stability.CONDITIONAL
+# Its limit is predicted as semi-implicit-euler's: it carries its last acceleration from step to step,
+# so the one-step map of (x, v) read off it is not its amplification matrix.
+STABILITY_AS = "semi-implicit-euler"
 
 
 @njit(cache=True)

@@ -1,0 +1,154 @@
+"""crashval's Python API: the functions the `crashval` command calls, returning typed results.
+
+    import crashval
+    model = crashval.load("seed")                       # a preset, a file, or TOML text
+    results = crashval.run(model, engines=["exudyn"])    # -> Results
+    results.ok, results.runs["exudyn"].metrics["peak_contact_force_kN"]
+    results.write("reports/seed")                        # results.json, summary.md, trajectories.npz, index.html
+
+Bad input raises ModelError, whose message names the field (or the command's option) and
+the allowed range; the command turns it into its one-line error and exit 2.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+from pathlib import Path
+
+from crashval import engines as registry
+from crashval.reference import (
+    DEFAULT_METHOD,
+    Model,
+    ModelError,
+    check_method,
+    load_file,
+    load_preset,
+    load_text,
+    preset_names,
+    stable_step,
+)
+from crashval.reference.scenario import to_toml
+
+from . import regression, studies
+from . import sweep as sweeps
+from .studies.calibrate import Calibration, check_request
+from .studies.calibrate import calibrate as find_factors
+from .verify.results import Results
+from .verify.runs import run_all, run_names
+
+Progress = Callable[[str], None]
+
+
+def _quiet(text: str) -> None:
+    pass
+
+
+def load(source: str | Path | Model) -> Model:
+    """A Model from a preset name, a scenario file's path, or scenario TOML text."""
+    if isinstance(source, Model):
+        return source
+    if isinstance(source, Path):
+        return load_file(source)
+    if "\n" in source or "=" in source:
+        return load_text(source)
+    if source in preset_names():
+        return load_preset(source)
+    if source.endswith(".toml") or Path(source).exists():
+        return load_file(source)
+    raise ModelError("scenario", f"{source!r} is neither a preset ({', '.join(preset_names())}), a scenario file "
+                     "nor TOML text")
+
+
+def check_step(model: Model, allow_unstable: bool = False) -> Model:
+    """`model`, or ModelError naming time.step if its step is above semi-implicit Euler's
+    stability limit (2 / omega_max, the wall spring included) and that is not allowed."""
+    limit = stable_step(model)
+    if model.step > limit and not allow_unstable:
+        raise ModelError("time.step", f"{model.step:g} s is above the stability limit {limit:.6g} s of "
+                         "semi-implicit Euler (2 / omega_max, the wall spring included); allowed: "
+                         f"0 < step <= {limit:.6g} s, or pass --allow-unstable to watch it diverge")
+    return model
+
+
+def _runs(requested: list[str] | None, option: str = "--engines") -> list[str]:
+    try:
+        return run_names(requested)
+    except registry.UnknownRun as exc:
+        raise ModelError(option, str(exc)) from None
+
+
+def run(model_or_name: str | Path | Model, engines: list[str] | None = None, method: str = DEFAULT_METHOD,
+        step: float | None = None, allow_unstable: bool = False, progress: Progress = _quiet,
+        command: str = "") -> Results:
+    """Run a model (see `load`) on the reference (with `method`) and `engines` (default:
+    every engine's default runs), at its own step or `step` s, and compare every run with
+    the reference under its derived tolerance. A run that diverges or goes unstable (only
+    with `allow_unstable`) is reported with its stability limit, never as a result."""
+    model = load(model_or_name)
+    if step is not None:
+        model = dataclasses.replace(model, step=step)
+    check_step(model, allow_unstable)
+    names = _runs(engines)
+    try:
+        check_method(method)
+    except ValueError as exc:
+        raise ModelError("--method", str(exc)) from None
+    if method == "exact" and not model.is_linear:
+        raise ModelError("--method", "exact covers linear models only (no crush laws, no occupant)")
+    return run_all(model, names, progress=progress, reference_method=method, command=command)
+
+
+def converge(model_or_name: str | Path | Model, runs: list[str] | None = None, steps: list[float] | None = None,
+             out: str | Path | None = None, progress: Progress = _quiet) -> studies.ConvergenceResult:
+    """The convergence study (studies.converge), writing convergence.json, stability.json
+    and methods.html into `out`."""
+    return studies.converge(check_step(load(model_or_name)), runs, steps, out, progress)
+
+
+def stability(model_or_name: str | Path | Model, out: str | Path | None = None) -> studies.StabilityResult:
+    """Predicted and observed stability limits of every reference method (studies.stability)."""
+    return studies.stability_study(check_step(load(model_or_name)), out)
+
+
+def calibrate(model_or_name: str | Path | Model, targets: dict[str, float], vary: list[str],
+              out: str | Path | None = None, verify: bool = True, progress: Progress = _quiet) -> Calibration:
+    """The factors on the `vary` keys that give the `targets` (metric -> value), on the
+    reference; the calibrated scenario is written to `out` (default
+    reports/<name>-calibrated.toml) and, when every target is met and `verify`, run on the
+    default engines (Calibration.verification)."""
+    model = check_step(load(model_or_name))
+    if not targets:
+        raise ModelError("--target", "give at least one METRIC=VALUE")
+    check_request(model, targets, vary)
+    out = Path(out) if out else Path("reports") / f"{model.name}-calibrated.toml"
+    if out.is_dir():
+        raise ModelError("--out", f"{out} is a folder; give a file name")
+    described = ", ".join(f"{k}={v:g}" for k, v in targets.items())
+    progress(f"calibrating {', '.join(vary)} of {model.name} to {described} ...")
+    result = find_factors(model, targets, vary)
+    calibrated = dataclasses.replace(result.model, name=f"{model.name}-calibrated",
+                                     description=f"{model.name} calibrated to {described}")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(to_toml(calibrated))
+    verification = run_all(calibrated, run_names(None), progress=progress) if verify and result.all_met else None
+    return dataclasses.replace(result, model=calibrated, verification=verification)
+
+
+def sweep(model_or_name: str | Path | Model, vary: list[str], sample: str = "grid", **options) -> sweeps.SweepResult:
+    """Variants of a model over `vary` (KEY=START:STOP:COUNT, KEY*=... for a factor) on a
+    grid or a Latin hypercube (`sample` lhs:N), through the reference's batch kernel, into
+    a resumable SQLite store, with its page; options as sweep.sweep takes them."""
+    return sweeps.sweep(load(model_or_name), vary, sample, **options)
+
+
+def baseline(model_or_name: str | Path | Model, engines: list[str] | None = None, out: str | Path | None = None,
+             progress: Progress = _quiet) -> Results:
+    """Run and write a regression baseline (regression.baseline) of `engines` on a model."""
+    return regression.baseline(check_step(load(model_or_name)), _runs(engines), out, progress)
+
+
+def check(baseline_dir: str | Path, scenario: str | Path | None = None, tolerances: str | Path | None = None,
+          progress: Progress = _quiet, command: str = "") -> regression.CheckResult:
+    """Run a baseline's scenario (or `scenario`) and runs again and compare (regression.check)."""
+    return regression.check(baseline_dir, scenario, tolerances, progress, command)

@@ -1,0 +1,49 @@
+"""Writing outputs whole or not at all: a run that fails half-way leaves nothing half-written."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import tempfile
+from collections.abc import Callable
+from pathlib import Path
+
+
+def umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def write_atomically(folder: Path, files: dict[str, str]) -> None:
+    """Write every file or none: each goes to a temporary name first, then is renamed."""
+    folder.mkdir(parents=True, exist_ok=True)
+    staged = []
+    try:
+        for name, text in files.items():
+            fd, tmp = tempfile.mkstemp(dir=folder, prefix=f".{name}.")
+            with os.fdopen(fd, "w") as f:
+                f.write(text)
+            os.chmod(tmp, 0o666 & ~umask())  # mkstemp makes 0600; reports are for sharing
+            staged.append((tmp, folder / name))
+        for tmp, final in staged:
+            os.replace(tmp, final)
+    finally:
+        for tmp, _ in staged:
+            if os.path.exists(tmp):
+                os.unlink(tmp)
+
+
+def replace_folder(out: Path, fill: Callable[[Path], object]) -> None:
+    """Build a folder with `fill(staging)` beside `out`, then put it in out's place: `out`
+    is either the old folder or the whole new one, never a mix."""
+    staging = Path(tempfile.mkdtemp(dir=out.parent if out.parent.exists() else None, prefix=f".{out.name}."))
+    try:
+        fill(staging)
+        os.chmod(staging, 0o777 & ~umask())  # mkdtemp makes 0700; a baseline is for sharing
+        if out.exists():
+            shutil.rmtree(out)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        os.replace(staging, out)
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)

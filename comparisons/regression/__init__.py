@@ -1,0 +1,92 @@
+"""Baselines and regression checks for CI: `baseline` writes one (regression.baseline),
+`check` runs its scenario and runs again and compares (regression.check), with JUnit XML,
+a Markdown summary and a report (regression.outputs)."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from crashval import engines
+from crashval.reference import Model, load_file
+
+from ..files import replace_folder
+from ..verify.results import Results
+from ..verify.runs import run_all
+from . import outputs
+from .baseline import BaselineError, baseline_model, read, write
+from .check import (
+    Case,
+    Tolerances,
+    compare_runs,
+    default_tolerances,
+    load_tolerances,
+    scenario_changes,
+    version_changes,
+)
+
+__all__ = ["BaselineError", "Case", "CheckResult", "Tolerances", "baseline", "check", "default_tolerances",
+           "load_tolerances", "read"]
+
+
+class NotFinished(RuntimeError):
+    """A baseline asked of runs that did not all finish: nothing is written."""
+
+
+def baseline(model: Model, runs: list[str], out: str | Path | None = None,
+             progress: Callable[[str], None] = lambda s: None) -> Results:
+    """Run `runs` on `model` and write their baseline to `out` (default
+    reports/baselines/<name>), whole or not at all; NotFinished if a run did not finish."""
+    out = Path(out) if out else Path("reports") / "baselines" / model.name
+    results = run_all(model, runs, progress=progress)
+    failed = [n for n, r in results.runs.items() if not r.ok]
+    if failed:
+        raise NotFinished(f"no baseline written: {', '.join(failed)} did not finish")
+    replace_folder(out, lambda staging: write(staging, results))
+    return results
+
+
+@dataclass(frozen=True)
+class CheckResult:
+    """The new run's Results, every checked Case (worst first), and what changed around
+    the model: engine and crashval versions, scenario fields."""
+
+    results: Results
+    cases: list[Case]
+    baseline_path: str
+    baseline: dict[str, Any]
+    versions: list[str]
+    scenario: list[str]
+
+    @property
+    def ok(self) -> bool:
+        return all(c.ok for c in self.cases)
+
+    @property
+    def moved(self) -> list[Case]:
+        return [c for c in self.cases if not c.ok]
+
+    def markdown(self) -> str:
+        return outputs.markdown(self.cases, self.baseline_path, self.baseline, self.versions, self.scenario)
+
+    def junit(self) -> str:
+        return outputs.junit_xml(self.cases, f"crashval check {self.results.scenario['name']}")
+
+    def html(self) -> str:
+        return outputs.check_html(self.cases, self.baseline_path, self.versions, self.scenario)
+
+
+def check(baseline_dir: str | Path, scenario: str | Path | None = None, tolerances: str | Path | None = None,
+          progress: Callable[[str], None] = lambda s: None, command: str = "") -> CheckResult:
+    """Run the baseline's scenario (or the file `scenario`, the model as it now stands) on
+    the baseline's runs and compare with it, under the default tolerances or those of the
+    TOML file `tolerances`. BaselineError (or ModelError) for a bad baseline or file."""
+    doc = read(baseline_dir)
+    model = load_file(scenario) if scenario else baseline_model(doc)
+    tol = load_tolerances(tolerances, model.step) if tolerances else default_tolerances(model.step)
+    names = list(dict.fromkeys(["reference"] + [engines.canonical(n) for n in doc["runs"]]))
+    results = run_all(model, names, progress=progress, command=command)
+    return CheckResult(results, compare_runs(doc, results, tol), str(baseline_dir), doc,
+                       version_changes(doc, results), scenario_changes(doc, model))

@@ -1,0 +1,104 @@
+"""Baselines: a folder of plain, diffable files that a regression check compares with.
+
+    baseline.json          the scenario, crashval's version, and per run: engine, variant,
+                           versions, settings, metrics (keys sorted, one value a line)
+    histories/<run>.csv    t_s, wall_force_kN, front_displacement_m, rear_velocity_m_per_s
+                           at 10 kHz, one row a sample
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from crashval.reference import DEFINITIONS, Model, ModelError
+from crashval.reference.scenario import from_dict
+
+from ..verify import ratings
+
+FORMAT = 1
+COLUMNS = ["t_s"] + [f"{name}_{unit.replace('/', '_per_')}" for name, (unit, _) in ratings.HISTORIES.items()]
+
+
+class BaselineError(ValueError):
+    """A missing, corrupt or unusable baseline or tolerance file: exit 2."""
+
+
+def write(folder: Path, results: Any) -> list[Path]:
+    """Write the baseline of finished Results (the OK runs, with their trajectories)."""
+    folder = Path(folder)
+    (folder / "histories").mkdir(parents=True, exist_ok=True)
+    runs = {name: {"engine": r.engine, "variant": r.variant, "versions": r.versions, "settings": r.settings,
+                   "metrics": r.metrics} for name, r in results.runs.items() if r.ok}
+    doc = {"format": FORMAT, "crashval_version": results.crashval_version, "created": results.created,
+           "scenario": results.scenario, "history_rate_hz": ratings.RATE_HZ, "runs": runs}
+    written = [folder / "baseline.json"]
+    written[0].write_text(json.dumps(doc, indent=2, sort_keys=True) + "\n")
+    for name in runs:
+        h = ratings.resampled(results.runs[name].trajectory)
+        buffer = io.StringIO()
+        out = csv.writer(buffer, lineterminator="\n")
+        out.writerow(COLUMNS)
+        for row in zip(h["t"], *(h[k] for k in ratings.HISTORIES)):
+            out.writerow([repr(float(x)) for x in row])
+        path = folder / "histories" / f"{_file_name(name)}.csv"
+        path.write_text(buffer.getvalue())
+        written.append(path)
+    return written
+
+
+def _file_name(run_name: str) -> str:
+    return run_name.replace(":", "__")
+
+
+def read(folder: str | Path) -> dict[str, Any]:
+    """The baseline in `folder`: its document, with each run's histories under "histories";
+    BaselineError if anything is missing or malformed."""
+    folder = Path(folder)
+    path = folder / "baseline.json"
+    if not path.is_file():
+        raise BaselineError(f"BASELINE: {folder} has no baseline.json (write one with crashval baseline)")
+    try:
+        doc = json.loads(path.read_text())
+        if doc.get("format") != FORMAT:
+            raise BaselineError(f"BASELINE: {path}: format {doc.get('format')!r}, this crashval reads {FORMAT}")
+        for name, run in doc["runs"].items():
+            unknown = set(run["metrics"]) - set(DEFINITIONS)
+            if unknown:  # metrics are extended, never renamed: an unknown one is not ours
+                raise BaselineError(f"BASELINE: {path}: run {name} has metrics this crashval does not know: "
+                                    f"{', '.join(sorted(unknown))}")
+            run["histories"] = _read_histories(folder / "histories" / f"{_file_name(name)}.csv")
+        from_dict(doc["scenario"], doc["scenario"].get("name", "baseline"))
+    except BaselineError:
+        raise
+    except ModelError as exc:
+        raise BaselineError(f"BASELINE: {path}: its scenario is invalid: {exc}") from None
+    except (ValueError, KeyError, TypeError, AttributeError) as exc:
+        raise BaselineError(f"BASELINE: {path} is corrupt ({type(exc).__name__}: {exc})") from None
+    if not doc["runs"]:
+        raise BaselineError(f"BASELINE: {path} holds no runs")
+    return doc
+
+
+def _read_histories(path: Path) -> dict[str, np.ndarray]:
+    if not path.is_file():
+        raise BaselineError(f"BASELINE: missing history file {path}")
+    rows = list(csv.reader(path.read_text().splitlines()))
+    if not rows or rows[0] != COLUMNS:
+        raise BaselineError(f"BASELINE: {path}: header must be {','.join(COLUMNS)}")
+    try:
+        data = np.array(rows[1:], dtype=float)
+    except ValueError as exc:
+        raise BaselineError(f"BASELINE: {path}: {exc}") from None
+    if data.ndim != 2 or data.shape[0] < 2 or not np.isfinite(data).all():
+        raise BaselineError(f"BASELINE: {path}: needs at least two finite rows")
+    return {"t": data[:, 0], **{name: data[:, i + 1] for i, name in enumerate(ratings.HISTORIES)}}
+
+
+def baseline_model(doc: dict[str, Any]) -> Model:
+    return from_dict(doc["scenario"], doc["scenario"].get("name", "baseline"))

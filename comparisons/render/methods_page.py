@@ -1,0 +1,237 @@
+"""The page "What the method and step do": methods.html and its figures, from the
+convergence study (the scenario and its contact-free version) and the stability study.
+
+Every sentence that states a result takes its number from the data on the page.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from crashval import engines
+from crashval.reference import Model, Trajectory, energies
+
+from .figures import DPI, plt
+from .html import bullets, escape, figure_html, html_table, page
+from .numbers import number
+
+
+def nominal_order(run_name: str) -> str:
+    """The run's nominal order as its engine variant states it ("exact" for none, "?" unknown)."""
+    try:
+        order = engines.variant_of(run_name).order
+    except engines.UnknownRun:
+        return "?"
+    return "exact" if order is None else str(order)
+
+
+def _fmt(x: float | None, digits: int = 3) -> str:
+    return number(x, digits, "-")
+
+
+MARKERS = "osv^DPX*<>hdp8"
+DASHES = {"reference": "-", "exudyn": "--", "pybullet": "-."}
+
+
+def run_style(names: list[str], name: str) -> dict:
+    """Colour and marker per run (up to 20 apart), line style per engine."""
+    i = names.index(name)
+    return {"color": plt.get_cmap("tab20")(i % 20), "marker": MARKERS[i % len(MARKERS)], "markersize": 4,
+            "linestyle": DASHES.get(name.partition(":")[0], ":"), "linewidth": 1.3}
+
+
+def _legend(fig, axes, rows: int = 3) -> None:
+    handles = {}
+    for ax in np.ravel(axes):
+        for h, lab in zip(*ax.get_legend_handles_labels()):
+            handles.setdefault(lab, h)
+    fig.legend(list(handles.values()), list(handles), loc="lower center", ncol=-(-len(handles) // rows), fontsize=8)
+
+
+def _loglog(study: dict[str, Any], pick, xlabel: str, ylabel: str, title: str, ax, x_of=None) -> None:
+    names = list(study)
+    for name, entry in study.items():
+        x = np.asarray(x_of(entry) if x_of else entry["steps"])
+        y = np.asarray(pick(entry), dtype=float)
+        good = y > 0
+        ax.loglog(x[good], y[good], label=name, **run_style(names, name))
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title, fontsize=10)
+    ax.grid(True, which="both", alpha=0.3)
+
+
+def _slopes(ax, steps: list[float], anchor: float) -> None:
+    h = np.asarray(steps)
+    for p in (1, 2, 4):
+        ax.loglog(h, anchor * (h / h[-1]) ** p, color="grey", linewidth=0.8, linestyle=(0, (2, 2)))
+        ax.annotate(f"slope {p}", (h[0], anchor * (h[0] / h[-1]) ** p), fontsize=7, color="grey")
+
+
+def convergence_figure(seed: dict[str, Any], smooth: dict[str, Any], path: Path) -> None:
+    fig, axes = plt.subplots(1, 3, figsize=(16, 5.5), dpi=DPI)
+    _loglog(seed, lambda e: e["metrics"]["peak_contact_force_kN"]["errors"], "step (s)",
+            "relative error of the peak wall force", "scenario: peak force", axes[0])
+    _loglog(seed, lambda e: e["histories"]["wall_force_max"]["errors"], "step (s)",
+            "max |F - F_exact| / max F_exact", "scenario: wall-force history", axes[1])
+    _loglog(smooth, lambda e: e["histories"]["displacement_max"]["errors"], "step (s)",
+            "max |u - u_exact| / max |u_exact|", "contact-free: displacement history", axes[2])
+    for ax, study in zip(axes, (seed, seed, smooth)):
+        steps = next(iter(study.values()))["steps"]
+        _slopes(ax, steps, 1e-1)
+    _legend(fig, axes)
+    fig.suptitle("Error against the exact solution vs step, with reference slopes", fontsize=13)
+    fig.tight_layout(rect=(0, 0.12, 1, 1))
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def work_precision_figure(seed: dict[str, Any], path: Path) -> None:
+    fig, ax = plt.subplots(figsize=(11, 7.5), dpi=DPI)
+    _loglog(seed, lambda e: e["histories"]["wall_force_max"]["errors"], "wall time of one run (s)",
+            "max |F - F_exact| / max F_exact", "Work-precision: wall-force error vs wall time (each point a step)",
+            ax, x_of=lambda e: e["wall_time_s"])
+    _legend(fig, ax)
+    fig.tight_layout(rect=(0, 0.13, 1, 1))
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def energy_figure(model: Model, trajs: dict[str, Trajectory], path: Path) -> dict[str, float]:
+    """Energy error (KE + PE + damper work - KE_0) / KE_0 vs time at the finest step; returns
+    each run's largest |error| in %."""
+    fig, ax = plt.subplots(figsize=(11, 7.5), dpi=DPI)
+    largest = {}
+    names = list(trajs)
+    for name, traj in trajs.items():
+        e = energies(model, traj)
+        err = 100 * (e.total - e.kinetic[0]) / e.kinetic[0]
+        largest[name] = float(np.max(np.abs(err)))
+        ax.plot(traj.t, err, label=f"{name} (max {largest[name]:.2g} %)",
+                **{**run_style(names, name), "marker": None})
+    ax.set_yscale("symlog", linthresh=1e-6)
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("energy error (% of KE_0), symmetric log scale")
+    ax.set_title(f"Energy behaviour at dt = {model.step:g} s", fontsize=11)
+    ax.grid(True, alpha=0.3)
+    _legend(fig, ax)
+    fig.tight_layout(rect=(0, 0.13, 1, 1))
+    fig.savefig(path)
+    plt.close(fig)
+    return largest
+
+
+def _table(header: list[str], rows: list[list[str]]) -> str:
+    return html_table(header, rows, numeric_from=len(header))  # text cells throughout
+
+
+def build(model: Model, seed: dict[str, Any], smooth: dict[str, Any], stability: dict[str, Any],
+          trajs: dict[str, Trajectory], folder: Path) -> Path:
+    """Write methods.html and its figures into `folder`; return its path."""
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    convergence_figure(seed, smooth, folder / "methods_convergence.png")
+    work_precision_figure(seed, folder / "methods_work_precision.png")
+    largest = energy_figure(model, trajs, folder / "methods_energy.png")
+    steps = next(iter(seed.values()))["steps"]
+    smooth_steps = next(iter(smooth.values()))["steps"]
+
+    rows = []
+    for name, entry in seed.items():
+        free = smooth.get(name, {}).get("histories", {}).get("displacement_max", {})
+        rows.append([f"<code>{escape(name)}</code>", escape(nominal_order(name)), _fmt(free.get("order")),
+                     _fmt(entry["histories"]["displacement_max"]["order"]),
+                     _fmt(entry["histories"]["wall_force_max"]["order"]),
+                     _fmt(entry["metrics"]["peak_contact_force_kN"]["order"]),
+                     _fmt(entry["histories"]["wall_force_max"]["errors"][0]),
+                     _fmt(entry["wall_time_s"][0])])
+    order_table = _table(["run", "nominal order", "order, contact-free (displacement)",
+                          "order, scenario (displacement)", "order, scenario (wall force)",
+                          "order, scenario (peak force)", f"wall-force error at {steps[0]:g} s",
+                          f"wall time at {steps[0]:g} s (s)"], rows)
+
+    gci_rows = []
+    for name, entry in seed.items():
+        g = entry["metrics"]["peak_contact_force_kN"]["gci"]
+        gci_rows.append([f"<code>{escape(name)}</code>", _fmt(g.get("p")), _fmt(g.get("extrapolated"), 9),
+                         _fmt(g.get("gci_fine21")), _fmt(g.get("asymptotic_ratio")),
+                         escape(g.get("note", "oscillatory" if g.get("oscillatory") else ""))])
+    gci_table = _table(["run", "observed p", "extrapolated peak force (kN)", "GCI_fine (21)",
+                        "GCI_32 / (r^p GCI_21)", "note"], gci_rows)
+
+    st_rows = []
+    for case, c in stability["cases"].items():
+        for method, r in c["methods"].items():
+            if "observed_s" in r:
+                st_rows.append([escape(case), f"<code>{escape(method)}</code>", _fmt(r["predicted_s"], 6),
+                                _fmt(r["observed_s"], 6), f"{100 * (r['observed_over_predicted'] - 1):+.3f} %",
+                                _fmt(r["omega_h_at_limit"], 4)])
+            elif "bounded" in r:
+                st_rows.append([escape(case), f"<code>{escape(method)}</code>", "none (unconditionally stable)",
+                                f"bounded at {r['bounded_at_s']:g} s: {r['bounded']}", "",
+                                f"rho(G) = {r['spectral_radius_at']:.6f}"])
+    st_table = _table(["case", "method", "predicted limit (s)", "observed limit (s)", "observed - predicted",
+                       "omega_max dt at the limit"], st_rows)
+    fe = stability["cases"]["bonded wall"]["methods"]["forward-euler"]["growth"]
+    fe_text = ", ".join(f"{g['growth_per_step']:+.2e} at {g['step_s']:g} s" for g in fe)
+
+    ref = seed.get("reference", {})
+    rk4 = seed.get("reference:rk4", {})
+    fe_run = seed.get("reference:forward-euler", {})
+    say = []
+    if ref:
+        e0, e1 = ref["histories"]["wall_force_max"]["errors"][:2]
+        say.append(f"Halving the step from {steps[1]:g} s to {steps[0]:g} s cuts the seed method's wall-force "
+                   f"error from {e1:.2e} to {e0:.2e}, a factor {e1 / e0:.2f}: a first-order method halves its "
+                   "error when the step halves.")
+    if rk4 and smooth.get("reference:rk4"):
+        p_free = smooth["reference:rk4"]["histories"]["displacement_max"]["order"]
+        p_seed = rk4["histories"]["wall_force_max"]["order"]
+        say.append(f"RK4 is fourth order where the forces are smooth: {p_free:.2f} on the contact-free chain. "
+                   f"On the crash it shows {p_seed:.2f} in the wall force. Each time the front mass touches "
+                   "or leaves the wall, the wall force has a kink (k_w max(0, p)), and a method that steps "
+                   "across a kink without locating it commits an error there that no higher order removes.")
+    if fe_run:
+        say.append(f"Forward Euler gains energy: at {steps[0]:g} s its largest energy error is "
+                   f"{largest.get('reference:forward-euler', float('nan')):.3g} % of KE_0, against "
+                   f"{largest.get('reference', float('nan')):.3g} % for the seed's semi-implicit Euler at the same "
+                   f"step. Its growth per step on the bonded-wall model is {fe_text}.")
+    se = stability["cases"]["bonded wall"]["methods"]["semi-implicit-euler"]
+    say.append(f"Stability is a property of the step, not of accuracy: semi-implicit Euler stays bounded up to "
+               f"{se['observed_s']:.5g} s on the bonded-wall model (omega_max dt = {se['omega_h_at_limit']:.4g}), "
+               f"{se['observed_s'] / model.step:.0f} times the seed's step, yet at that step it is far from accurate.")
+    intro = ("<p>A time step is how far a method jumps at once. A smaller step costs more work and, in a convergent "
+             "method, gives a smaller error; the <i>order</i> says how fast: halving the step divides the error by "
+             "2 for order 1, 4 for order 2, 16 for order 4. Errors here are against the exact solution of the "
+             "same model, sampled on each run's own grid.</p>" + bullets([escape(s) for s in say]))
+    sections = [
+        ("order", "Observed order", f"<p>Steps: {escape(', '.join(f'{h:g}' for h in steps))} s (scenario); "
+         f"{escape(', '.join(f'{h:g}' for h in smooth_steps))} s (contact-free). The order is from the two finest "
+         "steps.</p>" + order_table
+         + figure_html(folder / "methods_convergence.png", "Errors against the exact solution, log-log, with slopes 1, 2, 4.")),
+        ("gci", "Grid Convergence Index of the peak wall force",
+         "<p>Celik et al. (2008): from the three finest steps, the observed order p, the extrapolated value, "
+         "GCI_fine = 1.25 |relative change| / (r^p - 1), and the asymptotic-range check GCI_32 / (r^p GCI_21), "
+         "near 1 in the asymptotic range.</p>" + gci_table),
+        ("work", "Work and precision",
+         figure_html(folder / "methods_work_precision.png", "Each run's wall-force error against its wall time.")),
+        ("energy", "Energy behaviour",
+         figure_html(folder / "methods_energy.png", "Energy error over the run at the finest step.")),
+        ("stability", "Stability",
+         f"<p>omega_max = {stability['omega_max_rad_per_s']:.2f} rad/s with the wall spring, "
+         f"{stability['omega_max_without_wall_rad_per_s']:.2f} rad/s without. The seed's wall acts only in "
+         "contact, so the limit is measured on two linear versions of the model: the wall bonded, and the "
+         f"free chain. Observed: bisection on the step, a run of {stability['observe_steps']} steps counted as "
+         f"diverged when its energy exceeds {stability['divergence_factor']:.0e} x its initial energy or turns "
+         "non-finite.</p>" + st_table
+         + "<p>Exudyn's velocity Verlet (velocity-verlet-half-step) is predicted as semi-implicit Euler: it is "
+         "that method on a shifted grid, and carries a state that a one-step matrix of (x, v) does not see.</p>"),
+    ]
+    text = page(f"crashval: what the method and step do ({model.name})", sections, lead=intro,
+                heading=f"What the method and step do: {model.name}")
+    path = folder / "methods.html"
+    path.write_text(text)
+    return path

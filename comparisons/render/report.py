@@ -1,0 +1,157 @@
+"""The HTML report: Results (with their trajectories) -> index.html and its PNG figures."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from crashval.reference import DEFINITIONS
+from crashval.reference.scenario import to_toml
+
+from . import figures
+from .causes import causes
+from .html import bullets, escape, figure_html, html_table, page
+from .numbers import number
+from .summary import RATING_HEADER, notes, rating_rows, scenario_line, verdict
+
+SEED_TERMS = [("max_crush_mm", "maximum crush"), ("max_front_penetration_mm", "front penetration (seed's \"crush depth\")"),
+              ("peak_contact_force_kN", "peak wall force"), ("peak_deceleration_g", "peak deceleration"),
+              ("energy_absorbed_pct", "energy absorbed")]
+
+CAPTIONS = {
+    "fig1_displacement.png": "Displacement from the initial position, m (negative: toward the wall). "
+                             "The runs lie on top of each other; the difference plots below show by how much.",
+    "fig2_velocity.png": "Velocity, m/s. The front mass bounces on the wall spring while the rest of the car "
+                         "is still arriving.",
+    "fig3_energy.png": "Energies in kJ; the balance panel in J. An exact solution keeps the balance at 0: "
+                       "what remains there is the method's energy error, or energy an engine removes that "
+                       "the model does not know of.",
+    "fig4_wall_force_crush.png": "Wall force, kN; the front mass's penetration into the wall, mm; crush "
+                                 "(the wall-to-rear-mass distance below the undeformed length), mm; the "
+                                 "front-to-rear shortening, mm (negative: the chain is stretched).",
+    "fig5_space_time.png": "Left: the reference's displacement of every mass over time. Right: each other run "
+                           "minus the reference, each on its own colour scale.",
+    "fig6_phase_space.png": "Displacement, velocity and time of the front, middle and rear masses.",
+    "fig7_differences.png": "Run minus reference, each row on its own scale: wall force (N) and the front "
+                            "mass's displacement (m).",
+    "fig8_crush_curves.png": "Elastic-plastic springs: force against deflection over the run. Loading follows "
+                             "the crush curve (grey dashed), unloading the elastic slope; the area each loop "
+                             "encloses is the plastic work the energy balance counts.",
+}
+
+SECTIONS = {"summary": "Summary in the seed's terms", "metrics": "Every metric",
+            "comparison": "Comparison with the reference", "causes": "Why the engines differ",
+            "figures": "Figures", "facts": "Run facts"}
+
+
+def _seed_terms(results: Any) -> str:
+    rows = [[escape(name)] + [number(r.metrics.get(k)) if r.metrics else escape(r.status.value) for k, _ in SEED_TERMS]
+            for name, r in results.runs.items()]
+    return html_table(["run"] + [f"{label} ({DEFINITIONS[k][0]})" for k, label in SEED_TERMS], rows)
+
+
+def _all_metrics(results: Any) -> str:
+    runs = results.runs
+    rows = [[f"<code>{escape(k)}</code>", escape(unit), escape(definition)]
+            + [number(r.metrics[k]) if k in r.metrics else escape(r.status.value) for r in runs.values()]
+            for k, (unit, definition) in DEFINITIONS.items()]
+    return html_table(["metric", "unit", "definition"] + list(runs), rows, numeric_from=3)
+
+
+def _verdict_class(entry: Any) -> str:
+    if not entry.ok:
+        return "num bad"
+    if entry.abs_diff is None:
+        return "num"
+    ratio = entry.abs_diff / entry.tolerance if entry.tolerance else 0.0
+    return "num ok0" if ratio < 0.1 else "num ok1" if ratio < 0.5 else "num ok2"
+
+
+def _cell(entry: Any) -> tuple[str, str]:
+    if entry.abs_diff is None:
+        return ("ok (not defined)" if entry.ok else "FAIL (defined in one run only)", _verdict_class(entry))
+    rel = entry.tolerance / abs(entry.reference) if entry.reference else None
+    diff = f"{entry.rel_diff:.1e}" if entry.rel_diff is not None else f"{entry.abs_diff:.1e} abs"
+    tol = f"{rel:.1e}" if rel is not None else f"{entry.tolerance:.1e} abs"
+    return f"{entry.verdict} {diff} / {tol}", _verdict_class(entry)
+
+
+def _comparison(results: Any) -> str:
+    others = [n for n in results.runs if n != "reference"]
+    if not others:
+        return "<p>Only the reference ran: nothing to compare.</p>"
+    rows = [[f"<code>{escape(key)}</code>"]
+            + [_cell(results.comparison[n][key]) if key in results.comparison.get(n, {})
+               else (escape(results.runs[n].status.value), "num bad") for n in others] for key in DEFINITIONS]
+    legend = ("<p class='small'>Each cell: verdict, relative difference from the reference / relative "
+              "tolerance. Colour: dark green under a tenth of the tolerance, light green under half, "
+              "amber up to the tolerance, red outside it.</p>")
+    out = [legend, html_table(["metric"] + others, rows), _bases(results)]
+    if results.ratings:
+        out += ["<h3>Time-history ratings</h3>",
+                "<p>ISO/TS 18571 (TU Graz's objective_rating_metrics) of each run's wall force, front "
+                "displacement and rear velocity against the reference's, resampled at 10 kHz; grades: excellent "
+                "&gt; 0.94, good &gt; 0.8, fair &gt; 0.58, else poor. Errors are normalised by the reference's "
+                "largest value.</p>", html_table(RATING_HEADER, rating_rows(results.ratings), numeric_from=2)]
+    comparison_notes = [n for n in notes(results) if not any(n.startswith(f"{r}: ") for r in results.runs)]
+    if comparison_notes:
+        out.append(bullets([escape(n) for n in comparison_notes]))
+    return "".join(out)
+
+
+def _bases(results: Any) -> str:
+    items = [f"<b>{escape(n)}</b> ({escape(r.tolerance_basis.kind)}, safety {r.tolerance_basis.safety:g}): "
+             f"{escape(r.tolerance_basis.reason)}." for n, r in results.runs.items() if r.tolerance_basis]
+    if not items:
+        return ""
+    return ("<p>tolerance = safety &times; |predicted &minus; reference| + 10<sup>&minus;6</sup> &times; |reference| "
+            "+ floor (10<sup>&minus;9</sup> in the metric's unit; dt/2 for times). <i>Predicted</i> is the "
+            "reference's own reproduction of the engine's known difference.</p>" + bullets(items))
+
+
+def _causes(results: Any) -> str:
+    items = [f"<b>{escape(name)}: {escape(head)}</b> {escape(detail)}" for name, head, detail in causes(results)]
+    return bullets(items) if items else "<p>No other runs.</p>"
+
+
+def _figures(results: Any, folder: Path, baseline: dict[str, Any] | None) -> str:
+    model = results.model
+    shown = {n: r.trajectory for n, r in results.runs.items() if r.ok and r.trajectory is not None}
+    overlay = {n: r["histories"] for n, r in baseline["runs"].items()} if baseline else None
+    images = figures.render(model, shown, folder, overlay) if shown else []
+    return "".join(figure_html(folder / name, CAPTIONS[name]) for name in images) or "<p>No run finished: nothing to plot.</p>"
+
+
+def _facts(results: Any) -> str:
+    def text(s: str) -> tuple[str, str]:  # wrapping text, not a number
+        return escape(s), ""
+    rows = [[escape(n), escape(r.status.value), "-" if r.wall_time_s is None else f"{r.wall_time_s:.3f}",
+             text(", ".join(f"{k} {v}" for k, v in r.versions.items())),
+             text("; ".join(f"{k}={v}" for k, v in r.settings.items()))] for n, r in results.runs.items()]
+    return (html_table(["run", "status", "wall time (s)", "versions", "settings"], rows, numeric_from=2)
+            + f"<p>crashval {escape(results.crashval_version)}, run {escape(results.created)}. Reproduce: "
+            f"<code>{escape(results.command or 'crashval run')}</code></p>"
+            + f"<p>Scenario:</p><pre>{escape(to_toml(results.model))}</pre>")
+
+
+def build(results: Any, folder: Path, sections: list[Callable[[Any, Path], tuple[str, str, str]]] = (),
+          lead_html: str = "", baseline: dict[str, Any] | None = None) -> Path:
+    """Write the figures (PNG) and index.html of `results` into `folder`; return the index
+    path. `sections`: extensions' sections, (results, folder) -> (id, title, HTML), after
+    the figures; `lead_html` leads the page (a check's verdict); `baseline`
+    (regression.read's document) has its histories overlaid in the time-history figures."""
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    model = results.model
+    lead = [f"<p>{escape(model.description[0].upper() + model.description[1:])}.</p>" if model.description else "",
+            f"<p>{escape(scenario_line(results))}</p>", lead_html,
+            f"<p class='verdict {'pass' if results.ok else 'fail'}'>{escape(verdict(results))}</p>"]
+    body = {"summary": _seed_terms(results), "metrics": _all_metrics(results), "comparison": _comparison(results),
+            "causes": _causes(results), "figures": _figures(results, folder, baseline)}
+    parts = [(key, SECTIONS[key], body[key]) for key in body]
+    parts += [make(results, folder) for make in sections]
+    parts.append(("facts", SECTIONS["facts"], _facts(results)))
+    index = folder / "index.html"
+    index.write_text(page(f"crashval: {model.name}", parts, lead="".join(lead), nav=True))
+    return index

@@ -1,0 +1,139 @@
+"""Studies of a scenario: convergence against the exact solution (orders, GCI,
+work-precision), stability limits predicted and observed, and calibration to target
+metrics (studies.calibrate). `converge` and `stability_study` are the whole studies, as
+the commands run them."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from crashval import engines
+from crashval.reference import Model, ModelError, stable_step
+from crashval.reference.scenario import to_dict
+
+from ..files import write_atomically
+from ..render import methods_page
+from ..render.numbers import number
+from ..render.summary import table
+from ..verify.runs import crashval_version
+from . import convergence, stability
+
+__all__ = ["ConvergenceResult", "StabilityResult", "converge", "stability_study"]
+
+
+@dataclass(frozen=True)
+class StabilityResult:
+    """stability.json's content (studies.stability.study) and where it was written."""
+
+    study: dict[str, Any]
+    path: Path | None = None
+
+    def table(self) -> str:
+        rows = []
+        for case, c in self.study["cases"].items():
+            for method, r in c["methods"].items():
+                if "observed_s" in r:
+                    rows.append([case, method, f"{r['predicted_s']:.6g}", f"{r['observed_s']:.6g}",
+                                 f"{100 * (r['observed_over_predicted'] - 1):+.3f} %"])
+                elif "bounded" in r:
+                    rows.append([case, method, "none", f"bounded at {r['bounded_at_s']:g} s: {r['bounded']}", ""])
+                else:
+                    rows.append([case, method, "none", "growth per step: " + ", ".join(
+                        f"{g['growth_per_step']:+.2e} at {g['step_s']:g} s" for g in r["growth"]), ""])
+        return (f"omega_max {self.study['omega_max_rad_per_s']:.2f} rad/s with the wall spring, "
+                f"{self.study['omega_max_without_wall_rad_per_s']:.2f} rad/s without\n\n"
+                + table(["case", "method", "predicted limit s", "observed limit s", "observed - predicted"], rows))
+
+
+def stability_study(model: Model, out: str | Path | None = None) -> StabilityResult:
+    """Predicted and observed stability limits of the reference's methods on `model`; with
+    `out`, written to OUT/stability.json."""
+    study = stability.study(model)
+    path = None
+    if out is not None:
+        write_atomically(Path(out), {"stability.json": json.dumps(study, indent=2) + "\n"})
+        path = Path(out) / "stability.json"
+    return StabilityResult(study, path)
+
+
+@dataclass(frozen=True)
+class ConvergenceResult:
+    """The convergence study (convergence.json's content), the stability study beside it,
+    and the page; `runs` and `contact_free["runs"]`: run -> steps, errors, orders, GCI."""
+
+    document: dict[str, Any]
+    stability: StabilityResult
+    page: Path
+    seconds: float
+
+    @property
+    def runs(self) -> dict[str, Any]:
+        return self.document["runs"]
+
+    def order_table(self) -> str:
+        smooth = self.document["contact_free"]["runs"]
+
+        def f(x: float | None) -> str:
+            return number(x, 3, "-")
+        rows = [[name, methods_page.nominal_order(name),
+                 f(smooth.get(name, {}).get("histories", {}).get("displacement_max", {}).get("order")),
+                 f(e["histories"]["wall_force_max"]["order"]), f(e["metrics"]["peak_contact_force_kN"]["order"]),
+                 f(e["metrics"]["peak_contact_force_kN"]["gci"].get("gci_fine21"))] for name, e in self.runs.items()]
+        return table(["run", "nominal", "order contact-free", "order wall force", "order peak force",
+                      "GCI_fine peak force"], rows)
+
+
+def check_steps(model: Model, steps: list[float] | None) -> list[float]:
+    """The study's steps, s, sorted: the defaults, or `steps` if they are at least 3
+    different ones in (0, the stability limit]; ModelError naming --steps otherwise."""
+    if not steps:
+        return convergence.default_steps(model)
+    steps = sorted(steps)
+    limit = stable_step(model)
+    if len(steps) < 3 or len(set(steps)) != len(steps) or steps[0] <= 0 or steps[-1] > limit:
+        raise ModelError("--steps", f"give at least 3 different steps in (0, {limit:.6g}] s (the stability limit)")
+    for h in steps:  # each must make a valid model (history cap)
+        dataclasses.replace(model, step=h)
+    return steps
+
+
+def converge(model: Model, runs: list[str] | None = None, steps: list[float] | None = None,
+             out: str | Path | None = None, progress: Callable[[str], None] = lambda s: None) -> ConvergenceResult:
+    """Step sweeps of `runs` (default: engines.study_runs()) on `model` and on its
+    contact-free version against the exact solution, and the stability study; writes
+    OUT/convergence.json, OUT/stability.json and OUT/methods.html (OUT default
+    reports/<name>). ModelError for a model the exact solution does not cover, bad steps
+    or an unknown run."""
+    if not model.is_linear:
+        raise ModelError("scenario", "the convergence study measures errors against the exact solution, which covers "
+                         "linear models only (no crush laws, no occupant)")
+    steps = check_steps(model, steps)
+    try:
+        runs = list(dict.fromkeys(engines.canonical(n) for n in (runs or engines.study_runs())))
+    except engines.UnknownRun as exc:
+        raise ModelError("--runs", str(exc)) from None
+    out = Path(out) if out else Path("reports") / model.name
+    start = time.perf_counter()
+    finest: dict = {}
+    progress(f"convergence of {model.name}: {len(runs)} runs x {len(steps)} steps")
+    seed = convergence.sweep(model, runs, steps, progress, keep=finest)
+    free_model = convergence.contact_free(model)
+    free_steps = [h * 4 for h in steps]  # RK4 reaches rounding at the scenario's own step there
+    free_runs = [n for n in runs if n.startswith("reference")]
+    progress(f"contact-free version: {len(free_runs)} runs x {len(free_steps)} steps")
+    smooth = convergence.sweep(free_model, free_runs, free_steps, progress)
+    progress("stability study ...")
+    stab = stability.study(model)
+    document = {"crashval_version": crashval_version(), "scenario": to_dict(model), "steps": steps, "runs": seed,
+                "contact_free": {"scenario": to_dict(free_model), "steps": free_steps, "runs": smooth}}
+    write_atomically(out, {"convergence.json": json.dumps(document, indent=2) + "\n",
+                           "stability.json": json.dumps(stab, indent=2) + "\n"})
+    page = methods_page.build(model, seed, smooth, stab, finest, out)
+    return ConvergenceResult(document, StabilityResult(stab, out / "stability.json"), page,
+                             time.perf_counter() - start)

@@ -1,0 +1,160 @@
+"""Calibration: find parameters that give chosen metric values, on the compiled reference.
+
+Each varied key is a positive factor on the scenario's value (per-segment lists scaled as
+a whole, or a group of segments alone: KEY@A:B, segments A to B-1, 0 the front), or, for a
+wall damping of 0, on the critical damping of the front mass on the wall,
+2 sqrt(k_w m_front) (N s/m, at the scenario's k_w). The factors are found by
+scipy.optimize.least_squares on their logarithms, with residuals metric / target - 1, so
+every target counts in relative terms.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import scipy.optimize
+import scipy.stats
+
+from crashval.reference import DEFINITIONS, Model, ModelError, compute, solve
+from crashval.reference.crush import scaled
+
+KEYS = ("vehicle.stiffness", "vehicle.damping", "wall.stiffness", "wall.damping", "impact.speed",
+        "vehicle.crush.yield_force", "vehicle.crush.hardening")
+TOLERANCE = 0.01  # each target within 1 %
+BOUNDS = (1e-3, 1e3)  # the factors searched
+SOBOL_STARTS = 16
+
+
+def wall_damping_scale(model: Model) -> float:
+    """N s/m: what a wall.damping factor multiplies: the scenario's value, or if that is 0
+    the critical damping of the front mass on the wall spring."""
+    return model.wall_damping or 2.0 * (model.wall_stiffness * model.masses[0]) ** 0.5
+
+
+PER_SEGMENT = ("vehicle.stiffness", "vehicle.damping", "vehicle.crush.yield_force", "vehicle.crush.hardening")
+
+
+def split(key: str) -> tuple[str, slice | None]:
+    """(the base key, the segments it covers: None for all) of KEY or KEY@A:B."""
+    base, sep, group = key.partition("@")
+    if not sep:
+        return base, None
+    a, colon, b = group.partition(":")
+    if not (colon and a.isdigit() and b.isdigit() and int(a) < int(b)):
+        raise ModelError("--vary", f"{key!r}: a group is KEY@A:B, segments A to B-1 with A < B")
+    return base, slice(int(a), int(b))
+
+
+def _segment_factors(model: Model, factors: dict[str, float], base: str) -> np.ndarray:
+    """Per segment, the product of the factors of every key on `base` that covers it."""
+    out = np.ones(model.n - 1)
+    for key, factor in factors.items():
+        name, group = split(key)
+        if name == base:
+            out[group if group is not None else slice(None)] *= factor
+    return out
+
+
+def apply(model: Model, factors: dict[str, float]) -> Model:
+    """`model` with each key's value times its factor (wall.damping: see wall_damping_scale)."""
+    f = lambda key: factors.get(key, 1.0)  # noqa: E731
+    k, c, y, h = (_segment_factors(model, factors, base) for base in PER_SEGMENT)
+    crush = model.crush
+    if crush:
+        crush = tuple(None if law is None else scaled(law, elastic=k[i], yield_=y[i], hardening=h[i])
+                      for i, law in enumerate(crush))
+    return dataclasses.replace(model, stiffness=tuple(float(v) for v in np.asarray(model.stiffness) * k),
+                               damping=tuple(float(v) for v in np.asarray(model.damping) * c),
+                               wall_stiffness=model.wall_stiffness * f("wall.stiffness"),
+                               wall_damping=wall_damping_scale(model) * factors["wall.damping"]
+                               if "wall.damping" in factors else model.wall_damping,
+                               speed=model.speed * f("impact.speed"), crush=crush)
+
+
+def check_request(model: Model, targets: dict[str, float], keys: list[str]) -> None:
+    """ModelError naming the option if a target or key cannot be calibrated."""
+    for metric, value in targets.items():
+        if metric not in DEFINITIONS:
+            raise ModelError("--target", f"unknown metric {metric!r}; allowed: {', '.join(DEFINITIONS)}")
+        if not np.isfinite(value) or value == 0:
+            raise ModelError("--target", f"{metric}: the target must be a non-zero number, got {value!r}")
+    for key in keys:
+        base, group = split(key)
+        if base not in KEYS:
+            raise ModelError("--vary", f"unknown key {key!r}; allowed: {', '.join(KEYS)}, and KEY@A:B for a "
+                             f"group of segments of {', '.join(PER_SEGMENT)}")
+        if group is not None and (base not in PER_SEGMENT or group.stop > model.n - 1):
+            raise ModelError("--vary", f"{key!r}: groups are for {', '.join(PER_SEGMENT)}, segments 0 to "
+                             f"{model.n - 2}")
+        if key.startswith("vehicle.crush") and not model.has_crush:
+            raise ModelError("--vary", f"{key}: this scenario has no [[vehicle.crush]] law to vary")
+    if len(set(keys)) != len(keys) or not keys:
+        raise ModelError("--vary", "give each key once, at least one")
+
+
+@dataclass(frozen=True)
+class Calibration:
+    """factors: key -> factor on the scenario's value; model: the calibrated model; metrics:
+    all its metrics (reference); met: per target, within TOLERANCE; evaluations: reference
+    runs it took; status: the last search's message; verification: the calibrated model on
+    the default engines (Results), when every target was met and it was asked for."""
+
+    factors: dict[str, float]
+    model: Model
+    targets: dict[str, float]
+    metrics: dict[str, float | None]
+    met: dict[str, bool]
+    evaluations: int
+    status: str
+    verification: Any = None
+
+    @property
+    def all_met(self) -> bool:
+        return all(self.met.values())
+
+    @property
+    def ok(self) -> bool:
+        """Every target met, and (if it ran) the verification passed."""
+        return self.all_met and (self.verification is None or self.verification.ok)
+
+
+def calibrate(model: Model, targets: dict[str, float], keys: list[str]) -> Calibration:
+    """The factors on `keys` that give the `targets` (metric -> value), found on the reference."""
+    check_request(model, targets, keys)
+    evaluations = []
+
+    def residuals(log_factors: np.ndarray) -> np.ndarray:
+        evaluations.append(1)
+        try:
+            candidate = apply(model, dict(zip(keys, np.exp(log_factors))))
+        except ModelError:  # outside what the model allows (a hardening above the elastic slope)
+            return np.full(len(targets), 1e3)
+        got = compute(candidate, solve(candidate), names=list(targets))
+        return np.array([(got[m] if got[m] is not None else np.nan) / t - 1 for m, t in targets.items()])
+
+    # Starts: the scenario's own values, then each key three times larger or smaller in
+    # turn, then scrambled-Sobol points (seeded: the search is deterministic) over the
+    # bounds; the metrics are peaks over samples, so a local search can stall. The first
+    # start that meets every target, or else the best, wins.
+    n = len(keys)
+    starts = [np.zeros(n)] + [np.log(3.0) * sign * np.eye(n)[i] for i in range(n) for sign in (1, -1)]
+    sobol = scipy.stats.qmc.Sobol(n, seed=0).random(SOBOL_STARTS)
+    starts += list(np.log(BOUNDS[0]) + sobol * (np.log(BOUNDS[1]) - np.log(BOUNDS[0])))
+    best = None
+    for start in starts:
+        solution = scipy.optimize.least_squares(residuals, start, bounds=np.log(BOUNDS),
+                                                diff_step=1e-4, xtol=1e-10, ftol=1e-10, max_nfev=100)
+        if best is None or solution.cost < best.cost:
+            best = solution
+        if np.max(np.abs(best.fun)) <= TOLERANCE / 2:
+            break
+    solution = best
+    factors = dict(zip(keys, np.exp(solution.x)))
+    calibrated = apply(model, factors)
+    got = compute(calibrated, solve(calibrated))
+    met = {m: abs(got[m] / t - 1) <= TOLERANCE for m, t in targets.items()}
+    return Calibration({k: float(v) for k, v in factors.items()}, calibrated, dict(targets), got, met, len(evaluations),
+                       solution.message)

@@ -1,0 +1,141 @@
+"""Step sweeps against the exact solution: errors, observed order, Grid Convergence Index.
+
+For each run (a reference method or an engine setting) and each step h, the run's metrics
+and histories are compared with the exact solution sampled on the same grid, so an error
+is the method's alone, not the sampling's.
+
+Observed order: p = log(e(h2) / e(h1)) / log(h2 / h1) over the two finest steps, and a
+least-squares slope over all. GCI, as Celik et al. (2008), J. Fluids Eng. 130, 078001,
+define it for three grids h1 < h2 < h3 (r21 = h2/h1, r32 = h3/h2) and a run's values
+phi1, phi2, phi3: eps32 = phi3 - phi2, eps21 = phi2 - phi1, s = sign(eps32/eps21),
+p = |ln|eps32/eps21| + q(p)| / ln r21 with q(p) = ln((r21^p - s) / (r32^p - s)) (solved by
+fixed-point iteration), the extrapolated phi_ext21 = (r21^p phi1 - phi2) / (r21^p - 1),
+e_a21 = |(phi1 - phi2) / phi1|, GCI_fine21 = 1.25 e_a21 / (r21^p - 1), likewise
+GCI_32 = 1.25 e_a32 / (r32^p - 1), and the asymptotic-range ratio GCI_32 / (r21^p GCI_21)
+(near 1 in the asymptotic range).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from crashval import engines
+from crashval.reference import DEFINITIONS, Model, Trajectory, compute, solve
+
+from ..verify import ratings
+
+SAFETY_FACTOR = 1.25  # Celik et al. for three grids
+HISTORIES = ("wall_force_max", "wall_force_rms", "displacement_max", "displacement_rms")
+STEPS = 6  # the scenario's step and five doublings
+
+
+def default_steps(model: Model) -> list[float]:
+    """STEPS steps, s, finest first: the scenario's step times 1, 2, 4, ..."""
+    return [model.step * 2**k for k in range(STEPS)]
+
+
+def contact_free(model: Model) -> Model:
+    """The scenario without contact: the front mass set moving (so the chain's modes are
+    excited) with the wall out of its reach for the duration, everything else as given:
+    smooth, so every method should show its nominal order. The gap is no larger than that:
+    absolute positions far from 0 would raise the rounding floor the errors must clear."""
+    gap = 2 * model.speed * model.duration + 1.0
+    return dataclasses.replace(model, gap=gap, moving="front", name=f"{model.name}-contact-free")
+
+
+def history_errors(model: Model, traj: Trajectory, exact: Trajectory) -> dict[str, float]:
+    """Max and RMS error of the wall force (over the exact peak force) and of the
+    displacements of every mass (over the exact largest displacement); dimensionless."""
+    force = ratings.errors(exact.wall_force, traj.wall_force)
+    displacement = ratings.errors(exact.x - model.x0, traj.x - model.x0)
+    return {"wall_force_max": force["max_error"], "wall_force_rms": force["rms_error"],
+            "displacement_max": displacement["max_error"], "displacement_rms": displacement["rms_error"]}
+
+
+def observed_order(steps: list[float], errors: list[float]) -> dict[str, float | None]:
+    """Order from the two finest steps, and the least-squares slope over all; None where an
+    error is zero or not finite (no order to see)."""
+    e, h = np.asarray(errors, dtype=float), np.asarray(steps, dtype=float)
+    good = np.isfinite(e) & (e > 0)
+    finest = None
+    if good[0] and good[1]:
+        finest = float(np.log(e[1] / e[0]) / np.log(h[1] / h[0]))
+    fit = float(np.polyfit(np.log(h[good]), np.log(e[good]), 1)[0]) if good.sum() >= 2 else None
+    return {"order": finest, "order_fit": fit}
+
+
+def gci(steps: list[float], values: list[float]) -> dict[str, Any]:
+    """Celik et al.'s GCI from the three finest steps (see the module docstring)."""
+    (h1, h2, h3), (f1, f2, f3) = steps[:3], values[:3]
+    r21, r32 = h2 / h1, h3 / h2
+    e21, e32 = f2 - f1, f3 - f2
+    if e21 == 0 or e32 == 0 or f1 == 0 or f2 == 0:
+        return {"p": None, "note": "two grids give the same value: no order to estimate"}
+    s = math.copysign(1.0, e32 / e21)
+    p = abs(math.log(abs(e32 / e21))) / math.log(r21)
+    for _ in range(100):
+        q = math.log((r21**p - s) / (r32**p - s)) if (r21**p - s) / (r32**p - s) > 0 else 0.0
+        p_new = abs(math.log(abs(e32 / e21)) + q) / math.log(r21)
+        if abs(p_new - p) < 1e-12:
+            break
+        p = p_new
+    if p < 1e-6:
+        return {"p": p, "note": "the changes do not shrink with the step: no convergence to extrapolate"}
+    extrapolated = (r21**p * f1 - f2) / (r21**p - 1)
+    gci21 = SAFETY_FACTOR * abs((f1 - f2) / f1) / (r21**p - 1)
+    gci32 = SAFETY_FACTOR * abs((f2 - f3) / f2) / (r32**p - 1)
+    return {"p": p, "oscillatory": s < 0, "extrapolated": extrapolated,
+            "e_a21": abs((f1 - f2) / f1), "e_ext21": abs((extrapolated - f1) / extrapolated),
+            "gci_fine21": gci21, "gci32": gci32,
+            "asymptotic_ratio": gci32 / (r21**p * gci21) if gci21 else None}
+
+
+def sweep(model: Model, runs: list[str], steps: list[float],
+          progress: Callable[[str], None] = lambda s: None,
+          keep: dict[str, Trajectory] | None = None) -> dict[str, Any]:
+    """The convergence study: per run name, the steps, wall times, and per metric and
+    history the values, exact values, errors, observed order and GCI. If `keep` is a dict,
+    each run's trajectory at the finest step is put in it."""
+    steps = sorted(steps)
+    exact: dict[float, tuple[Trajectory, dict[str, float]]] = {}
+    for h in steps:
+        m = dataclasses.replace(model, step=h)
+        traj = solve(m, "exact")
+        exact[h] = (traj, compute(m, traj))
+    out: dict[str, Any] = {}
+    total, done = len(runs) * len(steps), 0
+    for name in runs:
+        rows = []
+        for h in steps:
+            m = dataclasses.replace(model, step=h)
+            start = time.perf_counter()
+            traj = engines.run(m, name)
+            wall = time.perf_counter() - start
+            done += 1
+            progress(f"[{done}/{total}] {name} dt={h:.3g} s: {wall:.3f} s")
+            rows.append((wall, compute(m, traj), history_errors(m, traj, exact[h][0])))
+            if keep is not None and h == steps[0]:
+                keep[name] = traj
+        entry: dict[str, Any] = {"steps": steps, "wall_time_s": [r[0] for r in rows], "metrics": {}, "histories": {}}
+        for key in DEFINITIONS:
+            values = [r[1][key] for r in rows]
+            truth = [exact[h][1][key] for h in steps]
+            if None in values or None in truth:  # an optional metric not defined here
+                entry["metrics"][key] = {"values": values, "exact": truth, "errors": None, "order": None,
+                                         "order_fit": None, "gci": {"p": None, "note": "not defined"}}
+                continue
+            errors = [abs(v - t) / abs(t) if t else abs(v - t) for v, t in zip(values, truth)]
+            entry["metrics"][key] = {"values": values, "exact": truth, "errors": errors,
+                                     "error_kind": "relative" if all(truth) else "absolute",
+                                     **observed_order(steps, errors), "gci": gci(steps, values)}
+        for key in HISTORIES:
+            errors = [r[2][key] for r in rows]
+            entry["histories"][key] = {"errors": errors, **observed_order(steps, errors)}
+        out[name] = entry
+    return out

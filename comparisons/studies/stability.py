@@ -1,0 +1,143 @@
+"""Stability limits of the reference methods: predicted from each method's one-step
+amplification matrix, observed by bisection on the step.
+
+The limit is a property of a linear model, and the seed's wall is one-sided: its spring
+acts only in contact, so a step between the limits with and without it stays bounded if
+contacts are brief. The study therefore uses two linear versions of the scenario: the
+wall bonded (its spring always acting: the largest omega) and the wall out of reach (the
+free chain).
+
+Predicted: the method's step map on the linear model is affine, z_{j+1} = G(h) z_j + b;
+G(h) is read off one step from each unit state, and the limit is the largest h with
+spectral radius rho(G(h)) <= 1 + 1e-6 (bisection on h).
+Observed: the largest h at which a run of OBSERVE_STEPS steps stays finite with energy
+below DIVERGENCE_FACTOR x its initial energy (bisection on h). A mode that grows by a
+factor lambda per step grows by lambda^4000: 0.1 % past the semi-implicit Euler limit that
+is 10^150. A stable run near its limit shows bounded energy errors of up to about
+1 / (1 - omega h / 2), so the factor sits far above them.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import numpy as np
+
+from crashval.reference import METHODS, ORDERS, STABILITY, Model, Trajectory, energies, natural_frequencies
+from crashval.reference.integrators import integrate, stability
+
+OBSERVE_STEPS = 4000
+DIVERGENCE_FACTOR = 1e6
+# The free chain's rigid-body motion is a double eigenvalue 1 of G (a Jordan block), which
+# rounding splits by ~sqrt(eps) ~ 1e-8; just past a limit rho - 1 jumps to 0.1 and more.
+RHO_TOLERANCE = 1e-6
+# Each method's stability class and, where its limit is another's, that method: facts its
+# module declares (reference.integrators).
+WITH_LIMIT = [m for m, s in STABILITY.items() if s == stability.CONDITIONAL]
+GROWING = [m for m, s in STABILITY.items() if s == stability.NONE]
+UNCONDITIONAL = [m for m, s in STABILITY.items() if s == stability.UNCONDITIONAL]
+PREDICTED_AS = {m: module.STABILITY_AS for m, module in METHODS.items() if hasattr(module, "STABILITY_AS")}
+IMPLICIT_TEST_STEP = 1e-3  # s: the implicit methods must run at it without diverging
+
+
+def linear_cases(model: Model) -> dict[str, Model]:
+    """The two linear versions of `model`: wall bonded, and the free chain (wall out of
+    reach, the front mass set moving so the chain's modes are excited)."""
+    # 1 km: out of reach (the centre of mass moves at speed / n), and near enough that the
+    # absolute positions keep their rounding far below the finite differences of G.
+    return {"bonded wall": dataclasses.replace(model, wall_bonded=True, gap=0.0),
+            "free chain": dataclasses.replace(model, gap=1e3, moving="front")}
+
+
+def amplification_matrix(model: Model, method: str, h: float) -> np.ndarray:
+    """G(h), 2n x 2n, of `method` on the linear `model` (finite differences of one step:
+    exact for a linear map, to rounding)."""
+    n = model.n
+    x, v = model.x0.copy(), np.zeros(n)
+    X0, V0, _, _ = integrate(model, method, x, v, 1, h)
+    base = np.concatenate([X0[1], V0[1]])
+    G = np.empty((2 * n, 2 * n))
+    scale = max(model.length, 1.0) * 1e-3
+    for j in range(2 * n):
+        dz = np.zeros(2 * n)
+        dz[j] = scale
+        X, V, _, _ = integrate(model, method, x + dz[:n], v + dz[n:], 1, h)
+        G[:, j] = (np.concatenate([X[1], V[1]]) - base) / scale
+    return G
+
+
+def spectral_radius(model: Model, method: str, h: float) -> float:
+    return float(np.max(np.abs(np.linalg.eigvals(amplification_matrix(model, method, h)))))
+
+
+def _bisect(stable, lo: float, hi: float, iterations: int = 40) -> float:
+    """Largest h in [lo, hi] with stable(h), given stable(lo) and not stable(hi)."""
+    for _ in range(iterations):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if stable(mid) else (lo, mid)
+    return lo
+
+
+def predicted_limit(model: Model, method: str, omega_max: float) -> float | None:
+    """Largest stable h, s, from rho(G(h)) <= 1 + tolerance; None if none is found below
+    100 / omega_max (unconditionally stable)."""
+    stable = lambda h: spectral_radius(model, method, h) <= 1 + RHO_TOLERANCE  # noqa: E731
+    hi = 0.5 / omega_max
+    while stable(hi):
+        hi *= 2
+        if hi > 100 / omega_max:
+            return None
+    return _bisect(stable, hi / 2 if stable(hi / 2) else 1e-9 / omega_max, hi)
+
+
+def runs_bounded(model: Model, method: str, h: float, steps: int = OBSERVE_STEPS) -> bool:
+    """Whether `steps` steps of h stay finite with energy below DIVERGENCE_FACTOR x the start's."""
+    with np.errstate(all="ignore"):  # a diverging run overflows: that is what is being looked for
+        X, V, A, W = integrate(model, method, model.x0, model.v0, steps, h)
+        if not (np.isfinite(X).all() and np.isfinite(V).all()):
+            return False
+        traj = Trajectory(t=np.arange(steps + 1) * h, x=X, v=V, a=A, wall_force=W, engine="stability")
+        e = energies(model, traj)
+        mechanical = e.kinetic + e.spring + e.wall
+        return bool(np.max(mechanical) <= DIVERGENCE_FACTOR * mechanical[0])
+
+
+def observed_limit(model: Model, method: str, near: float) -> float:
+    """Largest h, s, that runs bounded, by bisection in [near / 2, 2 near]."""
+    lo, hi = near / 2, 2 * near
+    if not runs_bounded(model, method, lo) or runs_bounded(model, method, hi):
+        raise RuntimeError(f"{method}: no stability edge between {lo:.3g} and {hi:.3g} s")
+    return _bisect(lambda h: runs_bounded(model, method, h), lo, hi, iterations=25)
+
+
+def growth_per_step(model: Model, method: str, steps: list[float]) -> list[dict[str, float]]:
+    """rho(G(h)) - 1 at each h: the relative growth per step of the fastest-growing mode."""
+    return [{"step_s": h, "growth_per_step": spectral_radius(model, method, h) - 1} for h in steps]
+
+
+def study(model: Model) -> dict[str, Any]:
+    """stability.json's content: frequencies, and per linear case and method the predicted
+    and observed limits (s), their ratio, or the growth per step / the implicit check."""
+    out: dict[str, Any] = {"omega_max_rad_per_s": float(natural_frequencies(model)[-1]),
+                           "omega_max_without_wall_rad_per_s": float(natural_frequencies(model, wall=False)[-1]),
+                           "observe_steps": OBSERVE_STEPS, "divergence_factor": DIVERGENCE_FACTOR, "cases": {}}
+    for case, m in linear_cases(model).items():
+        omega = float(natural_frequencies(m, wall=case == "bonded wall")[-1])
+        rows: dict[str, Any] = {}
+        for method in WITH_LIMIT:
+            predicted = predicted_limit(m, PREDICTED_AS.get(method, method), omega)
+            observed = observed_limit(m, method, predicted)
+            rows[method] = {"predicted_s": predicted, "observed_s": observed, "omega_h_at_limit": omega * predicted,
+                            "observed_over_predicted": observed / predicted,
+                            "predicted_as": PREDICTED_AS.get(method, method)}
+        for method in GROWING:
+            rows[method] = {"growth": growth_per_step(m, method, [model.step * 10**k for k in range(0, 4)])}
+        for method in UNCONDITIONAL:
+            rows[method] = {"predicted_s": predicted_limit(m, method, omega),
+                            "bounded_at_s": IMPLICIT_TEST_STEP,
+                            "bounded": runs_bounded(m, method, IMPLICIT_TEST_STEP),
+                            "spectral_radius_at": spectral_radius(m, method, IMPLICIT_TEST_STEP)}
+        out["cases"][case] = {"omega_max_rad_per_s": omega, "methods": rows}
+    out["nominal_orders"] = ORDERS
+    return out

@@ -1,0 +1,108 @@
+"""Parameter sweeps: what is varied (spec), running the variants (chunk, here or on a Dask
+cluster), the SQLite store (store), the engines across the space (verify), the page (page).
+
+`sweep` is the whole study, as `crashval sweep` runs it.
+"""
+
+from __future__ import annotations
+
+import shlex
+from dataclasses import dataclass
+from pathlib import Path
+
+from crashval import engines
+from crashval.reference import Model, ModelError
+from crashval.reference.scenario import to_toml
+
+from . import chunk, cluster, page
+from .spec import Vary, parse_vary, sample
+from .store import Store
+from .verify import Verification, verify
+
+__all__ = ["SweepResult", "Vary", "Verification", "parse_vary", "sample", "sweep"]
+
+
+@dataclass(frozen=True)
+class SweepResult:
+    """counts: variants, computed now, and how many have each status; verification: the
+    engines across the space (None without verify); the files written."""
+
+    counts: dict[str, int]
+    verification: Verification | None
+    db: Path
+    csv: Path | None
+    index: Path
+
+    @property
+    def ok(self) -> bool:
+        """No engine outside tolerance (a sweep's diverged variants are results, not failures)."""
+        return self.verification is None or self.verification.outside == 0
+
+
+def _check(model: Model, vary: list[str], how: str, out: Path, db: Path, csv: str | None, dask: str | None,
+           every: int, count: int, runs: list[str]) -> list[Vary]:
+    """The request's varies; ModelError naming the option for anything it cannot run, before
+    anything is written."""
+    if not vary:
+        raise ModelError("--vary", "give at least one KEY=START:STOP:COUNT")
+    varies = [parse_vary(text, model) for text in vary]
+    if len({v.name for v in varies}) != len(varies):
+        raise ModelError("--vary", "give each key once")
+    sample(varies, how)
+    if count < 0:
+        raise ModelError("--verify", f"must be >= 0, got {count}")
+    if every < 1:
+        raise ModelError("--chunk", f"must be >= 1, got {every}")
+    try:
+        for name in runs:
+            engines.parse(name)
+    except engines.UnknownRun as exc:
+        raise ModelError("--engines", str(exc)) from None
+    if db.is_dir():
+        raise ModelError("--db", f"{db} is a folder; give a file name")
+    if out.exists() and not out.is_dir():
+        raise ModelError("--out", f"{out} is a file")
+    if dask and dask != "local" and "://" not in dask and ":" not in dask:
+        raise ModelError("--dask", f"{dask!r} is neither local nor a scheduler address (tcp://host:port)")
+    if csv and (Path(csv).is_dir() or not Path(csv).resolve().parent.is_dir()):
+        raise ModelError("--csv", f"{csv} is a folder or in a folder that does not exist; give a file name")
+    if dask and dask != "local":  # reach the scheduler before anything is written
+        problem = cluster.reachable(dask)
+        if problem:
+            raise ModelError("--dask", f"cannot reach the scheduler at {dask} ({problem})")
+    return varies
+
+
+def sweep(model: Model, vary: list[str], how: str = "grid", out: str | Path | None = None, db: str | Path | None = None,
+          csv: str | None = None, dask: str | None = None, every: int = chunk.CHUNK, all_metrics: bool = False,
+          count: int = 0, runs: list[str] | None = None, command: str = "",
+          progress=chunk.Progress) -> SweepResult:
+    """Run every variant of `model` that `vary` (KEY=START:STOP:COUNT or KEY*=...) and `how`
+    (grid or lhs:N) give, `every` variants a chunk and a transaction, into the SQLite file
+    `db` (default OUT/sweep.sqlite; resumed where it holds some); with `count`, verify that
+    many finished variants spread over the space on `runs` (default: every default engine
+    run but the reference); write OUT/index.html. ModelError for a request it cannot run."""
+    requested = runs or engines.default_runs()
+    out = Path(out) if out else Path("reports") / f"{model.name}-sweep"
+    db = Path(db) if db else out / "sweep.sqlite"
+    varies = _check(model, vary, how, out, db, csv, dask, every, count, requested)
+    runs = [n for n in dict.fromkeys(engines.canonical(n) for n in requested) if n != "reference"]
+    db.parent.mkdir(parents=True, exist_ok=True)
+    meta = {"scenario": to_toml(model), "vary": " ".join(vary), "sample": how,
+            "metrics": "all" if all_metrics else "accumulated"}
+    try:
+        store = Store(db, [v.name for v in varies], meta)
+    except ValueError as exc:
+        raise ModelError("--db", str(exc)) from None
+    try:
+        counts = chunk.run(model, varies, how, store, dask=dask, chunk=every, histories=all_metrics, progress=progress)
+        if csv:
+            store.export_csv(csv)
+        rows = store.rows()
+    finally:
+        store.close()
+    checked = verify(model, varies, rows, count, runs) if count else None
+    command = command or "crashval " + shlex.join(["sweep", "--preset", model.name] + sum(
+        (["--vary", v] for v in vary), []) + ["--sample", how] + (["--all-metrics"] if all_metrics else []))
+    index = page.build(rows, [v.name for v in varies], meta, out, command, checked.html() if checked else "")
+    return SweepResult(counts, checked, db, Path(csv) if csv else None, index)

@@ -1,0 +1,112 @@
+"""What a sweep varies: its --vary specs, how they are sampled, and each variant's model.
+
+A --vary spec is KEY=START:STOP:COUNT (the key set to each value; a per-segment list set
+uniformly) or KEY*=START:STOP:COUNT (a factor on the scenario's value, lists scaled as a
+whole). Keys: any number in the scenario file (vehicle.stiffness, impact.speed,
+wall.gap, time.step, occupant.mass, ...), vehicle.total_mass (the masses scaled), and for
+a scenario with crush laws vehicle.crush.yield_force and vehicle.crush.hardening, as
+factors only (KEY*=; the laws scaled as crashval calibrate scales them).
+Sampling: a full grid, or lhs:N, a Latin hypercube of N points over the same ranges (COUNT
+is then not used; scipy.stats.qmc, seeded, so the same command gives the same variants).
+"""
+
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import scipy.stats
+
+from crashval.reference import Model, ModelError
+from crashval.reference.scenario import from_dict, to_dict
+
+from ..studies.calibrate import apply
+
+CRUSH_KEYS = ("vehicle.crush.yield_force", "vehicle.crush.hardening")
+LHS_SEED = 0
+
+
+@dataclass(frozen=True)
+class Vary:
+    """One swept key: values start..stop (count of them on a grid); scale: a factor on the
+    scenario's value rather than the value itself."""
+
+    key: str
+    start: float
+    stop: float
+    count: int
+    scale: bool = False
+
+    @property
+    def name(self) -> str:
+        """The parameter's column name: the key, with '*' for a factor."""
+        return self.key + ("*" if self.scale else "")
+
+
+def parse_vary(text: str, model: Model) -> Vary:
+    """A --vary spec as a Vary; ModelError naming --vary for a malformed one."""
+    key, sep, rng = text.partition("=")
+    scale = key.endswith("*")
+    key = key.rstrip("*")
+    parts = rng.split(":")
+    try:
+        start, stop, count = float(parts[0]), float(parts[1]), int(parts[2])
+        if len(parts) != 3:
+            raise ValueError
+    except (ValueError, IndexError):
+        raise ModelError("--vary", f"{text!r}: expected KEY=START:STOP:COUNT or KEY*=START:STOP:COUNT") from None
+    if not sep or count < 1 or not (np.isfinite(start) and np.isfinite(stop)):
+        raise ModelError("--vary", f"{text!r}: expected KEY=START:STOP:COUNT with COUNT >= 1")
+    if key not in numeric_keys(model):
+        raise ModelError("--vary", f"unknown key {key!r}; allowed: {', '.join(numeric_keys(model))}")
+    if key in CRUSH_KEYS and not scale:
+        raise ModelError("--vary", f"{key}: a crush law is a curve; vary it as a factor, {key}*=START:STOP:COUNT")
+    return Vary(key, start, stop, count, scale)
+
+
+def numeric_keys(model: Model) -> list[str]:
+    """The scenario keys a sweep can vary (numbers and lists of numbers in its file)."""
+    keys = ["vehicle.total_mass"] + (list(CRUSH_KEYS) if model.has_crush else [])
+    for section, items in to_dict(model).items():
+        if isinstance(items, dict):
+            keys += [f"{section}.{k}" for k, v in items.items()
+                     if isinstance(v, (int, float, list)) and not isinstance(v, bool) and k not in ("crush", "anchor")
+                     and not (isinstance(v, list) and v and isinstance(v[0], dict))]
+    return keys
+
+
+def sample(varies: list[Vary], how: str) -> list[dict[str, float]]:
+    """The variants' parameters: a grid, or lhs:N."""
+    if how == "grid":
+        axes = [np.linspace(v.start, v.stop, v.count) for v in varies]
+        return [{v.name: float(x) for v, x in zip(varies, point)} for point in itertools.product(*axes)]
+    kind, _, count = how.partition(":")
+    if kind != "lhs" or not count.isdigit() or int(count) < 1:
+        raise ModelError("--sample", f"{how!r}: expected grid or lhs:N with N >= 1")
+    unit = scipy.stats.qmc.LatinHypercube(len(varies), seed=LHS_SEED).random(int(count))
+    return [{v.name: float(v.start + u * (v.stop - v.start)) for v, u in zip(varies, point)} for point in unit]
+
+
+def build(base: dict[str, Any], varies: list[Vary], params: dict[str, float]) -> Model:
+    """The variant's Model from the scenario table `base` (ModelError if it is invalid)."""
+    table = {k: dict(v) if isinstance(v, dict) else v for k, v in base.items()}  # values are replaced, not mutated
+    for v in varies:
+        if v.key in CRUSH_KEYS:
+            continue  # applied to the built model below
+        section, key = v.key.split(".", 1)
+        value = params[v.name]
+        if v.key == "vehicle.total_mass":
+            masses = table["vehicle"]["masses"]
+            factor = value if v.scale else value / sum(masses)
+            table["vehicle"]["masses"] = [m * factor for m in masses]
+            continue
+        old = table[section][key]
+        if isinstance(old, list):
+            table[section][key] = [x * value for x in old] if v.scale else [value] * len(old)
+        else:
+            table[section][key] = old * value if v.scale else value
+    model = from_dict(table, default_name=base["name"])
+    factors = {v.key: params[v.name] for v in varies if v.key in CRUSH_KEYS}
+    return apply(model, factors) if factors else model

@@ -1,0 +1,89 @@
+"""The sweep's results: one SQLite file (stdlib sqlite3), one row per variant.
+
+Tables:
+    sweep(name TEXT PRIMARY KEY, value TEXT)      what was swept: the scenario, the spec
+    variants(key TEXT PRIMARY KEY, idx INTEGER, "<param>" REAL ..., "<metric>" REAL ...,
+             status TEXT, reason TEXT)
+
+A variant's key is its parameters as canonical JSON, so rerunning a sweep skips what is
+stored. Rows are written a chunk per transaction: a sweep killed at any moment (even
+kill -9) loses at most the chunk in flight, never a committed row, and never leaves half a
+row. Nothing time-dependent is stored, so an interrupted and resumed sweep holds exactly
+what an uninterrupted one does.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import sqlite3
+from collections.abc import Iterable
+from pathlib import Path
+from typing import Any
+
+from crashval.reference import DEFINITIONS
+
+
+def variant_key(params: dict[str, float]) -> str:
+    """The canonical key of a variant: its parameters, sorted, floats by repr."""
+    return json.dumps({k: float(v) for k, v in sorted(params.items())}, separators=(",", ":"))
+
+
+def _quote(name: str) -> str:
+    return '"' + name.replace('"', '""') + '"'
+
+
+class Store:
+    """An open sweep file; `meta` (str -> str) must match what the file already holds."""
+
+    def __init__(self, path: str | Path, params: list[str], meta: dict[str, str]):
+        self.path, self.params = Path(path), list(params)
+        self.metrics = list(DEFINITIONS)
+        self.db = sqlite3.connect(self.path)
+        self.db.execute("PRAGMA journal_mode=WAL")  # a killed writer leaves the last commit intact
+        self.db.execute("CREATE TABLE IF NOT EXISTS sweep (name TEXT PRIMARY KEY, value TEXT)")
+        columns = ", ".join(f"{_quote(c)} REAL" for c in self.params + self.metrics)
+        self.db.execute(f"CREATE TABLE IF NOT EXISTS variants (key TEXT PRIMARY KEY, idx INTEGER, {columns}, "
+                        "status TEXT, reason TEXT)")
+        held = dict(self.db.execute("SELECT name, value FROM sweep"))
+        if held and held != meta:
+            differs = sorted(k for k in set(held) | set(meta) if held.get(k) != meta.get(k))
+            self.db.close()
+            raise ValueError(f"{self.path} holds another sweep (its {', '.join(differs)} differ); "
+                             "give another --db or delete it")
+        with self.db:
+            self.db.executemany("INSERT OR IGNORE INTO sweep VALUES (?, ?)", sorted(meta.items()))
+
+    def done(self) -> set[str]:
+        """Keys of the variants already stored."""
+        return {row[0] for row in self.db.execute("SELECT key FROM variants")}
+
+    def write(self, rows: Iterable[dict[str, Any]]) -> None:
+        """Store rows (key, idx, params, metrics, status, reason) in one transaction."""
+        names = ["key", "idx"] + self.params + self.metrics + ["status", "reason"]
+        sql = f"INSERT OR IGNORE INTO variants ({', '.join(map(_quote, names))}) VALUES ({', '.join('?' * len(names))})"
+        values = [[row["key"], row["idx"], *(row["params"][p] for p in self.params),
+                   *(row["metrics"].get(m) for m in self.metrics), row["status"], row["reason"]] for row in rows]
+        with self.db:
+            self.db.executemany(sql, values)
+
+    def counts(self) -> dict[str, int]:
+        """How many stored variants have each status, in the order the statuses first occur."""
+        return dict(self.db.execute("SELECT status, COUNT(*) FROM variants GROUP BY status ORDER BY MIN(idx)"))
+
+    def rows(self) -> list[dict[str, Any]]:
+        """Every stored row, in variant order."""
+        cursor = self.db.execute("SELECT * FROM variants ORDER BY idx")
+        names = [d[0] for d in cursor.description]
+        return [dict(zip(names, row)) for row in cursor]
+
+    def export_csv(self, path: str | Path) -> None:
+        rows = self.rows()
+        with open(path, "w", newline="") as f:
+            writer = csv.writer(f)
+            names = ["idx"] + self.params + self.metrics + ["status", "reason"]
+            writer.writerow(names)
+            writer.writerows([[row[n] for n in names] for row in rows])
+
+    def close(self) -> None:
+        self.db.close()

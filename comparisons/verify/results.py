@@ -1,0 +1,228 @@
+"""Typed results of a verification run, and their serialisation.
+
+results.json is `Results.to_dict()` (an interface: fields are added, never renamed):
+
+    {"schema_version", "crashval_version", "created", "command", "scenario": {...},
+     "stability": {...}, "ok", "runs": {NAME: Run}, "comparison": {NAME: {METRIC:
+     MetricComparison}}, "ratings": {NAME: {HISTORY: Rating}}, and each extension's keys
+     (the seed's "seed_claims", "seed_calibrated", "seed_parameter_claims": null for
+     another car)}
+
+schema_version 2 is the first with typed results; a file without the field is version 1,
+which has the same fields less those added since, and reads as well.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from dataclasses import dataclass, field
+from enum import Enum
+from pathlib import Path
+from typing import Any
+
+from crashval.reference import Model, Trajectory
+from crashval.reference.scenario import from_dict
+from crashval.reference.trajectory import load as load_trajectories
+from crashval.reference.trajectory import save as save_trajectories
+
+from .. import extensions
+from ..files import write_atomically
+from ..render import report, summary
+
+SCHEMA_VERSION = 2
+TRAJECTORIES = "trajectories.npz"
+
+
+class Status(str, Enum):
+    """How a run ended. Only OK runs have metrics; the others are never printed as results."""
+
+    OK = "ok"
+    DIVERGED = "diverged"  # energy left DIVERGENCE_ENERGY_FACTOR x KE_0, or not finite
+    UNSTABLE = "unstable"  # above the stability limit, bounded only by the one-sided wall
+    UNSUPPORTED = "unsupported"  # the engine cannot express a feature of the model
+    FAILED = "failed"  # the engine raised
+
+    def __str__(self) -> str:
+        return self.value
+
+
+@dataclass(frozen=True)
+class ToleranceBasis:
+    """What a run's tolerances are derived from (engines.Basis, less its prediction)."""
+
+    kind: str
+    reason: str
+    safety: float
+
+
+@dataclass(frozen=True)
+class Run:
+    """One run: its status, metrics (units as reference.DEFINITIONS) and provenance.
+
+    notes: why a metric is None; error: why a run that is not OK has no metrics;
+    trajectory: its histories (not in results.json; in trajectories.npz)."""
+
+    name: str
+    engine: str
+    variant: str
+    status: Status
+    metrics: dict[str, float | None] = field(default_factory=dict)
+    settings: dict[str, Any] = field(default_factory=dict)
+    versions: dict[str, str] = field(default_factory=dict)
+    wall_time_s: float | None = None
+    max_energy_ratio: float | None = None
+    diverged_at_s: float | None = None
+    error: str | None = None
+    notes: dict[str, str] = field(default_factory=dict)
+    tolerance_basis: ToleranceBasis | None = None
+    trajectory: Trajectory | None = field(default=None, repr=False, compare=False)
+
+    @property
+    def ok(self) -> bool:
+        return self.status is Status.OK
+
+
+@dataclass(frozen=True)
+class MetricComparison:
+    """A run's metric against the reference's: abs_diff = |value - reference| (in the
+    metric's unit), rel_diff = abs_diff / |reference| (None when the reference is 0), the
+    tolerance (absolute; None for a metric not defined in the reference), ok (the verdict),
+    predicted (the reference's reproduction of the engine's value, None when identical),
+    basis (the tolerance basis's kind) and a note on a fragile value."""
+
+    reference: float | None
+    value: float | None
+    abs_diff: float | None
+    rel_diff: float | None
+    tolerance: float | None
+    ok: bool
+    predicted: float | None = None
+    note: str | None = None
+    basis: str | None = None
+
+    @property
+    def verdict(self) -> str:
+        return "ok" if self.ok else "FAIL"
+
+
+@dataclass(frozen=True)
+class Rating:
+    """One history of a run against the reference's: the ISO/TS 18571 ratings (0..1) and
+    grade, and the max and RMS errors over the reference's largest value."""
+
+    corridor: float
+    phase: float
+    magnitude: float
+    slope: float
+    overall: float
+    grade: str
+    max_error: float
+    rms_error: float
+    unit: str
+
+
+def _run_dict(run: Run) -> dict[str, Any]:
+    out = {f.name: getattr(run, f.name) for f in dataclasses.fields(run) if f.name != "trajectory"}
+    out["status"] = run.status.value
+    out["tolerance_basis"] = dataclasses.asdict(run.tolerance_basis) if run.tolerance_basis else None
+    return out
+
+
+def _run(name: str, d: dict[str, Any]) -> Run:
+    basis = d.get("tolerance_basis")
+    known = {f.name for f in dataclasses.fields(Run)} - {"name", "status", "tolerance_basis", "trajectory"}
+    return Run(name=name, status=Status(d["status"]), tolerance_basis=ToleranceBasis(**basis) if basis else None,
+               **{k: v for k, v in d.items() if k in known})
+
+
+@dataclass(frozen=True)
+class Results:
+    """Everything one verification run found; `Results.read(folder)` reads it back.
+
+    scenario: the scenario table (reference.scenario.to_dict) with its description;
+    stability: omega_max with and without the wall spring (rad/s), the stable step and the
+    step (s); runs: name -> Run, the reference first; comparison: name -> metric ->
+    MetricComparison (empty for a run that is not OK); ratings: name -> history -> Rating;
+    extensions: the keys of scenario-specific material (comparisons.extensions)."""
+
+    scenario: dict[str, Any]
+    stability: dict[str, float]
+    runs: dict[str, Run]
+    comparison: dict[str, dict[str, MetricComparison]]
+    ratings: dict[str, dict[str, Rating]]
+    crashval_version: str
+    created: str
+    command: str = ""
+    extensions: dict[str, Any] = field(default_factory=dict)
+    schema_version: int = SCHEMA_VERSION
+
+    @property
+    def ok(self) -> bool:
+        """Every run finished and every compared metric is within its tolerance."""
+        return all(r.ok for r in self.runs.values()) and all(e.ok for c in self.comparison.values()
+                                                              for e in c.values())
+
+    @property
+    def model(self) -> Model:
+        return from_dict(self.scenario, self.scenario["name"])
+
+    @property
+    def trajectories(self) -> dict[str, Trajectory]:
+        """Run name -> Trajectory, of the runs that produced one."""
+        return {n: r.trajectory for n, r in self.runs.items() if r.trajectory is not None}
+
+    def failures(self) -> list[str]:
+        """Each run that did not finish, and each run's metric outside its tolerance."""
+        out = [f"{name}: {r.status.value}" for name, r in self.runs.items() if not r.ok]
+        return out + [f"{name} {key}" for name, c in self.comparison.items() for key, e in c.items() if not e.ok]
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"schema_version": self.schema_version, "crashval_version": self.crashval_version,
+                "created": self.created, "command": self.command, "scenario": self.scenario,
+                "stability": self.stability, "ok": self.ok,
+                "runs": {n: _run_dict(r) for n, r in self.runs.items()},
+                "comparison": {n: {k: dataclasses.asdict(e) for k, e in c.items()} for n, c in self.comparison.items()},
+                "ratings": {n: {h: dataclasses.asdict(r) for h, r in per.items()} for n, per in self.ratings.items()},
+                **self.extensions}
+
+    def to_json(self) -> str:
+        return json.dumps(self.to_dict(), indent=2) + "\n"
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any], trajectories: dict[str, Trajectory] | None = None) -> Results:
+        """The Results of a results.json document (any schema version), with `trajectories`."""
+        trajectories = trajectories or {}
+        core = {"schema_version", "crashval_version", "created", "command", "scenario", "stability", "ok", "runs",
+                "comparison", "ratings"}
+        runs = {n: dataclasses.replace(_run(n, r), trajectory=trajectories.get(n)) for n, r in d["runs"].items()}
+        return cls(scenario=d["scenario"], stability=d["stability"], runs=runs,
+                   comparison={n: {k: MetricComparison(**e) for k, e in c.items()} for n, c in d["comparison"].items()},
+                   ratings={n: {h: Rating(**r) for h, r in per.items()} for n, per in d.get("ratings", {}).items()},
+                   crashval_version=d["crashval_version"], created=d["created"], command=d.get("command", ""),
+                   extensions={k: v for k, v in d.items() if k not in core}, schema_version=d.get("schema_version", 1))
+
+    @classmethod
+    def read(cls, folder: str | Path) -> Results:
+        """What `write` wrote into `folder` (results.json and trajectories.npz)."""
+        folder = Path(folder)
+        return cls.from_dict(json.loads((folder / "results.json").read_text()),
+                             load_trajectories(folder / TRAJECTORIES))
+
+    def write(self, folder: str | Path, summary_text: str | None = None, lead_html: str = "",
+              baseline: dict[str, Any] | None = None) -> Path:
+        """Write results.json and summary.md (both or neither), trajectories.npz, and the
+        report (index.html and its figures) into `folder`; return the index's path.
+        summary_text replaces summary.md's (a check writes its own); lead_html leads the
+        report and `baseline`'s histories are overlaid in its figures."""
+        folder = Path(folder)
+        write_atomically(folder, {"results.json": self.to_json(),
+                                  "summary.md": summary_text if summary_text is not None else summary.markdown(self)})
+        save_trajectories(folder / TRAJECTORIES, self.trajectories)
+        return self.report(folder, lead_html, baseline)
+
+    def report(self, folder: str | Path, lead_html: str = "", baseline: dict[str, Any] | None = None) -> Path:
+        """Write index.html and its figures into `folder` (no engine runs); return its path."""
+        sections = [ext.section for ext in extensions.EXTENSIONS if ext.present(self.extensions)]
+        return report.build(self, Path(folder), sections=sections, lead_html=lead_html, baseline=baseline)
+

@@ -1,0 +1,111 @@
+"""Run a model on several engines, compute the metrics, compare each run with the reference."""
+
+from __future__ import annotations
+
+import datetime
+import time
+from collections.abc import Callable
+from importlib.metadata import PackageNotFoundError, version
+
+from crashval import engines
+from crashval.reference import (
+    DEFAULT_METHOD,
+    DIVERGENCE_ENERGY_FACTOR,
+    Model,
+    compute_with_notes,
+    divergence,
+    natural_frequencies,
+    stable_step,
+)
+from crashval.reference.scenario import to_dict
+
+from .. import extensions
+from . import ratings
+from .compare import compare
+from .results import Results, Run, Status, ToleranceBasis
+
+
+def crashval_version() -> str:
+    try:
+        return version("crashval")
+    except PackageNotFoundError:  # running from a source tree
+        return "0+unknown"
+
+
+def run_names(requested: list[str] | None) -> list[str]:
+    """Canonical, de-duplicated run names, the reference first (every comparison needs it);
+    engines.UnknownRun for a name no engine answers to."""
+    names = ["reference"] + [engines.canonical(n) for n in (requested or engines.default_runs())]
+    return list(dict.fromkeys(names))
+
+
+def stability(model: Model) -> dict[str, float]:
+    """The seed integrator's stability facts for `model`."""
+    return {"omega_max_rad_per_s": float(natural_frequencies(model)[-1]),
+            "omega_max_without_wall_rad_per_s": float(natural_frequencies(model, wall=False)[-1]),
+            "stable_step_s": stable_step(model), "step_s": model.step}
+
+
+def run_one(model: Model, name: str, reference_method: str = DEFAULT_METHOD,
+            progress: Callable[[str], None] = lambda s: None) -> Run:
+    """Run `name` on `model` (the reference with `reference_method`); a run that diverges,
+    goes unstable, is unsupported or fails is a Run with that status and why."""
+    engine, variant, config = engines.parse(f"reference:{reference_method}" if name == "reference" else name)
+    basis = None if name == "reference" else engines.variant_of(name).basis
+    tolerance_basis = basis and ToleranceBasis(basis.kind, basis.reason, basis.safety)
+    progress(f"running {name} ...")
+    start = time.perf_counter()
+    try:
+        traj = engine.run(model, config)
+    except NotImplementedError as exc:  # said plainly, never counted as a pass
+        progress(f"  {name}: UNSUPPORTED ({exc})")
+        return Run(name, engine.name, variant, Status.UNSUPPORTED, error=str(exc), tolerance_basis=tolerance_basis)
+    except Exception as exc:  # an engine's failure is a result to report, not a crash
+        error = f"{type(exc).__name__}: {exc}"
+        progress(f"  {name}: FAILED ({error})")
+        return Run(name, engine.name, variant, Status.FAILED, error=error, tolerance_basis=tolerance_basis)
+    wall_time = time.perf_counter() - start
+    common = dict(name=name, engine=traj.engine, variant=traj.variant, settings=traj.settings, versions=traj.versions,
+                  wall_time_s=wall_time, tolerance_basis=tolerance_basis, trajectory=traj)
+    diverged, ratio = divergence(model, traj)
+    limit = stable_step(model)
+    where = (f"step {model.step:g} s is above the stability limit {limit:.6g} s of semi-implicit "
+             f"Euler (2 / omega_max)" if model.step > limit else f"step {model.step:g} s")
+    if diverged is not None:
+        error = (f"diverged at t = {diverged:.6g} s (energy above {DIVERGENCE_ENERGY_FACTOR:g} x KE_0 or not finite): "
+                 f"{where}")
+        progress(f"  {name}: DIVERGED ({error})")
+        return Run(status=Status.DIVERGED, max_energy_ratio=ratio, diverged_at_s=diverged, error=error, **common)
+    if model.step > limit:
+        # Bounded only because the wall spring acts in contact alone: not a result.
+        error = (f"{where}; the run stayed bounded (energy up to {ratio:.3g} x KE_0) only because the wall spring "
+                 "acts in contact alone: its numbers are not a result")
+        progress(f"  {name}: UNSTABLE ({error})")
+        return Run(status=Status.UNSTABLE, max_energy_ratio=ratio, error=error, **common)
+    metrics, notes = compute_with_notes(model, traj)
+    progress(f"  {name}: {wall_time:.3f} s")
+    return Run(status=Status.OK, metrics=metrics, notes=notes, max_energy_ratio=ratio, **common)
+
+
+def run_all(model: Model, names: list[str], progress: Callable[[str], None] = lambda s: None,
+            reference_method: str = DEFAULT_METHOD, command: str = "") -> Results:
+    """Run every named run on `model` (names[0] the reference, integrated with
+    `reference_method`), compare each with it, rate their histories, and add the material
+    of each extension that applies to `model` (null keys where it does not)."""
+    runs = {name: run_one(model, name, reference_method, progress) for name in names}
+    ref = runs["reference"]
+    comparison, history_ratings = {}, {}
+    for name in names[1:]:
+        comparison[name] = {}
+        if runs[name].ok and ref.ok:
+            comparison[name] = compare(model, name, ref.metrics, runs[name].metrics, ref.trajectory,
+                                       runs[name].trajectory, reference_method)
+            progress(f"rating {name}'s histories (ISO/TS 18571) ...")
+            history_ratings[name] = ratings.rate(ratings.resampled(ref.trajectory),
+                                                 ratings.resampled(runs[name].trajectory))
+    scenario = to_dict(model)
+    scenario["description"] = model.description
+    return Results(scenario=scenario, stability=stability(model), runs=runs, comparison=comparison,
+                   ratings=history_ratings, crashval_version=crashval_version(),
+                   created=datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+                   command=command, extensions=extensions.evaluate(model))

@@ -1,0 +1,29 @@
+"""crashval: verification and validation of lumped-mass vehicle crash models.
+
+A model (a chain of point masses, springs and dampers meeting a penalty wall) runs on a
+hand-written reference and on multibody engines; every difference is compared under a
+tolerance derived from its stated cause. The API (crashval.comparisons.api):
+
+    load(preset | path | TOML text) -> Model
+    run(model_or_name, engines=..., method=..., step=...) -> Results
+    converge, stability, calibrate, sweep, baseline, check: the studies, typed results
+
+Subpackages: crashval.reference (the model, integrators, exact solution, metrics),
+crashval.engines (the engine registry and its contract), crashval.comparisons (runs,
+tolerances, studies, sweeps, regression checks, rendering). `crashval` on the command
+line, or `python -m crashval`, is a thin layer over this API.
+"""
+
+from .comparisons.api import baseline, calibrate, check, check_step, converge, load, run, stability, sweep
+from .comparisons.regression import CheckResult
+from .comparisons.studies import ConvergenceResult, StabilityResult
+from .comparisons.studies.calibrate import Calibration
+from .comparisons.sweep import SweepResult
+from .comparisons.verify.results import MetricComparison, Rating, Results, Run, Status, ToleranceBasis
+from .engines import Basis, Engine, Variant, register, unregister
+from .reference import DEFINITIONS, Model, ModelError, Trajectory, preset_names
+
+__all__ = ["DEFINITIONS", "Basis", "Calibration", "CheckResult", "ConvergenceResult", "Engine", "MetricComparison",
+           "Model", "ModelError", "Rating", "Results", "Run", "StabilityResult", "Status", "SweepResult",
+           "ToleranceBasis", "Trajectory", "Variant", "baseline", "calibrate", "check", "check_step", "converge",
+           "load", "preset_names", "register", "run", "stability", "sweep", "unregister"]

@@ -1,0 +1,274 @@
+"""The `crashval` command: parses, calls crashval's API, prints what it returned.
+
+    crashval run [SCENARIO.toml | --preset NAME] [--engines NAME,...] [--method NAME] [--out DIR]
+                 [--allow-unstable]
+    crashval report RESULTS_DIR
+    crashval converge [SCENARIO.toml | --preset NAME] [--runs NAME,...] [--steps DT,...] [--out DIR]
+    crashval stability [SCENARIO.toml | --preset NAME] [--out DIR]
+    crashval baseline [SCENARIO.toml | --preset NAME] [--engines NAME,...] [--out DIR]
+    crashval check BASELINE [--scenario FILE] [--tolerances FILE] [--junit FILE] [--summary FILE] [--out DIR]
+    crashval calibrate [SCENARIO.toml | --preset NAME] --target METRIC=VALUE [...] --vary KEY [...] [--out FILE]
+    crashval sweep [SCENARIO.toml | --preset NAME] --vary KEY=START:STOP:COUNT [...] [--sample grid|lhs:N]
+                   [--all-metrics] [--verify N] [--engines NAME,...] [--out DIR] [--db FILE] [--csv FILE]
+                   [--dask ADDRESS|local] [--chunk N]
+    crashval presets
+
+Exit codes: 0 every run within tolerance, 1 a difference outside tolerance (or a run that
+diverged or failed), 2 bad input (one line on stderr naming the field, nothing written).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shlex
+import sys
+from pathlib import Path
+
+import crashval
+from crashval.comparisons.regression import BaselineError, NotFinished
+from crashval.comparisons.render.summary import scenario_line, table, tables, verdict
+from crashval.comparisons.studies.calibrate import KEYS as CALIBRATION_KEYS
+from crashval.engines import default_runs, study_runs
+from crashval.reference import DEFAULT_METHOD, ModelError, load_file, load_preset, method_names, preset_names
+
+
+def _progress(text: str) -> None:
+    """Progress lines go to stderr, so stdout holds only the tables."""
+    print(text, file=sys.stderr, flush=True)
+
+
+class BadInput(Exception):
+    """Input that exits 2 with its one-line message."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str):  # one line, not argparse's usage block
+        raise BadInput(message)
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="crashval", description="Cross-engine verification of lumped-mass crash models.")
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    def command(name: str, text: str, out: str = "output folder (default: reports/<scenario name>)"):
+        c = sub.add_parser(name, help=text)
+        c.add_argument("scenario", nargs="?", help="scenario TOML file (default: --preset seed)")
+        c.add_argument("--preset", help=f"a shipped scenario: {', '.join(preset_names())}")
+        c.add_argument("--out", help=out)
+        return c
+
+    def listed(text: str | None) -> list[str] | None:
+        return text.split(",") if text else None
+
+    run = command("run", "run a scenario on the reference and the engines, and compare")
+    run.add_argument("--engines", type=listed, help=f"comma-separated runs (default: {','.join(default_runs())}); "
+                                                    "the reference always runs")
+    run.add_argument("--method", default=DEFAULT_METHOD,
+                     help=f"the reference's method: {', '.join(method_names())} (default {DEFAULT_METHOD})")
+    run.add_argument("--allow-unstable", action="store_true", help="run a step above the stability limit anyway "
+                     "(for teaching): the divergence is detected and reported")
+    converge = command("converge", "step sweep against the exact solution: orders, GCI, work-precision, energy; "
+                                   "writes convergence.json and methods.html")
+    converge.add_argument("--runs", type=listed, help=f"comma-separated runs (default: {', '.join(study_runs())})")
+    converge.add_argument("--steps", help="comma-separated steps in s (default: the scenario's step and 5 "
+                                          "doublings; at least 3)")
+    command("stability", "predicted and observed stability limits; writes stability.json")
+    base = command("baseline", "write a regression baseline (metrics JSON, 10 kHz history CSVs)",
+                   "baseline folder (default: reports/baselines/<scenario name>)")
+    base.add_argument("--engines", type=listed, help="comma-separated runs (default: the run command's)")
+    check = sub.add_parser("check", help="run a baseline's scenario and runs, and compare with the baseline")
+    check.add_argument("baseline", help="a folder `crashval baseline` wrote")
+    check.add_argument("--scenario", help="check this scenario file (the model as it now stands) instead")
+    check.add_argument("--tolerances", help="TOML overriding the default tolerances")
+    check.add_argument("--junit", help="write JUnit XML here")
+    check.add_argument("--summary", help="write the Markdown summary here (e.g. $GITHUB_STEP_SUMMARY)")
+    check.add_argument("--out", help="folder for the new run's report (default: reports/check-<scenario name>)")
+    cal = command("calibrate", "find the factors on chosen parameters that give target metrics (reference), "
+                               "write the scenario, verify it on the engines",
+                  "calibrated scenario file (default: reports/<name>-calibrated.toml)")
+    cal.add_argument("--target", action="append", default=[], help="METRIC=VALUE, repeatable")
+    cal.add_argument("--vary", action="append", default=[], help=f"a key to scale, repeatable: "
+                     f"{', '.join(CALIBRATION_KEYS)}; KEY@A:B scales segments A to B-1 alone (0 the front)")
+    sw = command("sweep", "run variants of a scenario over a grid or a Latin hypercube (reference batch kernel), "
+                          "stored in SQLite; resumable", "folder for the database and the report "
+                          "(default: reports/<name>-sweep)")
+    sw.add_argument("--vary", action="append", default=[],
+                    help="KEY=START:STOP:COUNT (set) or KEY*=START:STOP:COUNT (a factor), repeatable")
+    sw.add_argument("--sample", default="grid", help="grid (default) or lhs:N")
+    sw.add_argument("--engines", type=listed, help="runs for --verify (default: the run command's, less the "
+                                                   "reference)")
+    sw.add_argument("--verify", type=int, default=0, help="also run N variants spread over the space on the engines")
+    sw.add_argument("--db", help="SQLite file (default: OUT/sweep.sqlite)")
+    sw.add_argument("--csv", help="also export every row to this CSV file")
+    sw.add_argument("--dask", help="a Dask scheduler address, or local (a LocalCluster on this machine)")
+    sw.add_argument("--chunk", type=int, default=500, help="variants per batch call and per transaction (default 500)")
+    sw.add_argument("--all-metrics", action="store_true", help="also the CFC-filtered peaks and the OLC in the batch "
+                    "kernel (keeps three histories; about 20 ms more a variant)")
+    report = sub.add_parser("report", help="rebuild index.html and its figures from a finished run")
+    report.add_argument("results_dir", help="a folder `crashval run` wrote")
+    sub.add_parser("presets", help="list the shipped scenarios")
+    return p
+
+
+def _model(args: argparse.Namespace) -> crashval.Model:
+    if args.scenario and args.preset:
+        raise BadInput("give a scenario file or --preset, not both")
+    return load_file(args.scenario) if args.scenario else load_preset(args.preset or "seed")
+
+
+def _out(args: argparse.Namespace, default: Path) -> Path:
+    """--out, or `default`; BadInput if it names something that is not a folder."""
+    out = Path(args.out) if args.out else default
+    if out.exists() and not out.is_dir():
+        raise BadInput(f"--out: {out} exists and is not a folder")
+    return out
+
+
+def cmd_run(args: argparse.Namespace, command: str) -> int:
+    model = crashval.check_step(_model(args), args.allow_unstable)
+    out = _out(args, Path("reports") / model.name)
+    results = crashval.run(model, args.engines, args.method, allow_unstable=args.allow_unstable, progress=_progress,
+                           command=command)
+    _progress("writing the report ...")
+    index = results.write(out)
+    print(f"# crashval: {model.name}\n\n{scenario_line(results)}\n\n{tables(results)}")
+    print(f"Wrote {out / 'results.json'}, {out / 'summary.md'}, {out / 'trajectories.npz'} and {index}")
+    return 0 if results.ok else 1
+
+
+def cmd_converge(args: argparse.Namespace, command: str) -> int:
+    model = _model(args)
+    try:
+        steps = [float(s) for s in args.steps.split(",")] if args.steps else None
+    except ValueError:
+        raise BadInput(f"--steps: {args.steps!r} is not a comma-separated list of numbers (s)") from None
+    out = _out(args, Path("reports") / model.name)
+    result = crashval.converge(model, args.runs, steps, out, _progress)
+    print(result.order_table())
+    print(f"Wrote {out / 'convergence.json'}, {out / 'stability.json'} and {result.page} in {result.seconds:.1f} s")
+    return 0
+
+
+def cmd_stability(args: argparse.Namespace, command: str) -> int:
+    model = _model(args)
+    result = crashval.stability(model, _out(args, Path("reports") / model.name))
+    print(result.table())
+    print(f"Wrote {result.path}")
+    return 0
+
+
+def cmd_baseline(args: argparse.Namespace, command: str) -> int:
+    model = _model(args)
+    out = _out(args, Path("reports") / "baselines" / model.name)
+    try:
+        results = crashval.baseline(model, args.engines, out, _progress)
+    except NotFinished as exc:
+        print(f"crashval: {exc}", file=sys.stderr)
+        return 1
+    print(f"Wrote the baseline of {', '.join(results.runs)} on {model.name} to {out}")
+    return 0
+
+
+def cmd_check(args: argparse.Namespace, command: str) -> int:
+    for option, path in (("--junit", args.junit), ("--summary", args.summary)):
+        if path and Path(path).is_dir():
+            raise BadInput(f"{option}: {path} is a folder; give a file name")
+    if args.out and Path(args.out).exists() and not Path(args.out).is_dir():
+        raise BadInput(f"--out: {args.out} exists and is not a folder")
+    try:
+        result = crashval.check(args.baseline, args.scenario, args.tolerances, _progress, command)
+    except BaselineError as exc:
+        raise BadInput(str(exc)) from None
+    out = Path(args.out) if args.out else Path("reports") / f"check-{result.results.scenario['name']}"
+    text = result.markdown()
+    result.results.write(out, summary_text=text, lead_html=result.html(), baseline=result.baseline)
+    if args.summary:
+        Path(args.summary).write_text(text)
+    if args.junit:
+        Path(args.junit).write_text(result.junit())
+    print(text)
+    print(f"Wrote {out / 'index.html'}" + "".join(f", {p}" for p in (args.junit, args.summary) if p))
+    return 0 if result.ok else 1
+
+
+def cmd_calibrate(args: argparse.Namespace, command: str) -> int:
+    model = _model(args)
+    targets = {}
+    for text in args.target:
+        metric, sep, value = text.partition("=")
+        try:
+            targets[metric] = float(value) if sep else float("nan")
+        except ValueError:
+            raise BadInput(f"--target: {text!r} is not METRIC=NUMBER") from None
+    out = Path(args.out) if args.out else Path("reports") / f"{model.name}-calibrated.toml"
+    result = crashval.calibrate(model, targets, args.vary, out, progress=_progress)
+    print(table(["key", "factor on the scenario's value"], [[k, f"x {f:.6g}"] for k, f in result.factors.items()]))
+    rows = [[m, f"{t:g}", f"{result.metrics[m]:.6g}", f"{100 * (result.metrics[m] / t - 1):+.3f} %",
+             "met" if result.met[m] else "NOT met"] for m, t in targets.items()]
+    print("\n" + table(["metric", "target", "calibrated", "difference", "within 1 %"], rows) + "\n")
+    print(f"Wrote {out} ({result.evaluations} reference runs)")
+    if not result.all_met:
+        print("Not every target is met: the best the varied keys reach is above.")
+    else:
+        print(verdict(result.verification))
+    return 0 if result.ok else 1
+
+
+def cmd_sweep(args: argparse.Namespace, command: str) -> int:
+    result = crashval.sweep(_model(args), args.vary, args.sample, out=args.out, db=args.db, csv=args.csv,
+                            dask=args.dask, every=args.chunk, all_metrics=args.all_metrics, count=args.verify,
+                            runs=args.engines, command=command)
+    c = result.counts
+    print(f"{c['variants']} variants ({c['computed']} computed now), "
+          + ", ".join(f"{k}: {v}" for k, v in c.items() if k not in ("variants", "computed"))
+          + f"; wrote {result.db}" + (f" and {result.csv}" if result.csv else ""))
+    if result.verification:
+        print(result.verification.text())
+    print(f"Wrote {result.index}")
+    return 0 if result.ok else 1
+
+
+def cmd_report(args: argparse.Namespace, command: str) -> int:
+    folder = Path(args.results_dir)
+    for name in ("results.json", "trajectories.npz"):
+        if not (folder / name).is_file():
+            raise BadInput(f"results_dir: {folder} has no {name} (a folder that `crashval run` wrote is needed)")
+    try:
+        results = crashval.Results.read(folder)
+    except (ValueError, KeyError, TypeError, OSError) as exc:
+        raise BadInput(f"results_dir: {folder} holds an unreadable run ({type(exc).__name__}: {exc})") from None
+    missing = [n for n, r in results.runs.items() if r.ok and r.trajectory is None]
+    if missing:
+        raise BadInput(f"results_dir: trajectories.npz lacks the runs {', '.join(sorted(missing))}")
+    print(f"Wrote {results.report(folder)}")
+    return 0
+
+
+def cmd_presets(args: argparse.Namespace, command: str) -> int:
+    width = max(map(len, preset_names()))
+    for name in preset_names():
+        print(f"{name:{width}s}  {load_preset(name).description}")
+    return 0
+
+
+COMMANDS = {"run": cmd_run, "report": cmd_report, "presets": cmd_presets, "converge": cmd_converge,
+            "stability": cmd_stability, "baseline": cmd_baseline, "check": cmd_check, "calibrate": cmd_calibrate,
+            "sweep": cmd_sweep}
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    try:
+        args = _parser().parse_args(argv)
+        return COMMANDS[args.command](args, "crashval " + shlex.join(argv))
+    except (BadInput, ModelError) as exc:
+        print(f"crashval: error: {exc}", file=sys.stderr)
+        return 2
+    except BrokenPipeError:  # the reader left (`crashval presets | head`): no traceback
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

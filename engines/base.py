@@ -1,0 +1,122 @@
+"""The engine contract, and the facts each engine variant carries.
+
+An engine is anything that integrates a `Model` to a `Trajectory`. crashval runs it,
+computes the same metrics from its trajectory as from the reference's, and compares the
+two under a tolerance derived from the variant's stated cause of difference (its Basis).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+from crashval.reference import Model, Trajectory, compute, solve
+
+IDENTICAL, MECHANISM, DISCRETISATION = "identical", "mechanism", "discretisation"
+
+
+@dataclass(frozen=True)
+class Basis:
+    """How one variant's tolerances are derived from a stated cause:
+
+        tolerance = safety x |predicted - reference| + 1e-6 |reference| + floor
+
+    kind: IDENTICAL (the engine computes the reference's discrete sequence: only rounding
+    differs; predict None), MECHANISM (one identified mechanism, which `predict`
+    reproduces with the reference: safety 1 when the reproduction is exact, 2 when it is a
+    first-order model of the engine) or DISCRETISATION (another method for the same
+    continuous model: it may differ by the reference's own discretisation error);
+    reason: one line said in every report; predict: model -> the reference's metrics
+    under that cause; safety: the factor on the predicted difference."""
+
+    kind: str
+    reason: str
+    predict: Callable[[Model], dict[str, float | None]] | None = None
+    safety: float = 1.0
+
+
+@dataclass(frozen=True)
+class Variant:
+    """One named setting of an engine, and its facts.
+
+    name: "" for the engine's default; order: nominal order of the method on smooth
+    models (None: no discretisation error, as the exact solution); basis: its tolerance
+    basis; cause: (model, comparison, settings) -> (headline, detail), the known
+    difference from the reference said with its numbers (comparison: metric -> an entry
+    with value, reference, predicted, rel_diff; settings: the trajectory's); default: in
+    `crashval run`'s default runs; study: in `crashval converge`'s default runs."""
+
+    name: str
+    order: int | None
+    basis: Basis
+    cause: Callable[[Model, dict[str, Any], dict[str, Any]], tuple[str, str]] | None = None
+    default: bool = False
+    study: bool = True
+
+
+@dataclass(frozen=True)
+class Engine:
+    """A simulation engine behind one door: `run(model, settings(variant))`.
+
+    The contract every engine keeps (tests/test_engine_contract.py checks it for every
+    registered engine and variant):
+
+    - settings(variant) -> a frozen settings object for variant "" (the default) or any
+      name in `variants`; ValueError naming the allowed ones for any other name.
+    - run(model, settings) -> Trajectory with fixed steps of model.step s, every step
+      recorded: t_j = j model.step for j = 0 ... model.n_steps. x holds absolute positions
+      (m, the wall face at x = 0), v and a the engine's own velocities and accelerations at
+      its sample times (never corrected to look like another engine's), wall_force the
+      compressive force on the front mass (N >= 0) as the engine computed it. Sampling: a
+      force that acted over the step from t_j to t_j+1 is sample j, as the reference's
+      F(x_j). With model.occupant, occupant_x, occupant_v and occupant_a too.
+    - The trajectory's engine is this engine's name and its variant the canonical variant
+      name ("" for the default); versions names every package that shapes the result;
+      settings holds every setting that does, "dt" among them.
+    - A model feature the engine cannot express raises NotImplementedError with a sentence
+      naming the feature: the run is reported "unsupported", never counted as a pass. Any
+      other exception is a "failed" run. Nothing is printed on stdout.
+
+    name: the run name's engine part; variants: the variants it accepts by name (the first
+    is the default, named ""); lookup: maps an accepted variant name that is not listed
+    (a parameterised family) to the listed variant whose facts it shares."""
+
+    name: str
+    variants: tuple[Variant, ...]
+    settings: Callable[[str], Any]
+    run: Callable[[Model, Any], Trajectory]
+    lookup: Callable[[str], str] = field(default=lambda name: name)
+
+    def variant(self, name: str) -> Variant:
+        """The facts of variant `name` ("" the default); KeyError if none is listed."""
+        wanted = self.lookup(name)
+        for v in self.variants:
+            if v.name == wanted:
+                return v
+        raise KeyError(f"{self.name}:{name}")
+
+
+def another_method(model: Model, comparison: dict[str, Any], settings: dict[str, Any]) -> tuple[str, str]:
+    """The cause of a variant that is another method for the same model."""
+    f, bal = comparison["peak_contact_force_kN"], comparison["energy_balance_error_pct"]
+    return ("another method for the same model.",
+            f"It differs by its own and the reference's discretisation error: peak force "
+            f"{f.value - f.reference:+.4g} kN, energy balance error {bal.value:.3g} % (reference {bal.reference:.3g} %).")
+
+
+def _richardson(model: Model) -> dict[str, float | None]:
+    """Reference metrics moved by twice the estimated error of the reference at its dt:
+    first order, err(dt) ~ 2 |m(dt) - m(dt/2)| (Richardson extrapolation)."""
+    fine = dataclasses.replace(model, step=model.step / 2)
+    coarse_m, fine_m = compute(model, solve(model)), compute(fine, solve(fine))
+    return {k: None if coarse_m[k] is None or fine_m[k] is None else coarse_m[k] + 2.0 * (fine_m[k] - coarse_m[k])
+            for k in coarse_m}
+
+
+SAME_EQUATIONS = Basis(IDENTICAL, "same discrete equations as the reference's semi-implicit Euler: "
+                       "agreement to rounding (1e-6 relative)")
+ANOTHER_METHOD = Basis(DISCRETISATION, "another method for the same continuous model: may differ by "
+                       "the reference's own discretisation error (Richardson estimate from dt and dt/2), x2",
+                       _richardson, 2.0)

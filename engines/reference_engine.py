@@ -1,0 +1,38 @@
+"""The reference as an engine: each of its methods a variant, so every run goes through the
+same door. Its default is the seed's semi-implicit Euler, which every comparison is against."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from crashval.reference import DEFAULT_METHOD, METHODS, ORDERS, Model, Trajectory, check_method, family, solve
+
+from .base import ANOTHER_METHOD, Engine, Variant, another_method
+from .base import SAME_EQUATIONS as _SEED
+
+
+@dataclass(frozen=True)
+class ReferenceSettings:
+    """method: a key of reference.METHODS, generalized-alpha-rhoR, or "exact"."""
+
+    method: str = DEFAULT_METHOD
+
+
+def settings(variant: str) -> ReferenceSettings:
+    return ReferenceSettings(method=check_method(variant or DEFAULT_METHOD))
+
+
+def run(model: Model, config: ReferenceSettings) -> Trajectory:
+    return solve(model, config.method)
+
+
+def _lookup(variant: str) -> str:
+    return "" if variant in ("", DEFAULT_METHOD) else family(variant)
+
+
+ENGINE = Engine(
+    "reference",
+    (Variant("", ORDERS[DEFAULT_METHOD], _SEED, default=True),)
+    + tuple(Variant(m, ORDERS[m], ANOTHER_METHOD, another_method) for m in METHODS if m != DEFAULT_METHOD)
+    + (Variant("exact", None, ANOTHER_METHOD, another_method, study=False),),
+    settings, run, _lookup)

@@ -1,0 +1,158 @@
+"""crashval as a library: the README's example, typed results, an engine registered from
+outside crashval, and the package as it installs."""
+
+import json
+import re
+import subprocess
+import sys
+import zipfile
+
+import numpy as np
+import pytest
+from conftest import ROOT, model
+
+import crashval
+from crashval import engines
+from crashval.reference import Trajectory
+
+
+def _readme_example() -> str:
+    text = (ROOT / "README.md").read_text()
+    return re.search(r"## The Python API.*?```python\n(.*?)```", text, re.S).group(1)
+
+
+def test_the_readme_example_runs_and_prints_what_it_says(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    exec(compile(_readme_example(), "README.md", "exec"), {})
+    printed = capsys.readouterr().out
+    assert printed.splitlines()[0].startswith("True 264.38")
+    assert (tmp_path / "reports" / "seed-api" / "index.html").exists()
+    again = crashval.Results.read(tmp_path / "reports" / "seed-api")
+    assert again.ok and again.runs["exudyn"].status is crashval.Status.OK
+    assert again.runs["exudyn"].trajectory.x.shape == (15001, 15)
+
+
+def test_results_are_typed_and_results_json_is_their_serialisation(seed_report):
+    results = crashval.Results.read(seed_report)
+    doc = json.loads((seed_report / "results.json").read_text())
+    assert doc["schema_version"] == 2 and doc == json.loads(results.to_json())
+    entry = results.comparison["pybullet"]["peak_contact_force_kN"]
+    assert isinstance(entry, crashval.MetricComparison) and entry.basis == "mechanism" and entry.ok
+    assert results.runs["pybullet"].tolerance_basis.safety == 2.0
+    assert isinstance(results.ratings["exudyn"]["wall_force"], crashval.Rating)
+    assert results.ok is doc["ok"] is True and results.failures() == []
+
+
+def test_an_old_results_json_reads_as_schema_version_1(seed_report):
+    doc = json.loads((seed_report / "results.json").read_text())
+    del doc["schema_version"]
+    for run in doc["runs"].values():
+        del run["name"], run["diverged_at_s"]
+    assert crashval.Results.from_dict(doc).schema_version == 1
+
+
+def _numpy_semi_implicit_euler(m: crashval.Model, settings) -> Trajectory:
+    """The seed's loop in numpy: the reference's discrete equations, summed in another order."""
+    if not m.is_linear or m.wall_damping:
+        raise NotImplementedError("the numpy loop has linear springs and an undamped wall only")
+    k, c, rest = np.asarray(m.stiffness), np.asarray(m.damping), m.rest_lengths
+    x, v = m.x0.copy(), m.v0.copy()
+    X, V, A = (np.empty((m.n_steps + 1, m.n)) for _ in range(3))
+    W = np.empty(m.n_steps + 1)
+    for j in range(m.n_steps + 1):
+        f = k * (np.diff(x) - rest) + c * np.diff(v)
+        force = np.zeros(m.n)
+        force[:-1] += f
+        force[1:] -= f
+        wall = m.wall_stiffness * max(0.0, -x[0])
+        force[0] += wall
+        a = force / m.mass
+        X[j], V[j], A[j], W[j] = x, v, a, wall
+        v = v + a * m.step
+        x = x + v * m.step
+    return Trajectory(t=np.arange(m.n_steps + 1) * m.step, x=X, v=V, a=A, wall_force=W, engine="numpy-loop",
+                      versions={"numpy": np.__version__}, settings={"dt": m.step})
+
+
+def _settings(variant: str) -> None:
+    if variant:
+        raise ValueError(f"the numpy loop has no variant {variant!r}")
+
+
+NUMPY_LOOP = crashval.Engine("numpy-loop", (crashval.Variant("", 1, engines.SAME_EQUATIONS),), _settings,
+                             _numpy_semi_implicit_euler)
+
+
+@pytest.fixture
+def numpy_loop():
+    crashval.register(NUMPY_LOOP)
+    yield NUMPY_LOOP
+    crashval.unregister(NUMPY_LOOP.name)
+
+
+def test_an_engine_registered_from_outside_is_compared_under_its_derived_tolerance(numpy_loop):
+    results = crashval.run("seed", engines=["numpy-loop"])
+    assert list(results.runs) == ["reference", "numpy-loop"] and results.ok
+    force = results.comparison["numpy-loop"]["peak_contact_force_kN"]
+    # Its basis says "the same discrete equations": tolerance 1e-6 relative + 1e-9 kN.
+    assert force.basis == "identical" and force.tolerance == pytest.approx(1e-6 * force.reference + 1e-9)
+    assert force.rel_diff < 1e-12  # measured: the same sums in another order
+    assert results.runs["numpy-loop"].tolerance_basis.kind == "identical"
+
+
+def test_a_registered_engine_says_unsupported_and_fails_the_run(numpy_loop):
+    results = crashval.run("seed-plastic", engines=["numpy-loop"])
+    run = results.runs["numpy-loop"]
+    assert run.status is crashval.Status.UNSUPPORTED and "linear springs" in run.error and not results.ok
+
+
+def test_an_engine_registered_through_the_entry_point_group(monkeypatch):
+    class Point:
+        name, group = "numpy-loop", engines.ENTRY_POINT_GROUP
+
+        def load(self):
+            return NUMPY_LOOP
+
+    monkeypatch.setattr(engines, "entry_points", lambda group: [Point()] if group == engines.ENTRY_POINT_GROUP else [])
+    monkeypatch.setattr(engines, "_PLUGINS", [])
+    try:
+        assert "numpy-loop" in engines.allowed_runs()
+        assert engines.variant_of("numpy-loop").basis is engines.SAME_EQUATIONS
+    finally:
+        crashval.unregister("numpy-loop")
+
+
+def test_load_takes_a_preset_a_path_or_toml_text():
+    seed = model("seed")
+    assert crashval.load("seed") == seed
+    assert crashval.load(ROOT / "scenarios" / "unequal-gap.toml") == model("unequal-gap")
+    assert crashval.load(crashval.reference.preset_text("seed")) == seed
+    with pytest.raises(crashval.ModelError, match="scenario: 'nope' is neither a preset"):
+        crashval.load("nope")
+
+
+def test_run_at_another_step_and_above_the_limit():
+    assert crashval.run("seed", engines=["reference"], step=2e-5).runs["reference"].settings["dt"] == 2e-5
+    with pytest.raises(crashval.ModelError, match="time.step: 0.01 s is above the stability limit"):
+        crashval.run("seed", engines=["reference"], step=0.01)
+
+
+def test_python_m_crashval_is_the_command(tmp_path):
+    proc = subprocess.run([sys.executable, "-m", "crashval", "presets"], capture_output=True, text=True, cwd=tmp_path)
+    assert proc.returncode == 0 and "seed-claims" in proc.stdout
+
+
+@pytest.mark.slow
+def test_the_wheel_installs_one_top_level_package(tmp_path):
+    # The acceptance line's first half: one import name in a built wheel (not only editable).
+    subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", str(tmp_path), str(ROOT)],
+                   check=True, capture_output=True)
+    wheel = next(tmp_path.glob("crashval-*.whl"))
+    with zipfile.ZipFile(wheel) as z:
+        top = next(n for n in z.namelist() if n.endswith("top_level.txt"))
+        names = z.namelist()
+        assert z.read(top).decode().split() == ["crashval"]
+        entry = z.read(next(n for n in names if n.endswith("entry_points.txt"))).decode()
+    assert {n.split("/")[0] for n in names if not n.startswith("crashval-")} == {"crashval"}
+    assert "crashval/reference/presets/seed.toml" in names and "crashval/comparisons/render/templates/page.html" in names
+    assert "crashval = crashval.cli:main" in entry

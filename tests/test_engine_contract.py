@@ -1,0 +1,68 @@
+"""Every registered engine and variant keeps the contract written in crashval.engines.Engine."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from crashval import engines, reference
+
+# Three masses, a gap, 20 ms: every feature the seed has, small enough to run every variant.
+SMALL = reference.load_text("""
+[vehicle]
+masses = [300.0, 200.0, 500.0]
+length = 2.0
+stiffness = 4.0e5
+damping = 200.0
+[impact]
+speed = 10.0
+[wall]
+stiffness = 2.0e6
+gap = 0.01
+[time]
+duration = 0.02
+step = 1.0e-5
+""", default_name="small")
+RUNS = engines.allowed_runs()
+
+
+def test_every_engine_lists_its_default_first_and_facts_for_each_variant():
+    for engine in engines.registry().values():
+        assert engine.variants[0].name == "" and engine.settings("") == engine.settings(engine.variants[0].name)
+        for v in engine.variants:
+            assert v.order is None or v.order >= 1
+            assert v.basis.kind in (engines.IDENTICAL, engines.MECHANISM, engines.DISCRETISATION) and v.basis.reason
+            assert (v.basis.predict is None) == (v.basis.kind == engines.IDENTICAL)
+        with pytest.raises(engines.UnknownRun):
+            engines.parse(f"{engine.name}:no-such-variant")
+
+
+@pytest.mark.parametrize("run_name", RUNS)
+def test_every_variant_samples_every_step_and_says_what_made_it(run_name):
+    traj = engines.run(SMALL, run_name)
+    assert traj.t.shape == (SMALL.n_steps + 1,) and np.allclose(traj.t, np.arange(SMALL.n_steps + 1) * SMALL.step)
+    assert traj.x.shape == traj.v.shape == traj.a.shape == (SMALL.n_steps + 1, SMALL.n)
+    assert np.allclose(traj.x[0], SMALL.x0) and np.all(traj.wall_force >= 0)
+    assert traj.name == engines.canonical(run_name) and traj.versions and traj.settings["dt"] == SMALL.step
+    assert traj.wall_force.max() > 0  # it reached the wall
+
+
+@pytest.mark.parametrize("run_name", RUNS)
+def test_every_variant_agrees_with_the_reference_under_its_basis(run_name):
+    from crashval.comparisons.verify.compare import compare
+
+    ref = reference.solve(SMALL)
+    traj = engines.run(SMALL, run_name)
+    result = compare(SMALL, run_name, reference.compute(SMALL, ref), reference.compute(SMALL, traj), ref, traj)
+    outside = {k: (e.value, e.reference, e.tolerance) for k, e in result.items() if not e.ok}
+    if run_name in ("exudyn:expliciteuler", "reference:forward-euler"):
+        assert "energy_balance_error_pct" in outside  # forward Euler gains energy: it must fail
+    else:
+        assert not outside
+
+
+def test_an_unsupported_feature_raises_not_implemented():
+    # The staggered start is defined for the chain alone: with an occupant it is refused.
+    m = dataclasses.replace(SMALL, occupant=reference.model.Occupant(75.0, 2, 0.05, 1e5, 0.0))
+    with pytest.raises(NotImplementedError, match="chain alone"):
+        engines.run(m, "exudyn:se-start")
