@@ -99,7 +99,7 @@ def run(model_or_name: str | Path | Model, engines: list[str] | None = None, met
     return run_all(model, names, progress=progress, reference_method=method, command=command)
 
 
-def converge(model_or_name: str | Path | Model, runs: list[str] | None = None, steps: list[float] | None = None,
+def converge(model_or_name: str | Path | Model, runs: list[str] | None = None, steps: list[float] | str | None = None,
              out: str | Path | None = None, progress: Progress = _quiet) -> studies.ConvergenceResult:
     """The convergence study (studies.converge), writing convergence.json, stability.json
     and methods.html into `out`."""

@@ -29,6 +29,7 @@ import crashval
 from crashval.comparisons.regression import BaselineError, NotFinished
 from crashval.comparisons.render.summary import scenario_line, table, tables, verdict
 from crashval.comparisons.studies.calibrate import KEYS as CALIBRATION_KEYS
+from crashval.comparisons.studies.calibrate import parse_targets
 from crashval.engines import default_runs, study_runs
 from crashval.reference import DEFAULT_METHOD, ModelError, load_file, load_preset, method_names, preset_names
 
@@ -139,12 +140,8 @@ def cmd_run(args: argparse.Namespace, command: str) -> int:
 
 def cmd_converge(args: argparse.Namespace, command: str) -> int:
     model = _model(args)
-    try:
-        steps = [float(s) for s in args.steps.split(",")] if args.steps else None
-    except ValueError:
-        raise BadInput(f"--steps: {args.steps!r} is not a comma-separated list of numbers (s)") from None
     out = _out(args, Path("reports") / model.name)
-    result = crashval.converge(model, args.runs, steps, out, _progress)
+    result = crashval.converge(model, args.runs, args.steps, out, _progress)
     print(result.order_table())
     print(f"Wrote {out / 'convergence.json'}, {out / 'stability.json'} and {result.page} in {result.seconds:.1f} s")
     return 0
@@ -176,42 +173,24 @@ def cmd_check(args: argparse.Namespace, command: str) -> int:
             raise BadInput(f"{option}: {path} is a folder; give a file name")
     if args.out and Path(args.out).exists() and not Path(args.out).is_dir():
         raise BadInput(f"--out: {args.out} exists and is not a folder")
-    try:
-        result = crashval.check(args.baseline, args.scenario, args.tolerances, _progress, command)
-    except BaselineError as exc:
-        raise BadInput(str(exc)) from None
-    out = Path(args.out) if args.out else Path("reports") / f"check-{result.results.scenario['name']}"
-    text = result.markdown()
-    result.results.write(out, summary_text=text, lead_html=result.html(), baseline=result.baseline)
-    if args.summary:
-        Path(args.summary).write_text(text)
-    if args.junit:
-        Path(args.junit).write_text(result.junit())
-    print(text)
-    print(f"Wrote {out / 'index.html'}" + "".join(f", {p}" for p in (args.junit, args.summary) if p))
+    result = crashval.check(args.baseline, args.scenario, args.tolerances, _progress, command)
+    index = result.write(args.out, args.junit, args.summary)
+    print(result.markdown())
+    print(f"Wrote {index}" + "".join(f", {p}" for p in (args.junit, args.summary) if p))
     return 0 if result.ok else 1
 
 
 def cmd_calibrate(args: argparse.Namespace, command: str) -> int:
     model = _model(args)
-    targets = {}
-    for text in args.target:
-        metric, sep, value = text.partition("=")
-        try:
-            targets[metric] = float(value) if sep else float("nan")
-        except ValueError:
-            raise BadInput(f"--target: {text!r} is not METRIC=NUMBER") from None
     out = Path(args.out) if args.out else Path("reports") / f"{model.name}-calibrated.toml"
-    result = crashval.calibrate(model, targets, args.vary, out, progress=_progress)
+    result = crashval.calibrate(model, parse_targets(args.target), args.vary, out, progress=_progress)
     print(table(["key", "factor on the scenario's value"], [[k, f"x {f:.6g}"] for k, f in result.factors.items()]))
     rows = [[m, f"{t:g}", f"{result.metrics[m]:.6g}", f"{100 * (result.metrics[m] / t - 1):+.3f} %",
-             "met" if result.met[m] else "NOT met"] for m, t in targets.items()]
+             "met" if result.met[m] else "NOT met"] for m, t in result.targets.items()]
     print("\n" + table(["metric", "target", "calibrated", "difference", "within 1 %"], rows) + "\n")
     print(f"Wrote {out} ({result.evaluations} reference runs)")
-    if not result.all_met:
-        print("Not every target is met: the best the varied keys reach is above.")
-    else:
-        print(verdict(result.verification))
+    print(verdict(result.verification) if result.all_met else
+          "Not every target is met: the best the varied keys reach is above.")
     return 0 if result.ok else 1
 
 
@@ -230,18 +209,7 @@ def cmd_sweep(args: argparse.Namespace, command: str) -> int:
 
 
 def cmd_report(args: argparse.Namespace, command: str) -> int:
-    folder = Path(args.results_dir)
-    for name in ("results.json", "trajectories.npz"):
-        if not (folder / name).is_file():
-            raise BadInput(f"results_dir: {folder} has no {name} (a folder that `crashval run` wrote is needed)")
-    try:
-        results = crashval.Results.read(folder)
-    except (ValueError, KeyError, TypeError, OSError) as exc:
-        raise BadInput(f"results_dir: {folder} holds an unreadable run ({type(exc).__name__}: {exc})") from None
-    missing = [n for n, r in results.runs.items() if r.ok and r.trajectory is None]
-    if missing:
-        raise BadInput(f"results_dir: trajectories.npz lacks the runs {', '.join(sorted(missing))}")
-    print(f"Wrote {results.report(folder)}")
+    print(f"Wrote {crashval.Results.read(args.results_dir).report(args.results_dir)}")
     return 0
 
 
@@ -262,7 +230,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         args = _parser().parse_args(argv)
         return COMMANDS[args.command](args, "crashval " + shlex.join(argv))
-    except (BadInput, ModelError) as exc:
+    except (BadInput, ModelError, BaselineError) as exc:
         print(f"crashval: error: {exc}", file=sys.stderr)
         return 2
     except BrokenPipeError:  # the reader left (`crashval presets | head`): no traceback

@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from crashval.reference import Model, Trajectory, compute, solve, staggered_start
+from crashval.reference.crush import commit, pack
 from crashval.reference.metrics import wall_force
 
 from .base import ANOTHER_METHOD, MECHANISM, Basis, Engine, Variant, another_method
@@ -237,8 +238,6 @@ class _Plastic:
 
     def __init__(self, model: Model, mbs, springs: list[int]):
         from exudyn import symbolic as esym
-
-        from crashval.reference.crush import commit, pack
 
         self.model, self.commit_sets = model, commit
         self.crush = pack(model.crush, model.n - 1)

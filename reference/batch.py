@@ -21,7 +21,9 @@ import numpy as np
 from numba import njit, prange
 
 from .metrics import DIVERGENCE_ENERGY_FACTOR as DIVERGED
+from .metrics import filtered_decelerations, occupant_load_criterion
 from .model import STANDARD_GRAVITY, Model
+from .trajectory import Trajectory
 
 # The metrics the kernel accumulates, in their column order (compute()'s names and units).
 METRICS = ("peak_contact_force_kN", "peak_contact_force_time_s", "max_front_penetration_mm", "max_crush_mm",
@@ -74,9 +76,6 @@ def run(models: list[Model], histories: bool = False) -> list[tuple[dict[str, fl
 def _from_histories(model: Model, kept: np.ndarray) -> dict[str, float | None]:
     """The CFC-filtered peaks and the OLC from the kept (front a, rear a, rear v) samples,
     through the metrics' own functions on a two-mass stand-in trajectory (front, rear)."""
-    from .metrics import filtered_decelerations, occupant_load_criterion
-    from .trajectory import Trajectory
-
     t = np.arange(model.n_steps + 1) * model.step
     zeros = np.zeros_like(t)
     traj = Trajectory(t=t, x=np.column_stack([zeros, zeros]), v=np.column_stack([zeros, kept[:, 2]]),

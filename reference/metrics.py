@@ -9,6 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .crush import pack, replay
 from .model import STANDARD_GRAVITY, Model
 from .trajectory import Trajectory
 
@@ -133,8 +134,6 @@ def permanent_sets(model: Model, traj: Trajectory) -> tuple[np.ndarray, np.ndarr
     """Permanent sets (m, compression > 0) and spring forces (N, compression > 0) of every
     segment at every sample, shape (N+1, n-1), replayed from the positions (zero sets and
     k d forces for linear springs)."""
-    from .crush import pack, replay
-
     ns = model.n - 1
     P, F = np.zeros((len(traj.t), ns)), np.zeros((len(traj.t), ns))
     if ns:

@@ -90,3 +90,19 @@ def expected(request, _expected_file):
         assert value == pytest.approx(entry["value"], rel=entry.get("rel", 0), abs=entry.get("abs", 0)), \
             f"{key}: {entry['why']}"
     return check
+
+
+@pytest.fixture
+def refused(capsys):
+    """refused(argv, field, unwritten): `crashval argv` is bad input: exit 2, one line on
+    stderr naming `field`, nothing on stdout, and `unwritten` (a path) not created."""
+    from crashval.cli import main
+
+    def check(argv: list[str], field: str, unwritten: Path) -> str:
+        capsys.readouterr()
+        code = main(argv)
+        out, err = capsys.readouterr()
+        assert code == 2 and err.startswith("crashval: error: ") and err.count("\n") == 1, (code, err)
+        assert field in err and out == "" and not Path(unwritten).exists(), err
+        return err
+    return check

@@ -79,7 +79,5 @@ def test_a_group_of_segments_is_scaled_alone_and_calibrated():
     (["--vary", "vehicle.stiffness@0:20", "--target", "max_crush_mm=400"], "segments 0 to 13"),
     (["--vary", "impact.speed@0:2", "--target", "max_crush_mm=400"], "groups are for"),
 ])
-def test_bad_calibration_request_is_exit_2(tmp_path, capsys, argv, field):
-    assert main(["calibrate", "--preset", "seed", *argv, "--out", str(tmp_path / "c.toml")]) == 2
-    err = capsys.readouterr().err
-    assert field in err and err.count("\n") == 1 and not (tmp_path / "c.toml").exists()
+def test_bad_calibration_request_is_exit_2(tmp_path, refused, argv, field):
+    refused(["calibrate", "--preset", "seed", *argv, "--out", str(tmp_path / "c.toml")], field, tmp_path / "c.toml")

@@ -105,11 +105,9 @@ def test_exact_solution_refuses_plastic_models(tmp_path, capsys):
     ("yield_force = 1e4\nsegments = [14]", "vehicle.crush[0].segments"),
     ("yield_force = 1e4\ncolour = 1", "vehicle.crush[0].colour"),
 ])
-def test_bad_crush_law_is_exit_2(write_scenario, tmp_path, capsys, crush, field):
+def test_bad_crush_law_is_exit_2(write_scenario, tmp_path, refused, crush, field):
     path = write_scenario({"[impact]": f"[[vehicle.crush]]\n{crush}\n\n[impact]"})
-    assert main(["run", str(path), "--out", str(tmp_path / "o")]) == 2
-    err = capsys.readouterr().err
-    assert field in err and err.count("\n") == 1 and not (tmp_path / "o").exists()
+    refused(["run", str(path), "--out", str(tmp_path / "o")], field, tmp_path / "o")
 
 
 def test_crush_round_trips_through_toml():

@@ -116,10 +116,8 @@ def test_converge_command_writes_the_study(tmp_path, capsys):
     (["run", "--method", "leapfrog"], "--method: unknown method 'leapfrog'"),
     (["run", "--method", "generalized-alpha-rho2"], "rho_inf must be a number in [0, 1]"),
 ])
-def test_bad_study_input_is_exit_2(capsys, tmp_path, argv, field):
-    assert main(argv + ["--out", str(tmp_path / "o")]) == 2
-    err = capsys.readouterr().err
-    assert field in err and err.count("\n") == 1 and not (tmp_path / "o").exists()
+def test_bad_study_input_is_exit_2(refused, tmp_path, argv, field):
+    refused(argv + ["--out", str(tmp_path / "o")], field, tmp_path / "o")
 
 
 @pytest.mark.parametrize("method", ["exact", "rk4", "newmark"])

@@ -5,7 +5,6 @@ import pytest
 from conftest import metrics, model, trajectory
 
 from crashval import reference
-from crashval.cli import main
 
 
 def test_belt_only_pulls_past_its_slack():
@@ -73,11 +72,9 @@ def test_the_exact_solution_refuses_an_occupant():
     ("mass = 75.0\nslack = 0.05", "occupant.stiffness: missing"),
     ("mass = 75.0\nslack = 0.05\nstiffness = 1e5\nseat = 1", "occupant.seat"),
 ])
-def test_bad_occupant_is_exit_2(write_scenario, tmp_path, capsys, text, field):
+def test_bad_occupant_is_exit_2(write_scenario, tmp_path, refused, text, field):
     path = write_scenario({"[time]": f"[occupant]\n{text}\n\n[time]"})
-    assert main(["run", str(path), "--out", str(tmp_path / "o")]) == 2
-    err = capsys.readouterr().err
-    assert field in err and err.count("\n") == 1 and not (tmp_path / "o").exists()
+    refused(["run", str(path), "--out", str(tmp_path / "o")], field, tmp_path / "o")
 
 
 @pytest.mark.parametrize("scenario", ["seed-claims", "seed-occupant-anchor-3"])

@@ -98,11 +98,8 @@ def test_progress_prints_plain_lines_off_a_terminal():
     # Once a traceback (UnknownRun was not caught).
     (["--vary", "impact.speed=8:20:3", "--verify", "3", "--engines", "nosuch"], "--engines: unknown run 'nosuch'"),
 ])
-def test_bad_sweep_request_is_exit_2(tmp_path, capsys, argv, field):
-    out = tmp_path / "o"
-    assert main(["sweep", "--preset", "seed", *argv, "--out", str(out)]) == 2
-    err = capsys.readouterr().err
-    assert field in err and err.count("\n") == 1 and not out.exists()
+def test_bad_sweep_request_is_exit_2(tmp_path, refused, argv, field):
+    refused(["sweep", "--preset", "seed", *argv, "--out", str(tmp_path / "o")], field, tmp_path / "o")
 
 
 def test_another_sweep_in_the_same_file_is_refused(tmp_path, capsys):

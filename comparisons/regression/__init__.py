@@ -77,6 +77,20 @@ class CheckResult:
     def html(self) -> str:
         return outputs.check_html(self.cases, self.baseline_path, self.versions, self.scenario)
 
+    def write(self, out: str | Path | None = None, junit: str | Path | None = None,
+              summary: str | Path | None = None) -> Path:
+        """The new run's folder (default reports/check-<name>) with the check's summary.md
+        and its verdict leading the report, the baseline overlaid; and, if named, the
+        summary and the JUnit XML as files too. Returns the report's index path."""
+        out = Path(out) if out else Path("reports") / f"check-{self.results.scenario['name']}"
+        text = self.markdown()
+        index = self.results.write(out, summary_text=text, lead_html=self.html(), baseline=self.baseline)
+        if summary:
+            Path(summary).write_text(text)
+        if junit:
+            Path(junit).write_text(self.junit())
+        return index
+
 
 def check(baseline_dir: str | Path, scenario: str | Path | None = None, tolerances: str | Path | None = None,
           progress: Callable[[str], None] = lambda s: None, command: str = "") -> CheckResult:

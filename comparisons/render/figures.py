@@ -14,6 +14,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from crashval.reference import Model, Trajectory, energies  # noqa: E402
+from crashval.reference.crush import curve_force  # noqa: E402
+from crashval.reference.metrics import permanent_sets  # noqa: E402
 
 STYLES = [("black", "-", 2.2), ("tab:blue", "--", 1.6), ("tab:orange", "-.", 1.6), ("tab:green", ":", 2.0),
           ("tab:red", (0, (5, 1, 1, 1)), 1.4), ("tab:purple", (0, (1, 1)), 1.4), ("tab:brown", "--", 1.2)]
@@ -213,9 +215,6 @@ def crush_curves(model: Model, trajs: dict[str, Trajectory]):
     """Figure 8 (plastic models): force (kN) against deflection (mm) of the front, middle and
     rear springs over the run: loading along the crush curve, unloading along the elastic
     slope; the area a loop encloses is plastic work."""
-    from crashval.reference.crush import curve_force
-    from crashval.reference.metrics import permanent_sets
-
     springs = {"front spring": 0, "middle spring": (model.n - 1) // 2, "rear spring": model.n - 2}
     fig, axes = plt.subplots(1, 3, figsize=(15, 5), dpi=DPI)
     for ax, (where, j) in zip(axes, springs.items()):

@@ -89,11 +89,17 @@ class ConvergenceResult:
                       "GCI_fine peak force"], rows)
 
 
-def check_steps(model: Model, steps: list[float] | None) -> list[float]:
-    """The study's steps, s, sorted: the defaults, or `steps` if they are at least 3
-    different ones in (0, the stability limit]; ModelError naming --steps otherwise."""
+def check_steps(model: Model, steps: list[float] | str | None) -> list[float]:
+    """The study's steps, s, sorted: the defaults, or `steps` (a list, or the command's
+    comma-separated text) if they are at least 3 different ones in (0, the stability
+    limit]; ModelError naming --steps otherwise."""
     if not steps:
         return convergence.default_steps(model)
+    if isinstance(steps, str):
+        try:
+            steps = [float(s) for s in steps.split(",")]
+        except ValueError:
+            raise ModelError("--steps", f"{steps!r} is not a comma-separated list of numbers (s)") from None
     steps = sorted(steps)
     limit = stable_step(model)
     if len(steps) < 3 or len(set(steps)) != len(steps) or steps[0] <= 0 or steps[-1] > limit:
@@ -103,7 +109,7 @@ def check_steps(model: Model, steps: list[float] | None) -> list[float]:
     return steps
 
 
-def converge(model: Model, runs: list[str] | None = None, steps: list[float] | None = None,
+def converge(model: Model, runs: list[str] | None = None, steps: list[float] | str | None = None,
              out: str | Path | None = None, progress: Callable[[str], None] = lambda s: None) -> ConvergenceResult:
     """Step sweeps of `runs` (default: engines.study_runs()) on `model` and on its
     contact-free version against the exact solution, and the stability study; writes

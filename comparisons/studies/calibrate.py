@@ -74,6 +74,19 @@ def apply(model: Model, factors: dict[str, float]) -> Model:
                                speed=model.speed * f("impact.speed"), crush=crush)
 
 
+def parse_targets(texts: list[str]) -> dict[str, float]:
+    """METRIC=VALUE texts (the command's --target) as metric -> value; ModelError naming
+    --target for one that is not."""
+    targets = {}
+    for text in texts:
+        metric, sep, value = text.partition("=")
+        try:
+            targets[metric] = float(value) if sep else float("nan")
+        except ValueError:
+            raise ModelError("--target", f"{text!r} is not METRIC=NUMBER") from None
+    return targets
+
+
 def check_request(model: Model, targets: dict[str, float], keys: list[str]) -> None:
     """ModelError naming the option if a target or key cannot be calibrated."""
     for metric, value in targets.items():

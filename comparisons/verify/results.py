@@ -21,7 +21,7 @@ from enum import Enum
 from pathlib import Path
 from typing import Any
 
-from crashval.reference import Model, Trajectory
+from crashval.reference import Model, ModelError, Trajectory
 from crashval.reference.scenario import from_dict
 from crashval.reference.trajectory import load as load_trajectories
 from crashval.reference.trajectory import save as save_trajectories
@@ -204,10 +204,21 @@ class Results:
 
     @classmethod
     def read(cls, folder: str | Path) -> Results:
-        """What `write` wrote into `folder` (results.json and trajectories.npz)."""
+        """What `write` wrote into `folder` (results.json and trajectories.npz); ModelError
+        naming results_dir for a folder without them or with an unreadable one."""
         folder = Path(folder)
-        return cls.from_dict(json.loads((folder / "results.json").read_text()),
-                             load_trajectories(folder / TRAJECTORIES))
+        for name in ("results.json", TRAJECTORIES):
+            if not (folder / name).is_file():
+                raise ModelError("results_dir", f"{folder} has no {name} (a folder that `crashval run` wrote is needed)")
+        try:
+            results = cls.from_dict(json.loads((folder / "results.json").read_text()),
+                                    load_trajectories(folder / TRAJECTORIES))
+        except (ValueError, KeyError, TypeError, OSError) as exc:
+            raise ModelError("results_dir", f"{folder} holds an unreadable run ({type(exc).__name__}: {exc})") from None
+        missing = [n for n, r in results.runs.items() if r.ok and r.trajectory is None]
+        if missing:
+            raise ModelError("results_dir", f"{TRAJECTORIES} lacks the runs {', '.join(sorted(missing))}")
+        return results
 
     def write(self, folder: str | Path, summary_text: str | None = None, lead_html: str = "",
               baseline: dict[str, Any] | None = None) -> Path:

@@ -15,6 +15,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+from ..exact import solve_exact
 from ..model import Model
 from ..trajectory import Trajectory
 from . import (
@@ -86,8 +87,6 @@ def solve(model: Model, method: str = DEFAULT_METHOD) -> Trajectory:
     """Integrate `model` over its duration with its fixed step; every step is recorded.
     `method = "exact"` gives the exact solution sampled at the same times."""
     if method == EXACT:
-        from ..exact import solve_exact
-
         return solve_exact(model)
     X, V, A, W = integrate(model, method, *initial_state(model), model.n_steps, model.step)
     n = model.n
