@@ -6,6 +6,7 @@ import re
 import subprocess
 import sys
 import zipfile
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -16,16 +17,26 @@ from crashval import engines
 from crashval.reference import Trajectory
 
 
-def _readme_example() -> str:
+def _readme_example() -> tuple[str, str]:
+    """The README's API example and the output it shows."""
     text = (ROOT / "README.md").read_text()
-    return re.search(r"## The Python API.*?```python\n(.*?)```", text, re.S).group(1)
+    found = re.search(r"## The Python API.*?```python\n(.*?)```.*?```\n(.*?)```", text, re.S)
+    return found.group(1), found.group(2)
+
+
+NUMBER = r"[-+]?\d+\.?\d*(?:e[-+]?\d+)?"
 
 
 def test_the_readme_example_runs_and_prints_what_it_says(tmp_path, monkeypatch, capsys):
+    code, shown = _readme_example()
     monkeypatch.chdir(tmp_path)
-    exec(compile(_readme_example(), "README.md", "exec"), {})
+    exec(compile(code, "README.md", "exec"), {})
     printed = capsys.readouterr().out
-    assert printed.splitlines()[0].startswith("True 264.38")
+    # The same words, and the same numbers to 1e-9 (the last digits of a float may differ
+    # between machines; the metrics are pinned to their own tolerances elsewhere).
+    assert re.sub(NUMBER, "#", printed) == re.sub(NUMBER, "#", shown)
+    for got, want in zip(re.findall(NUMBER, printed), re.findall(NUMBER, shown)):
+        assert float(got) == pytest.approx(float(want), rel=1e-9)
     assert (tmp_path / "reports" / "seed-api" / "index.html").exists()
     again = crashval.Results.read(tmp_path / "reports" / "seed-api")
     assert again.ok and again.runs["exudyn"].status is crashval.Status.OK
@@ -137,9 +148,19 @@ def test_run_at_another_step_and_above_the_limit():
         crashval.run("seed", engines=["reference"], step=0.01)
 
 
-def test_python_m_crashval_is_the_command(tmp_path):
-    proc = subprocess.run([sys.executable, "-m", "crashval", "presets"], capture_output=True, text=True, cwd=tmp_path)
-    assert proc.returncode == 0 and "seed-claims" in proc.stdout
+def test_python_m_crashval_writes_what_the_crashval_command_writes(tmp_path):
+    argv = ["run", "--preset", "seed-front", "--engines", "reference"]
+    for out, command in (("a", [sys.executable, "-m", "crashval"]), ("b", [str(Path(sys.executable).with_name("crashval"))])):
+        proc = subprocess.run(command + argv + ["--out", out], capture_output=True, text=True, cwd=tmp_path)
+        assert proc.returncode == 0, proc.stderr
+
+    def settled(out):  # less what differs between any two runs
+        doc = json.loads((tmp_path / out / "results.json").read_text())
+        for run in doc["runs"].values():
+            run.pop("wall_time_s")
+        return {k: v for k, v in doc.items() if k not in ("created", "command")}
+    assert settled("a") == settled("b")
+    assert sorted(p.name for p in (tmp_path / "a").iterdir()) == sorted(p.name for p in (tmp_path / "b").iterdir())
 
 
 @pytest.mark.slow

@@ -13,6 +13,7 @@ from crashval.reference import DIVERGENCE_ENERGY_FACTOR, Model, ModelError, batc
 from crashval.reference.model import stable_step
 from crashval.reference.scenario import to_dict
 
+from ..status import Status
 from .cluster import run_chunks
 from .spec import Vary, build, sample
 from .store import variant_key
@@ -28,12 +29,12 @@ def run_chunk(base: dict[str, Any], varies: list[Vary], chunk: list[tuple[int, d
     gives the same rows (workers call it too)."""
     rows, batched = [], []
     for idx, params in chunk:
-        row = {"key": variant_key(params), "idx": idx, "params": params, "metrics": {}, "status": "ok",
+        row = {"key": variant_key(params), "idx": idx, "params": params, "metrics": {}, "status": Status.OK.value,
                "reason": None}
         try:
             model = build(base, varies, params)
         except ModelError as exc:
-            row.update(status="invalid", reason=str(exc))
+            row.update(status=Status.INVALID.value, reason=str(exc))
             rows.append(row)
             continue
         rows.append(row)
@@ -51,7 +52,7 @@ def run_chunk(base: dict[str, Any], varies: list[Vary], chunk: list[tuple[int, d
                 if not histories:
                     row["reason"] = f"batch kernel: the CFC-filtered peaks and the OLC {batch.NOT_ACCUMULATED}"
             else:
-                row.update(status="diverged", reason=_diverged(model, diverged))
+                row.update(status=Status.DIVERGED.value, reason=_diverged(model, diverged))
     return rows
 
 
@@ -65,7 +66,7 @@ def _single(model: Model, row: dict) -> dict:
     traj = solve(model)
     diverged, _ = divergence(model, traj)
     if diverged is not None:
-        row.update(status="diverged", reason=_diverged(model, diverged))
+        row.update(status=Status.DIVERGED.value, reason=_diverged(model, diverged))
         return {}
     return compute(model, traj)
 

@@ -11,6 +11,7 @@ import numpy as np
 from crashval.reference import DEFINITIONS
 
 from ..render.html import escape, figure_html, html_table, page
+from ..status import Status
 
 MAP_METRICS = ("max_crush_mm", "peak_deceleration_g", "energy_absorbed_pct", "coefficient_of_restitution")
 
@@ -98,7 +99,7 @@ def build(rows: list[dict], params: list[str], meta: dict[str, str], folder: Pat
         fig.savefig(folder / name)
         plt.close(fig)
         images.append((name, f"Every metric that varies, against {param}."))
-    finished = [r for r in rows if r["status"] == "ok"]
+    finished = [r for r in rows if r["status"] == Status.OK]
     spread = len(params) == 2 and all(len({r[p] for r in finished}) > 1 for p in params)
     if spread and len(finished) >= 3:  # a map needs two values of each, a triangulation three points
         fig = map_figure(rows, params, meta.get("sample") == "grid")
@@ -109,7 +110,7 @@ def build(rows: list[dict], params: list[str], meta: dict[str, str], folder: Pat
     statuses: dict[str, int] = {}
     for r in rows:
         statuses[r["status"]] = statuses.get(r["status"], 0) + 1
-    failed = [r for r in rows if r["status"] != "ok"]
+    failed = [r for r in rows if r["status"] != Status.OK]
     lead = (f"<p><code>{escape(command)}</code></p><p>"
             + escape(", ".join(f"{k}: {v}" for k, v in sorted(statuses.items()))) + ". Sampling: "
             + escape(meta.get("sample", "")) + "; varied: " + escape(meta.get("vary", "")) + ".</p>"

@@ -13,6 +13,7 @@ from crashval.reference.scenario import to_dict
 
 from ..render.html import escape, html_table
 from ..render.summary import table
+from ..status import Status
 from ..verify.compare import compare
 from .spec import Vary, build
 
@@ -63,7 +64,7 @@ class Verification:
 def verify(model: Model, varies: list[Vary], rows: list[dict], count: int, runs: list[str]) -> Verification:
     """Run `count` finished variants spread over the sweep on `runs` (engines other than the
     reference) and compare each with the reference's single run."""
-    ok = [r for r in rows if r["status"] == "ok"]
+    ok = [r for r in rows if r["status"] == Status.OK]
     picks = [ok[int(i)] for i in np.unique(np.linspace(0, len(ok) - 1, min(count, len(ok))).round())] if ok else []
     base = to_dict(model)
     worst: dict[tuple[str, str], dict] = {}

@@ -17,7 +17,6 @@ from __future__ import annotations
 import dataclasses
 import json
 from dataclasses import dataclass, field
-from enum import Enum
 from pathlib import Path
 from typing import Any
 
@@ -29,22 +28,10 @@ from crashval.reference.trajectory import save as save_trajectories
 from .. import extensions
 from ..files import write_atomically
 from ..render import report, summary
+from ..status import Status
 
 SCHEMA_VERSION = 2
 TRAJECTORIES = "trajectories.npz"
-
-
-class Status(str, Enum):
-    """How a run ended. Only OK runs have metrics; the others are never printed as results."""
-
-    OK = "ok"
-    DIVERGED = "diverged"  # energy left DIVERGENCE_ENERGY_FACTOR x KE_0, or not finite
-    UNSTABLE = "unstable"  # above the stability limit, bounded only by the one-sided wall
-    UNSUPPORTED = "unsupported"  # the engine cannot express a feature of the model
-    FAILED = "failed"  # the engine raised
-
-    def __str__(self) -> str:
-        return self.value
 
 
 @dataclass(frozen=True)
