@@ -80,11 +80,13 @@ def _runs(requested: list[str] | None, option: str = "--engines") -> list[str]:
 
 def run(model_or_name: str | Path | Model, engines: list[str] | None = None, method: str = DEFAULT_METHOD,
         step: float | None = None, allow_unstable: bool = False, progress: Progress = _quiet,
-        command: str = "") -> Results:
+        command: str = "", extensions: bool = True) -> Results:
     """Run a model (see `load`) on the reference (with `method`) and `engines` (default:
     every engine's default runs), at its own step or `step` s, and compare every run with
     the reference under its derived tolerance. A run that diverges or goes unstable (only
-    with `allow_unstable`) is reported with its stability limit, never as a result."""
+    with `allow_unstable`) is reported with its stability limit, never as a result.
+    `extensions`: add scenario-specific material (the seed's claims for the seed's car:
+    comparisons.extensions); leave it out of a study that runs the seed many times."""
     model = load(model_or_name)
     if step is not None:
         model = dataclasses.replace(model, step=step)
@@ -96,7 +98,8 @@ def run(model_or_name: str | Path | Model, engines: list[str] | None = None, met
         raise ModelError("--method", str(exc)) from None
     if method == "exact" and not model.is_linear:
         raise ModelError("--method", "exact covers linear models only (no crush laws, no occupant)")
-    return run_all(model, names, progress=progress, reference_method=method, command=command)
+    return run_all(model, names, progress=progress, reference_method=method, command=command,
+                   with_extensions=extensions)
 
 
 def converge(model_or_name: str | Path | Model, runs: list[str] | None = None, steps: list[float] | str | None = None,

@@ -43,6 +43,11 @@ class Extension:
 EXTENSIONS = (Extension("seed", seed.SAME, seed.KEYS, seed.evaluate, seed.section),)
 
 
+def absent() -> dict[str, Any]:
+    """Every extension's keys, null."""
+    return {key: None for ext in EXTENSIONS for key in ext.keys}
+
+
 def evaluate(model: Model) -> dict[str, Any]:
     """Every extension's keys: its material where it applies to `model`, else None."""
     out: dict[str, Any] = {}

@@ -133,6 +133,13 @@ def test_an_engine_registered_through_the_entry_point_group(monkeypatch):
         crashval.unregister("numpy-loop")
 
 
+def test_the_seed_material_only_when_asked_for(tmp_path):
+    results = crashval.run("seed", engines=["reference"], extensions=False)
+    assert all(results.extensions[k] is None for k in ("seed_claims", "seed_calibrated", "seed_parameter_claims"))
+    results.write(tmp_path)
+    assert "The seed's claims" not in (tmp_path / "index.html").read_text()
+
+
 def test_load_takes_a_preset_a_path_or_toml_text():
     seed = model("seed")
     assert crashval.load("seed") == seed

@@ -88,10 +88,11 @@ def run_one(model: Model, name: str, reference_method: str = DEFAULT_METHOD,
 
 
 def run_all(model: Model, names: list[str], progress: Callable[[str], None] = lambda s: None,
-            reference_method: str = DEFAULT_METHOD, command: str = "") -> Results:
+            reference_method: str = DEFAULT_METHOD, command: str = "", with_extensions: bool = True) -> Results:
     """Run every named run on `model` (names[0] the reference, integrated with
-    `reference_method`), compare each with it, rate their histories, and add the material
-    of each extension that applies to `model` (null keys where it does not)."""
+    `reference_method`), compare each with it, rate their histories, and (with
+    `with_extensions`) add the material of each extension that applies to `model` (null
+    keys where it does not, or when not asked for)."""
     runs = {name: run_one(model, name, reference_method, progress) for name in names}
     ref = runs["reference"]
     comparison, history_ratings = {}, {}
@@ -108,4 +109,5 @@ def run_all(model: Model, names: list[str], progress: Callable[[str], None] = la
     return Results(scenario=scenario, stability=stability(model), runs=runs, comparison=comparison,
                    ratings=history_ratings, crashval_version=crashval_version(),
                    created=datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
-                   command=command, extensions=extensions.evaluate(model))
+                   command=command, extensions=extensions.evaluate(model) if with_extensions else
+                   extensions.absent())
