@@ -37,7 +37,7 @@ def test_seed_front_run_writes_results_and_summary(capsys, tmp_path):
         assert set(c) == set(DEFINITIONS)
         assert all(ENTRY_KEYS <= set(e) and e["ok"] for e in c.values()), name
     assert results["scenario"]["impact"]["moving"] == "front"
-    assert results["runs"]["reference"]["metrics"]["initial_kinetic_energy_kJ"] == pytest.approx(6.72)
+    assert results["runs"]["reference"]["metrics"]["initial_kinetic_energy_kJ"] == pytest.approx(0.5 * 1400 / 15 * 12**2 / 1e3)
     summary = (out / "summary.md").read_text()
     assert "## Comparison with the reference" in summary and "## Metric definitions" in summary
     assert "Verdict: every run agrees" in stdout and "| peak_contact_force_kN" in stdout

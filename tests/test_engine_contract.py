@@ -1,6 +1,7 @@
 """Every registered engine and variant keeps the contract written in crashval.engines.Engine."""
 
 import dataclasses
+from functools import cache
 
 import numpy as np
 import pytest
@@ -26,6 +27,11 @@ step = 1.0e-5
 RUNS = engines.allowed_runs()
 
 
+@cache
+def _run(run_name: str):
+    return engines.run(SMALL, run_name)
+
+
 def test_every_engine_lists_its_default_first_and_facts_for_each_variant():
     for engine in engines.registry().values():
         assert engine.variants[0].name == "" and engine.settings("") == engine.settings(engine.variants[0].name)
@@ -39,7 +45,7 @@ def test_every_engine_lists_its_default_first_and_facts_for_each_variant():
 
 @pytest.mark.parametrize("run_name", RUNS)
 def test_every_variant_samples_every_step_and_says_what_made_it(run_name):
-    traj = engines.run(SMALL, run_name)
+    traj = _run(run_name)
     assert traj.t.shape == (SMALL.n_steps + 1,) and np.allclose(traj.t, np.arange(SMALL.n_steps + 1) * SMALL.step)
     assert traj.x.shape == traj.v.shape == traj.a.shape == (SMALL.n_steps + 1, SMALL.n)
     assert np.allclose(traj.x[0], SMALL.x0) and np.all(traj.wall_force >= 0)
@@ -51,8 +57,8 @@ def test_every_variant_samples_every_step_and_says_what_made_it(run_name):
 def test_every_variant_agrees_with_the_reference_under_its_basis(run_name):
     from crashval.comparisons.verify.compare import compare
 
-    ref = reference.solve(SMALL)
-    traj = engines.run(SMALL, run_name)
+    ref = _run("reference")
+    traj = _run(run_name)
     result = compare(SMALL, run_name, reference.compute(SMALL, ref), reference.compute(SMALL, traj), ref, traj)
     outside = {k: (e.value, e.reference, e.tolerance) for k, e in result.items() if not e.ok}
     if run_name in ("exudyn:expliciteuler", "reference:forward-euler"):

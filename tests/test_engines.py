@@ -56,14 +56,14 @@ def test_same_model_as_the_reference_to_1e6_on_every_scenario(scenario, run_name
     assert metrics(scenario, run_name)[key] == pytest.approx(metrics(scenario, "reference")[key], rel=1e-6)
 
 
-def test_seed_front_exudyn_differs_by_the_velocity_verlet_start_exactly():
+def test_seed_front_exudyn_differs_by_the_velocity_verlet_start_exactly(expected):
     # With only the front mass moving, the dampers give a_0 != 0 and velocity Verlet's first
     # step differs from semi-implicit Euler's by h^2 a_0 / 2: Exudyn's peak force is 2e-5
     # off the reference (outside 1e-6), and the reference's own velocity Verlet reproduces
     # Exudyn's whole history to rounding.
     ref, exu = metrics("seed-front", "reference"), metrics("seed-front", "exudyn")
     rel = abs(exu["peak_contact_force_kN"] / ref["peak_contact_force_kN"] - 1)
-    assert 1e-5 < rel < 3e-5
+    expected("seed-front.exudyn.peak_contact_force_rel_diff", rel)
     vv = reference.solve(model("seed-front"), "velocity-verlet-half-step")
     ex = trajectory("seed-front", "exudyn")
     assert np.abs(ex.x - vv.x).max() < 1e-12

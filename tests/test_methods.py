@@ -7,7 +7,7 @@ import pytest
 from conftest import model
 from ivp import solve_ivp_events
 
-from crashval import reference
+from crashval import engines, reference
 from crashval.cli import main
 from crashval.comparisons.studies import convergence, stability
 
@@ -43,17 +43,16 @@ def test_exact_solution_conserves_energy_to_the_quadrature():
     assert reference.compute(model("seed"), reference.solve(model("seed"), "exact"))["energy_balance_error_pct"] < 1e-5
 
 
-NOMINAL = {"forward-euler": 1, "semi-implicit-euler": 1, "velocity-verlet": 2, "velocity-verlet-half-step": 1,
-           "newmark": 2, "generalized-alpha": 2, "generalized-alpha-rho0.5": 2, "rk4": 4}
-
-
-@pytest.mark.parametrize("method", list(NOMINAL))
-def test_contact_free_observed_order_is_nominal(method):
-    # The acceptance: within 0.15 of 1, 2, 4 on a contact-free case (measured 1.02, 2.00, 4.01).
+@pytest.mark.parametrize("method", list(reference.METHODS) + ["generalized-alpha-rho0.5"])
+def test_contact_free_observed_order_is_the_order_its_module_declares(method):
+    # Within 0.15 of each module's ORDER on a contact-free case (measured 1.02, 2.00, 4.01),
+    # and the order the engine registry states for the run is the same fact.
     m = convergence.contact_free(model("seed"))
     name = "reference" if method == "semi-implicit-euler" else f"reference:{method}"
+    declared = reference.ORDERS[reference.family(method)]
+    assert engines.variant_of(name).order == declared
     study = convergence.sweep(m, [name], [4e-5, 8e-5, 1.6e-4])
-    assert study[name]["histories"]["displacement_max"]["order"] == pytest.approx(NOMINAL[method], abs=0.15)
+    assert study[name]["histories"]["displacement_max"]["order"] == pytest.approx(declared, abs=0.15)
 
 
 @pytest.fixture(scope="module")
@@ -69,6 +68,23 @@ def test_predicted_and_observed_stability_limits_agree(stability_study, case, me
     w_h = row["omega_h_at_limit"]
     expected = {"semi-implicit-euler": 2.0, "velocity-verlet": 2.0, "rk4": 2 * np.sqrt(2)}[method]
     assert w_h == pytest.approx(expected, rel=0.05)  # the undamped theory, less a little for damping
+
+
+@pytest.mark.parametrize("case", ["bonded wall", "free chain"])
+def test_each_method_behaves_as_its_declared_stability_class(stability_study, case):
+    # The class is the module's fact (reference.integrators.stability); the study observes it.
+    from crashval.reference.integrators import stability as classes
+
+    rows = stability_study["cases"][case]["methods"]
+    for method, declared in reference.STABILITY.items():
+        row = rows[method]
+        if declared == classes.CONDITIONAL:
+            assert row["observed_over_predicted"] == pytest.approx(1, abs=0.05), method
+        elif declared == classes.UNCONDITIONAL:
+            assert row["predicted_s"] is None and row["bounded"], method
+        else:  # no limit to find: a growth per step that rises with the step (damping holds the smallest)
+            growth = [g["growth_per_step"] for g in row["growth"]]
+            assert "predicted_s" not in row and growth == sorted(growth) and growth[-1] > 0, method
 
 
 def test_implicit_methods_run_at_1ms_and_forward_euler_grows(stability_study):

@@ -1,6 +1,7 @@
 """Baselines and regression checks: pass on an unchanged model, fail with reasons on a
 changed one, JUnit XML and summaries, ISO/TS 18571 ratings, bad baselines."""
 
+import importlib.metadata
 import json
 import re
 import shutil
@@ -93,7 +94,8 @@ def test_engine_version_change_is_its_own_line(small_baseline, tmp_path, capsys)
     doc["runs"]["exudyn"]["versions"]["exudyn"] = "1.0.0"
     (copy / "baseline.json").write_text(json.dumps(doc))
     assert main(["check", str(copy), "--out", str(tmp_path / "r")]) == 0
-    assert "- exudyn: exudyn changed: 1.0.0 -> 1.13.6" in capsys.readouterr().out
+    installed = importlib.metadata.version("exudyn")
+    assert f"- exudyn: exudyn changed: 1.0.0 -> {installed}" in capsys.readouterr().out
 
 
 def test_a_metric_added_since_the_baseline_is_listed_not_failed(small_baseline, tmp_path, capsys):
