@@ -117,15 +117,15 @@ def test_a_registered_engine_says_unsupported_and_fails_the_run(numpy_loop):
     assert run.status is crashval.Status.UNSUPPORTED and "linear springs" in run.error and not results.ok
 
 
-def test_an_engine_registered_through_the_entry_point_group(monkeypatch):
-    class Point:
-        name, group = "numpy-loop", engines.ENTRY_POINT_GROUP
-
-        def load(self):
-            return NUMPY_LOOP
-
-    monkeypatch.setattr(engines, "entry_points", lambda group: [Point()] if group == engines.ENTRY_POINT_GROUP else [])
-    monkeypatch.setattr(engines, "_PLUGINS", [])
+def test_an_engine_registered_through_the_entry_point_group(monkeypatch, tmp_path):
+    # An installed distribution that declares the engine in its entry points, as a plugin
+    # package's pyproject.toml would: [project.entry-points."crashval.engines"].
+    info = tmp_path / "crashval_numpy_loop-0.1.dist-info"
+    info.mkdir()
+    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: crashval-numpy-loop\nVersion: 0.1\n")
+    (info / "entry_points.txt").write_text(f"[{engines.ENTRY_POINT_GROUP}]\nnumpy-loop = test_api:NUMPY_LOOP\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    monkeypatch.setattr(engines, "_PLUGINS", [])  # discovered afresh, as in a new process
     try:
         assert "numpy-loop" in engines.allowed_runs()
         assert engines.variant_of("numpy-loop").basis is engines.SAME_EQUATIONS
