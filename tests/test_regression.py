@@ -117,6 +117,7 @@ def test_a_metric_added_since_the_baseline_is_listed_not_failed(small_baseline, 
     ("header", "header must be"),
     ("metric", "has metrics this crashval does not know: max_crush_depth"),
     ("tolerances", "--tolerances: metrics.peak: unknown"),
+    ("engine", "holds a run no registered engine makes (unknown run 'ansys'"),  # once a traceback
 ])
 def test_bad_baseline_is_exit_2(small_baseline, tmp_path, capsys, damage, words):
     copy = tmp_path / "b"
@@ -130,6 +131,11 @@ def test_bad_baseline_is_exit_2(small_baseline, tmp_path, capsys, damage, words)
         (copy / "histories" / "exudyn.csv").unlink()
     elif damage == "header":
         (copy / "histories" / "exudyn.csv").write_text("a,b\n1,2\n")
+    elif damage == "engine":  # a run of an engine that is not installed here
+        doc = json.loads((copy / "baseline.json").read_text())
+        doc["runs"]["ansys"] = doc["runs"].pop("exudyn")
+        (copy / "baseline.json").write_text(json.dumps(doc))
+        (copy / "histories" / "exudyn.csv").rename(copy / "histories" / "ansys.csv")
     elif damage == "metric":  # a renamed metric
         doc = json.loads((copy / "baseline.json").read_text())
         doc["runs"]["reference"]["metrics"]["max_crush_depth"] = doc["runs"]["reference"]["metrics"].pop("max_crush_mm")

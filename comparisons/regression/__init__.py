@@ -100,7 +100,10 @@ def check(baseline_dir: str | Path, scenario: str | Path | None = None, toleranc
     doc = read(baseline_dir)
     model = load_file(scenario) if scenario else baseline_model(doc)
     tol = load_tolerances(tolerances, model.step) if tolerances else default_tolerances(model.step)
-    names = list(dict.fromkeys(["reference"] + [engines.canonical(n) for n in doc["runs"]]))
+    try:
+        names = list(dict.fromkeys(["reference"] + [engines.canonical(n) for n in doc["runs"]]))
+    except engines.UnknownRun as exc:
+        raise BaselineError(f"BASELINE: {baseline_dir} holds a run no registered engine makes ({exc})") from None
     results = run_all(model, names, progress=progress, command=command)
     return CheckResult(results, compare_runs(doc, results, tol), str(baseline_dir), doc,
                        version_changes(doc, results), scenario_changes(doc, model))
