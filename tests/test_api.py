@@ -135,6 +135,7 @@ def test_an_engine_registered_through_the_entry_point_group(monkeypatch, tmp_pat
 
 def test_the_seed_material_only_when_asked_for(tmp_path):
     results = crashval.run("seed", engines=["reference"], extensions=False)
+    assert repr(results) == "Results('seed', runs=['reference'], ok=True)"  # short, for a notebook
     assert all(results.extensions[k] is None for k in ("seed_claims", "seed_calibrated", "seed_parameter_claims"))
     results.write(tmp_path)
     assert "The seed's claims" not in (tmp_path / "index.html").read_text()

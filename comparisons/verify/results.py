@@ -123,7 +123,7 @@ def _run(name: str, d: dict[str, Any]) -> Run:
                **{k: v for k, v in d.items() if k in known})
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, repr=False)
 class Results:
     """Everything one verification run found; `Results.read(folder)` reads it back.
 
@@ -143,6 +143,9 @@ class Results:
     command: str = ""
     extensions: dict[str, Any] = field(default_factory=dict)
     schema_version: int = SCHEMA_VERSION
+
+    def __repr__(self) -> str:  # the scenario and the histories are too long to show
+        return f"Results({self.scenario['name']!r}, runs={list(self.runs)}, ok={self.ok})"
 
     @property
     def ok(self) -> bool:
