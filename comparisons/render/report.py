@@ -13,7 +13,7 @@ from . import figures
 from .causes import causes
 from .html import bullets, escape, figure_html, html_table, page
 from .numbers import number
-from .summary import RATING_HEADER, notes, rating_rows, scenario_line, verdict
+from .summary import RATING_HEADER, comparison_notes, rating_rows, scenario_line, verdict
 
 SEED_TERMS = [("max_crush_mm", "maximum crush"), ("max_front_penetration_mm", "front penetration (seed's \"crush depth\")"),
               ("peak_contact_force_kN", "peak wall force"), ("peak_deceleration_g", "peak deceleration"),
@@ -94,9 +94,9 @@ def _comparison(results: Any) -> str:
                 "displacement and rear velocity against the reference's, resampled at 10 kHz; grades: excellent "
                 "&gt; 0.94, good &gt; 0.8, fair &gt; 0.58, else poor. Errors are normalised by the reference's "
                 "largest value.</p>", html_table(RATING_HEADER, rating_rows(results.ratings), numeric_from=2)]
-    comparison_notes = [n for n in notes(results) if not any(n.startswith(f"{r}: ") for r in results.runs)]
-    if comparison_notes:
-        out.append(bullets([escape(n) for n in comparison_notes]))
+    fragile = comparison_notes(results)
+    if fragile:
+        out.append(bullets([escape(n) for n in fragile]))
     return "".join(out)
 
 

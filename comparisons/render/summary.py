@@ -68,10 +68,10 @@ def rating_rows(ratings: dict[str, dict[str, Any]]) -> list[list[str]]:
             for name, per in ratings.items() for history, r in per.items()]
 
 
-def notes(results: Any) -> list[str]:
-    """Each run's error, and each comparison note with the runs it is about."""
+def comparison_notes(results: Any) -> list[str]:
+    """Each note on a fragile comparison, with the runs it is about."""
     others = [n for n in results.runs if n != "reference"]
-    out = [f"{n}: {r.error}" for n, r in results.runs.items() if r.error]
+    out = []
     by_note: dict[tuple[str, str], list[str]] = {}
     for n in others:
         for key, e in results.comparison.get(n, {}).items():
@@ -81,6 +81,11 @@ def notes(results: Any) -> list[str]:
     for (key, note), names_with in by_note.items():
         out.append(f"{key} ({'every run' if names_with == others else ', '.join(names_with)}): {note}")
     return out
+
+
+def notes(results: Any) -> list[str]:
+    """Each run's error, then the comparison notes."""
+    return [f"{n}: {r.error}" for n, r in results.runs.items() if r.error] + comparison_notes(results)
 
 
 def tables(results: Any) -> str:
