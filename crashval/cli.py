@@ -196,7 +196,7 @@ def cmd_calibrate(args: argparse.Namespace, command: str) -> int:
 
 def cmd_sweep(args: argparse.Namespace, command: str) -> int:
     result = crashval.sweep(_model(args), args.vary, args.sample, out=args.out, db=args.db, csv=args.csv,
-                            dask=args.dask, every=args.chunk, all_metrics=args.all_metrics, count=args.verify,
+                            dask=args.dask, chunk_size=args.chunk, all_metrics=args.all_metrics, count=args.verify,
                             runs=args.engines, command=command)
     c = result.counts
     print(f"{c['variants']} variants ({c['computed']} computed now), "

@@ -40,7 +40,7 @@ class SweepResult:
 
 
 def _check(model: Model, vary: list[str], how: str, out: Path, db: Path, csv: str | None, dask: str | None,
-           every: int, count: int, runs: list[str]) -> list[Vary]:
+           chunk_size: int, count: int, runs: list[str]) -> list[Vary]:
     """The request's varies; ModelError naming the option for anything it cannot run, before
     anything is written."""
     if not vary:
@@ -51,8 +51,8 @@ def _check(model: Model, vary: list[str], how: str, out: Path, db: Path, csv: st
     sample(varies, how)
     if count < 0:
         raise ModelError("--verify", f"must be >= 0, got {count}")
-    if every < 1:
-        raise ModelError("--chunk", f"must be >= 1, got {every}")
+    if chunk_size < 1:
+        raise ModelError("--chunk", f"must be >= 1, got {chunk_size}")
     try:
         for name in runs:
             engines.parse(name)
@@ -74,18 +74,18 @@ def _check(model: Model, vary: list[str], how: str, out: Path, db: Path, csv: st
 
 
 def sweep(model: Model, vary: list[str], how: str = "grid", out: str | Path | None = None, db: str | Path | None = None,
-          csv: str | None = None, dask: str | None = None, every: int = chunk.CHUNK, all_metrics: bool = False,
+          csv: str | None = None, dask: str | None = None, chunk_size: int = chunk.CHUNK, all_metrics: bool = False,
           count: int = 0, runs: list[str] | None = None, command: str = "",
           progress=chunk.Progress) -> SweepResult:
     """Run every variant of `model` that `vary` (KEY=START:STOP:COUNT or KEY*=...) and `how`
-    (grid or lhs:N) give, `every` variants a chunk and a transaction, into the SQLite file
+    (grid or lhs:N) give, `chunk_size` variants a batch call and a transaction, into the SQLite file
     `db` (default OUT/sweep.sqlite; resumed where it holds some); with `count`, verify that
     many finished variants spread over the space on `runs` (default: every default engine
     run but the reference); write OUT/index.html. ModelError for a request it cannot run."""
     requested = runs or engines.default_runs()
     out = Path(out) if out else Path("reports") / f"{model.name}-sweep"
     db = Path(db) if db else out / "sweep.sqlite"
-    varies = _check(model, vary, how, out, db, csv, dask, every, count, requested)
+    varies = _check(model, vary, how, out, db, csv, dask, chunk_size, count, requested)
     runs = [n for n in dict.fromkeys(engines.canonical(n) for n in requested) if n != "reference"]
     db.parent.mkdir(parents=True, exist_ok=True)
     meta = {"scenario": to_toml(model), "vary": " ".join(vary), "sample": how,
@@ -95,7 +95,8 @@ def sweep(model: Model, vary: list[str], how: str = "grid", out: str | Path | No
     except ValueError as exc:
         raise ModelError("--db", str(exc)) from None
     try:
-        counts = chunk.run(model, varies, how, store, dask=dask, chunk=every, histories=all_metrics, progress=progress)
+        counts = chunk.run(model, varies, how, store, dask=dask, chunk=chunk_size, histories=all_metrics,
+                           progress=progress)
         if csv:
             store.export_csv(csv)
         rows = store.rows()
