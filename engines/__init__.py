@@ -36,6 +36,7 @@ __all__ = ["ANOTHER_METHOD", "DISCRETISATION", "ENTRY_POINT_GROUP", "IDENTICAL",
 _REGISTRY: dict[str, Engine] = {e.name: e for e in (reference_engine.ENGINE, exudyn_engine.ENGINE,
                                                    pybullet_engine.ENGINE)}
 _PLUGINS: list[bool] = []  # loaded once, on first use
+_BROKEN: dict[str, str] = {}  # entry point -> why it could not be registered
 
 
 class UnknownRun(ValueError):
@@ -65,8 +66,11 @@ def registry() -> dict[str, Engine]:
     if not _PLUGINS:
         _PLUGINS.append(True)
         for point in entry_points(group=ENTRY_POINT_GROUP):
-            engine = point.load()
-            register(engine if isinstance(engine, Engine) else engine())
+            try:  # another package's fault: it costs that engine, not every run
+                engine = point.load()
+                register(engine if isinstance(engine, Engine) else engine())
+            except Exception as exc:
+                _BROKEN[point.name] = f"{point.value}: {type(exc).__name__}: {exc}"
     return _REGISTRY
 
 
@@ -93,6 +97,9 @@ def parse(run_name: str) -> tuple[Engine, str, Any]:
     """`engine[:variant]` -> (engine, variant, settings); UnknownRun if not registered."""
     engine_name, _, variant = run_name.partition(":")
     engines = registry()
+    if engine_name in _BROKEN and engine_name not in engines:
+        raise UnknownRun(f"{run_name!r}: its entry point ({ENTRY_POINT_GROUP}) could not be registered: "
+                         f"{_BROKEN[engine_name]}")
     if engine_name not in engines:
         raise UnknownRun(f"unknown run {run_name!r}; allowed: {', '.join(allowed_runs())}")
     engine = engines[engine_name]

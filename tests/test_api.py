@@ -133,6 +133,23 @@ def test_an_engine_registered_through_the_entry_point_group(monkeypatch, tmp_pat
         crashval.unregister("numpy-loop")
 
 
+def test_a_broken_plugin_costs_its_engine_not_every_run(monkeypatch, tmp_path, capsys):
+    info = tmp_path / "crashval_broken-0.1.dist-info"
+    info.mkdir()
+    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: crashval-broken\nVersion: 0.1\n")
+    (info / "entry_points.txt").write_text(f"[{engines.ENTRY_POINT_GROUP}]\nbroken = no_such_module:ENGINE\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    monkeypatch.setattr(engines, "_PLUGINS", [])
+    monkeypatch.setattr(engines, "_BROKEN", {})
+    from crashval.cli import main
+
+    assert "broken" not in engines.allowed_runs()
+    assert main(["run", "--preset", "seed", "--engines", "broken", "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert "could not be registered: no_such_module:ENGINE: ModuleNotFoundError" in err and err.count("\n") == 1
+    assert crashval.run("seed", engines=["reference"], extensions=False).ok  # every other run goes on
+
+
 def test_the_seed_material_only_when_asked_for(tmp_path):
     results = crashval.run("seed", engines=["reference"], extensions=False)
     assert repr(results) == "Results('seed', runs=['reference'], ok=True)"  # short, for a notebook
