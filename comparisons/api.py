@@ -32,6 +32,7 @@ from crashval.reference.scenario import to_toml
 
 from . import regression, studies
 from . import sweep as sweeps
+from .files import default_out
 from .studies.calibrate import Calibration, check_request
 from .studies.calibrate import calibrate as find_factors
 from .verify.results import Results
@@ -124,7 +125,7 @@ def calibrate(model_or_name: str | Path | Model, targets: dict[str, float], vary
     if not targets:
         raise ModelError("--target", "give at least one METRIC=VALUE")
     check_request(model, targets, vary)
-    out = Path(out) if out else Path("reports") / f"{model.name}-calibrated.toml"
+    out = Path(out) if out else default_out(model.name, suffix="-calibrated.toml")
     if out.is_dir():
         raise ModelError("--out", f"{out} is a folder; give a file name")
     described = ", ".join(f"{k}={v:g}" for k, v in targets.items())

@@ -3,10 +3,25 @@
 from __future__ import annotations
 
 import os
+import re
 import shutil
 import tempfile
 from collections.abc import Callable
 from pathlib import Path
+
+REPORTS = Path("reports")  # every command's default output root
+
+
+def safe_name(name: str) -> str:
+    """`name` as one folder or file name that stays where it is put: path separators, NUL
+    and control characters become "_", and an empty name, "." or ".." becomes "unnamed"."""
+    cleaned = re.sub(r"[\x00-\x1f\x7f/\\]", "_", name)[:120]
+    return "unnamed" if cleaned in ("", ".", "..") else cleaned
+
+
+def default_out(name: str, prefix: str = "", suffix: str = "", under: Path = REPORTS) -> Path:
+    """The default output of a scenario named `name`: reports/<prefix><safe name><suffix>."""
+    return under / f"{prefix}{safe_name(name)}{suffix}"
 
 
 def umask() -> int:

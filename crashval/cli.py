@@ -26,6 +26,7 @@ import sys
 from pathlib import Path
 
 import crashval
+from crashval.comparisons.files import REPORTS, default_out
 from crashval.comparisons.regression import BaselineError, NotFinished
 from crashval.comparisons.render.summary import scenario_line, table, tables, verdict
 from crashval.comparisons.studies.calibrate import KEYS as CALIBRATION_KEYS
@@ -128,7 +129,7 @@ def _out(args: argparse.Namespace, default: Path) -> Path:
 
 def cmd_run(args: argparse.Namespace, command: str) -> int:
     model = crashval.check_step(_model(args), args.allow_unstable)
-    out = _out(args, Path("reports") / model.name)
+    out = _out(args, default_out(model.name))
     results = crashval.run(model, args.engines, args.method, allow_unstable=args.allow_unstable, progress=_progress,
                            command=command)
     _progress("writing the report ...")
@@ -140,7 +141,7 @@ def cmd_run(args: argparse.Namespace, command: str) -> int:
 
 def cmd_converge(args: argparse.Namespace, command: str) -> int:
     model = _model(args)
-    out = _out(args, Path("reports") / model.name)
+    out = _out(args, default_out(model.name))
     result = crashval.converge(model, args.runs, args.steps, out, _progress)
     print(result.order_table())
     print(f"Wrote {out / 'convergence.json'}, {out / 'stability.json'} and {result.page} in {result.seconds:.1f} s")
@@ -149,7 +150,7 @@ def cmd_converge(args: argparse.Namespace, command: str) -> int:
 
 def cmd_stability(args: argparse.Namespace, command: str) -> int:
     model = _model(args)
-    result = crashval.stability(model, _out(args, Path("reports") / model.name))
+    result = crashval.stability(model, _out(args, default_out(model.name)))
     print(result.table())
     print(f"Wrote {result.path}")
     return 0
@@ -157,7 +158,7 @@ def cmd_stability(args: argparse.Namespace, command: str) -> int:
 
 def cmd_baseline(args: argparse.Namespace, command: str) -> int:
     model = _model(args)
-    out = _out(args, Path("reports") / "baselines" / model.name)
+    out = _out(args, default_out(model.name, under=REPORTS / "baselines"))
     try:
         results = crashval.baseline(model, args.engines, out, _progress)
     except NotFinished as exc:
@@ -182,7 +183,7 @@ def cmd_check(args: argparse.Namespace, command: str) -> int:
 
 def cmd_calibrate(args: argparse.Namespace, command: str) -> int:
     model = _model(args)
-    out = Path(args.out) if args.out else Path("reports") / f"{model.name}-calibrated.toml"
+    out = Path(args.out) if args.out else default_out(model.name, suffix="-calibrated.toml")
     result = crashval.calibrate(model, parse_targets(args.target), args.vary, out, progress=_progress)
     print(table(["key", "factor on the scenario's value"], [[k, f"x {f:.6g}"] for k, f in result.factors.items()]))
     rows = [[m, f"{t:g}", f"{result.metrics[m]:.6g}", f"{100 * (result.metrics[m] / t - 1):+.3f} %",

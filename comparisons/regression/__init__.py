@@ -12,7 +12,7 @@ from typing import Any
 from crashval import engines
 from crashval.reference import Model, load_file
 
-from ..files import replace_folder
+from ..files import REPORTS, default_out, replace_folder
 from ..verify.results import Results
 from ..verify.runs import run_all
 from . import outputs
@@ -39,7 +39,7 @@ def baseline(model: Model, runs: list[str], out: str | Path | None = None,
              progress: Callable[[str], None] = lambda s: None) -> Results:
     """Run `runs` on `model` and write their baseline to `out` (default
     reports/baselines/<name>), whole or not at all; NotFinished if a run did not finish."""
-    out = Path(out) if out else Path("reports") / "baselines" / model.name
+    out = Path(out) if out else default_out(model.name, under=REPORTS / "baselines")
     results = run_all(model, runs, progress=progress)
     failed = [n for n, r in results.runs.items() if not r.ok]
     if failed:
@@ -82,7 +82,7 @@ class CheckResult:
         """The new run's folder (default reports/check-<name>) with the check's summary.md
         and its verdict leading the report, the baseline overlaid; and, if named, the
         summary and the JUnit XML as files too. Returns the report's index path."""
-        out = Path(out) if out else Path("reports") / f"check-{self.results.scenario['name']}"
+        out = Path(out) if out else default_out(self.results.scenario["name"], prefix="check-")
         text = self.markdown()
         index = self.results.write(out, summary_text=text, lead_html=self.html(), baseline=self.baseline)
         if summary:

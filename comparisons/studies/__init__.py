@@ -17,7 +17,7 @@ from crashval import engines
 from crashval.reference import Model, ModelError, stable_step
 from crashval.reference.scenario import to_dict
 
-from ..files import write_atomically
+from ..files import default_out, write_atomically
 from ..render import methods_page
 from ..render.numbers import number
 from ..render.summary import table
@@ -124,7 +124,7 @@ def converge(model: Model, runs: list[str] | None = None, steps: list[float] | s
         runs = list(dict.fromkeys(engines.canonical(n) for n in (runs or engines.study_runs())))
     except engines.UnknownRun as exc:
         raise ModelError("--runs", str(exc)) from None
-    out = Path(out) if out else Path("reports") / model.name
+    out = Path(out) if out else default_out(model.name)
     start = time.perf_counter()
     finest: dict = {}
     progress(f"convergence of {model.name}: {len(runs)} runs x {len(steps)} steps")

@@ -14,6 +14,7 @@ from crashval import engines
 from crashval.reference import Model, ModelError
 from crashval.reference.scenario import to_toml
 
+from ..files import default_out
 from . import chunk, cluster, page
 from .spec import Vary, parse_vary, sample
 from .store import Store
@@ -83,7 +84,7 @@ def sweep(model: Model, vary: list[str], how: str = "grid", out: str | Path | No
     many finished variants spread over the space on `runs` (default: every default engine
     run but the reference); write OUT/index.html. ModelError for a request it cannot run."""
     requested = runs or engines.default_runs()
-    out = Path(out) if out else Path("reports") / f"{model.name}-sweep"
+    out = Path(out) if out else default_out(model.name, suffix="-sweep")
     db = Path(db) if db else out / "sweep.sqlite"
     varies = _check(model, vary, how, out, db, csv, dask, chunk_size, count, requested)
     runs = [n for n in dict.fromkeys(engines.canonical(n) for n in requested) if n != "reference"]
