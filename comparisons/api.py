@@ -147,9 +147,10 @@ def sweep(model_or_name: str | Path | Model, vary: list[str], sample: str = "gri
 
 
 def baseline(model_or_name: str | Path | Model, engines: list[str] | None = None, out: str | Path | None = None,
-             progress: Progress = _quiet) -> Results:
-    """Run and write a regression baseline (regression.baseline) of `engines` on a model."""
-    return regression.baseline(check_step(load(model_or_name)), _runs(engines), out, progress)
+             progress: Progress = _quiet, force: bool = False) -> Results:
+    """Run and write a regression baseline (regression.baseline) of `engines` on a model;
+    into a folder holding other files only with `force` (its files are kept)."""
+    return regression.baseline(check_step(load(model_or_name)), _runs(engines), out, progress, force)
 
 
 def check(baseline_dir: str | Path, scenario: str | Path | None = None, tolerances: str | Path | None = None,

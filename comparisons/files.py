@@ -51,14 +51,37 @@ def write_atomically(folder: Path, files: dict[str, str]) -> None:
 
 def replace_folder(out: Path, fill: Callable[[Path], object]) -> None:
     """Build a folder with `fill(staging)` beside `out`, then put it in out's place: `out`
-    is either the old folder or the whole new one, never a mix."""
-    staging = Path(tempfile.mkdtemp(dir=out.parent if out.parent.exists() else None, prefix=f".{out.name}."))
+    is either the old folder or the whole new one, never a mix. Only for an `out` that
+    holds nothing but what an earlier `fill` wrote (see replace_files)."""
+    out = out.resolve()
+    out.parent.mkdir(parents=True, exist_ok=True)  # the staging folder must be on out's file system
+    staging = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}."))
     try:
         fill(staging)
         os.chmod(staging, 0o777 & ~umask())  # mkdtemp makes 0700; a baseline is for sharing
         if out.exists():
             shutil.rmtree(out)
-        out.parent.mkdir(parents=True, exist_ok=True)
         os.replace(staging, out)
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
+
+
+def replace_files(out: Path, old: list[Path], fill: Callable[[Path], object]) -> None:
+    """Write what `fill(staging)` writes into the existing folder `out`, file by file (each
+    renamed into place), after removing the files in `old` (the previous output's own) that
+    the new output does not have. Nothing else in `out` is touched."""
+    staging = Path(tempfile.mkdtemp(dir=out, prefix=".crashval."))
+    try:
+        fill(staging)
+        new = [p for p in staging.rglob("*") if p.is_file()]
+        keep = {out / p.relative_to(staging) for p in new}
+        for path in old:
+            if path not in keep and path.is_file():
+                path.unlink()
+        for path in new:
+            final = out / path.relative_to(staging)
+            final.parent.mkdir(parents=True, exist_ok=True)
+            os.chmod(path, 0o666 & ~umask())
+            os.replace(path, final)
     finally:
         shutil.rmtree(staging, ignore_errors=True)

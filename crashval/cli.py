@@ -79,6 +79,8 @@ def _parser() -> argparse.ArgumentParser:
     base = command("baseline", "write a regression baseline (metrics JSON, 10 kHz history CSVs)",
                    "baseline folder (default: reports/baselines/<scenario name>)")
     base.add_argument("--engines", type=listed, help="comma-separated runs (default: the run command's)")
+    base.add_argument("--force", action="store_true", help="write into a folder that holds other files too "
+                      "(only the baseline's own files are replaced)")
     check = sub.add_parser("check", help="run a baseline's scenario and runs, and compare with the baseline")
     check.add_argument("baseline", help="a folder `crashval baseline` wrote")
     check.add_argument("--scenario", help="check this scenario file (the model as it now stands) instead")
@@ -160,7 +162,7 @@ def cmd_baseline(args: argparse.Namespace, command: str) -> int:
     model = _model(args)
     out = _out(args, default_out(model.name, under=REPORTS / "baselines"))
     try:
-        results = crashval.baseline(model, args.engines, out, _progress)
+        results = crashval.baseline(model, args.engines, out, _progress, args.force)
     except NotFinished as exc:
         print(f"crashval: {exc}", file=sys.stderr)
         return 1

@@ -28,3 +28,54 @@ def test_a_scenario_name_writes_nothing_outside_reports(tmp_path, monkeypatch, n
     reports = work / "reports"
     assert new and all(p == reports or reports in p.parents for p in new), sorted(map(str, new))
     assert not (tmp_path / "abs").exists() and not os.path.exists(tmp_path.parent / "escaped")
+
+
+def _user_files(folder):
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / "notes.txt").write_text("mine")
+    (folder / "histories").mkdir(exist_ok=True)
+    (folder / "histories" / "keep.csv").write_text("mine too")
+    return {p: p.read_text() for p in folder.rglob("*") if p.is_file()}
+
+
+BASELINE = ["baseline", "--preset", "seed-front", "--engines", "reference"]
+
+
+def test_baseline_into_a_folder_with_user_files_is_refused_and_touches_nothing(tmp_path, refused):
+    # It once deleted them: the folder was replaced whole.
+    folder = tmp_path / "mine"
+    files = _user_files(folder)
+    refused(BASELINE + ["--out", str(folder)], "--out:", folder / "baseline.json")
+    assert {p: p.read_text() for p in folder.rglob("*") if p.is_file()} == files
+
+
+def test_baseline_with_force_keeps_the_user_files_and_replaces_only_its_own(tmp_path, capsys):
+    from crashval.cli import main
+
+    folder = tmp_path / "mine"
+    files = _user_files(folder)
+    for _ in range(2):  # the second time over its own earlier baseline
+        assert main(BASELINE + ["--out", str(folder), "--force"]) == 0
+        assert all(p.read_text() == text for p, text in files.items())
+        assert (folder / "baseline.json").is_file() and (folder / "histories" / "reference.csv").is_file()
+    assert not [p for p in folder.iterdir() if p.name.startswith(".crashval.")]  # no staging left behind
+
+
+def test_baseline_into_the_current_folder(tmp_path, monkeypatch, refused):
+    # `--out .` deleted three files of the current folder, then failed (OSError: Invalid argument).
+    from crashval.cli import main
+
+    files = _user_files(tmp_path / "here")
+    monkeypatch.chdir(tmp_path / "here")
+    refused(BASELINE + ["--out", "."], "--out:", tmp_path / "here" / "baseline.json")
+    assert main(BASELINE + ["--out", ".", "--force"]) == 0
+    assert all(p.read_text() == text for p, text in files.items()) and (tmp_path / "here" / "baseline.json").is_file()
+
+
+def test_a_baseline_folder_of_its_own_is_replaced_whole_without_force(tmp_path):
+    from crashval.cli import main
+
+    folder = tmp_path / "b"
+    assert main(BASELINE + ["--out", str(folder)]) == 0
+    assert main(["baseline", "--preset", "seed-front", "--engines", "exudyn", "--out", str(folder)]) == 0
+    assert sorted(p.name for p in (folder / "histories").iterdir()) == ["exudyn.csv", "reference.csv"]

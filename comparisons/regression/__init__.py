@@ -10,13 +10,13 @@ from pathlib import Path
 from typing import Any
 
 from crashval import engines
-from crashval.reference import Model, load_file
+from crashval.reference import Model, ModelError, load_file
 
-from ..files import REPORTS, default_out, replace_folder
+from ..files import REPORTS, default_out, replace_files, replace_folder
 from ..verify.results import Results
 from ..verify.runs import run_all
 from . import outputs
-from .baseline import BaselineError, baseline_model, read, write
+from .baseline import BaselineError, baseline_model, foreign_file, own_files, read, write
 from .check import (
     Case,
     Tolerances,
@@ -36,15 +36,28 @@ class NotFinished(RuntimeError):
 
 
 def baseline(model: Model, runs: list[str], out: str | Path | None = None,
-             progress: Callable[[str], None] = lambda s: None) -> Results:
+             progress: Callable[[str], None] = lambda s: None, force: bool = False) -> Results:
     """Run `runs` on `model` and write their baseline to `out` (default
-    reports/baselines/<name>), whole or not at all; NotFinished if a run did not finish."""
+    reports/baselines/<name>); NotFinished if a run did not finish. A folder that holds only
+    an older baseline is replaced whole; one that holds anything else is refused
+    (ModelError naming --out) unless `force`, and then only the baseline's own files are
+    replaced: a user's file is never deleted."""
     out = Path(out) if out else default_out(model.name, under=REPORTS / "baselines")
+    if out.exists() and not out.is_dir():
+        raise ModelError("--out", f"{out} exists and is not a folder")
+    theirs = foreign_file(out) if out.exists() else None
+    if theirs and not force:
+        raise ModelError("--out", f"{out} holds files crashval did not write ({theirs.relative_to(out)}, ...); give "
+                         "a new or empty folder, or --force to replace only the baseline's own files there")
     results = run_all(model, runs, progress=progress)
     failed = [n for n, r in results.runs.items() if not r.ok]
     if failed:
         raise NotFinished(f"no baseline written: {', '.join(failed)} did not finish")
-    replace_folder(out, lambda staging: write(staging, results))
+    here = Path.cwd()
+    if theirs or out.resolve() == here or out.resolve() in here.parents:  # never remove the folder we stand in
+        replace_files(out, own_files(out) or [], lambda staging: write(staging, results))
+    else:
+        replace_folder(out, lambda staging: write(staging, results))
     return results
 
 

@@ -102,3 +102,20 @@ def _read_histories(path: Path) -> dict[str, np.ndarray]:
 
 def baseline_model(doc: dict[str, Any]) -> Model:
     return from_dict(doc["scenario"], doc["scenario"].get("name", "baseline"))
+
+
+def own_files(folder: Path) -> list[Path] | None:
+    """The files a baseline in `folder` consists of (baseline.json and the history CSV of
+    each of its runs), or None if `folder` holds no readable baseline.json."""
+    path = Path(folder) / "baseline.json"
+    try:
+        runs = json.loads(path.read_text())["runs"]
+        return [path] + [path.parent / "histories" / f"{_file_name(name)}.csv" for name in runs]
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+
+
+def foreign_file(folder: Path) -> Path | None:
+    """A file in `folder` that is not part of the baseline there (None if there is none)."""
+    ours = set(own_files(folder) or [])
+    return next((p for p in Path(folder).rglob("*") if not p.is_dir() and p not in ours), None)
