@@ -79,3 +79,22 @@ def test_a_baseline_folder_of_its_own_is_replaced_whole_without_force(tmp_path):
     assert main(BASELINE + ["--out", str(folder)]) == 0
     assert main(["baseline", "--preset", "seed-front", "--engines", "exudyn", "--out", str(folder)]) == 0
     assert sorted(p.name for p in (folder / "histories").iterdir()) == ["exudyn.csv", "reference.csv"]
+
+
+@pytest.mark.parametrize("kind", ["another application's", "not sqlite", "another schema"])
+def test_sweep_refuses_a_database_it_did_not_write_and_leaves_it_unchanged(tmp_path, refused, kind):
+    # It once wrote its tables into another application's database and exited 0.
+    import sqlite3
+
+    db = tmp_path / "other.sqlite"
+    if kind == "not sqlite":
+        db.write_bytes(b"not a database, but somebody's file\n" * 100)
+    else:
+        with sqlite3.connect(db) as con:
+            con.execute("CREATE TABLE users (id INTEGER, name TEXT)" if kind == "another application's"
+                        else "CREATE TABLE sweep (id INTEGER)")
+        con.close()
+    before = db.read_bytes()
+    refused(["sweep", "--preset", "seed", "--vary", "impact.speed=8:20:3", "--db", str(db), "--out", str(tmp_path / "o")],
+            "--db:", tmp_path / "o")
+    assert db.read_bytes() == before

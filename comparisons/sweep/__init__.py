@@ -17,7 +17,7 @@ from crashval.reference.scenario import to_toml
 from ..files import default_out
 from . import chunk, cluster, page
 from .spec import Vary, parse_vary, sample
-from .store import Store
+from .store import Store, check_file
 from .verify import Verification, verify
 
 __all__ = ["SweepResult", "Vary", "Verification", "parse_vary", "sample", "sweep"]
@@ -61,6 +61,10 @@ def _check(model: Model, vary: list[str], how: str, out: Path, db: Path, csv: st
         raise ModelError("--engines", str(exc)) from None
     if db.is_dir():
         raise ModelError("--db", f"{db} is a folder; give a file name")
+    try:
+        check_file(db)
+    except ValueError as exc:
+        raise ModelError("--db", str(exc)) from None
     if out.exists() and not out.is_dir():
         raise ModelError("--out", f"{out} is a file")
     if dask and dask != "local" and "://" not in dask and ":" not in dask:

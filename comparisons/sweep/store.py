@@ -33,10 +33,36 @@ def _quote(name: str) -> str:
     return '"' + name.replace('"', '""') + '"'
 
 
+TABLES = {"sweep": ["name", "value"], "variants": ["key", "idx"]}  # ours, by their first columns
+
+
+def check_file(path: str | Path) -> None:
+    """ValueError unless `path` is new, empty, or a database only crashval's sweeps wrote
+    (read only: a file that is refused is left as it was)."""
+    path = Path(path)
+    if not path.exists() or path.stat().st_size == 0:
+        return
+    try:
+        db = sqlite3.connect(f"{path.resolve().as_uri()}?mode=ro", uri=True)
+    except sqlite3.Error as exc:
+        raise ValueError(f"{path} cannot be opened as SQLite ({exc})") from None
+    try:
+        names = [row[0] for row in db.execute("SELECT name FROM sqlite_master WHERE type = 'table'")]
+        tables = {n: [c[1] for c in db.execute(f"PRAGMA table_info({_quote(n)})")] for n in names}
+    except sqlite3.DatabaseError as exc:
+        raise ValueError(f"{path} is not an SQLite database ({exc}); give another --db") from None
+    finally:
+        db.close()
+    if any(n not in TABLES or tables[n][:len(TABLES[n])] != TABLES[n] for n in tables):
+        raise ValueError(f"{path} is a database crashval did not write (tables: {', '.join(sorted(tables))}); "
+                         "give another --db")
+
+
 class Store:
     """An open sweep file; `meta` (str -> str) must match what the file already holds."""
 
     def __init__(self, path: str | Path, params: list[str], meta: dict[str, str]):
+        check_file(path)
         self.path, self.params = Path(path), list(params)
         self.metrics = list(DEFINITIONS)
         self.db = sqlite3.connect(self.path)
