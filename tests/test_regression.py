@@ -166,3 +166,19 @@ def test_iso18571_drops_for_a_shifted_or_scaled_copy():
     assert m["magnitude"] < 1.0 and m["phase"] == 1.0 and m["overall"] < 1.0  # a scale costs magnitude, not phase
     assert ratings.iso18571(T, PULSE, 2.0 * PULSE)["overall"] < m["overall"]  # more scale, lower rating
     assert [ratings.grade(x) for x in (0.95, 0.9, 0.6, 0.5)] == ["excellent", "good", "fair", "poor"]
+
+
+def test_an_unchanged_model_holds_its_baseline_over_a_window_where_a_history_is_flat(tmp_path, write_scenario):
+    # The seed's car over 0.02 s: the rear mass is not reached yet, its velocity history is
+    # flat, and ISO 18571's slope rating was NaN, which failed the 0.94 minimum (exit 1).
+    scenario = write_scenario({"duration = 0.15": "duration = 0.02"})
+    assert main(["baseline", str(scenario), "--engines", "exudyn", "--out", str(tmp_path / "b")]) == 0
+    assert main(["check", str(tmp_path / "b"), "--out", str(tmp_path / "r")]) == 0
+
+
+def test_a_rating_a_flat_history_does_not_define_is_none_not_nan():
+    flat = np.full_like(T, -12.0)
+    assert ratings.iso18571(T, flat, flat)["overall"] == 1.0  # itself: perfect, flat or not
+    moved = ratings.iso18571(T, flat, flat + 1e-3)
+    assert moved["slope"] is None and moved["overall"] is None and moved["grade"] == "not defined"
+    assert moved["corridor"] is not None  # what is defined is still given

@@ -17,6 +17,7 @@ import numpy as np
 from crashval.reference import DEFINITIONS, Model
 from crashval.reference.scenario import to_dict
 
+from ..render.numbers import shown
 from ..verify import ratings
 from ..verify.results import Rating
 from .baseline import BaselineError
@@ -171,17 +172,19 @@ def _history_case(run: str, history: str, base: dict[str, np.ndarray], now: dict
     rated = {**ratings.iso18571(base["t"], base[history], now[history]), **ratings.errors(base[history], now[history])}
     limits = {"max_error": tol.max_error[history], "rms_error": tol.rms_error[history]}
     ratios = [rated[k] / limit if limit else (0.0 if rated[k] == 0 else float("inf")) for k, limit in limits.items()]
-    rating_ratio = (1 - rated["overall"]) / (1 - tol.min_rating[history]) if tol.min_rating[history] < 1 else 0.0
+    rated_overall = rated["overall"] is not None  # None: not defined for the histories (a flat one)
+    rating_ratio = ((1 - rated["overall"]) / (1 - tol.min_rating[history])
+                    if rated_overall and tol.min_rating[history] < 1 else 0.0)
     ratio = max(ratios + [rating_ratio])
     ok = (rated["max_error"] <= limits["max_error"] and rated["rms_error"] <= limits["rms_error"]
-          and rated["overall"] >= tol.min_rating[history])
+          and (not rated_overall or rated["overall"] >= tol.min_rating[history]))
+    iso = (f"ISO 18571 overall {rated['overall']:.3f} {rated['grade']} (minimum {tol.min_rating[history]:.3g}; "
+           if rated_overall else "ISO 18571 overall not defined, so checked by the errors alone (")
     unit = ratings.HISTORIES[history][0]
     return Case(run, f"history:{history}", "history", ok, ratio,
                 f"max error {rated['max_error']:.3g} (tolerance {limits['max_error']:.3g}), RMS error "
-                f"{rated['rms_error']:.3g} (tolerance {limits['rms_error']:.3g}), ISO 18571 overall "
-                f"{rated['overall']:.3f} {rated['grade']} (minimum {tol.min_rating[history]:.3g}; "
-                f"corridor {rated['corridor']:.3f}, phase {rated['phase']:.3f}, magnitude "
-                f"{rated['magnitude']:.3f}, slope {rated['slope']:.3f})",
+                f"{rated['rms_error']:.3g} (tolerance {limits['rms_error']:.3g}), {iso}"
+                + ", ".join(f"{k} {shown(rated[k])}" for k in ("corridor", "phase", "magnitude", "slope")) + ")",
                 unit=unit, rating=Rating(**rated, unit=unit))
 
 

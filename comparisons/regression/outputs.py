@@ -8,7 +8,7 @@ import xml.etree.ElementTree as ET
 from typing import Any
 
 from ..render.html import escape, html_table
-from ..render.numbers import number
+from ..render.numbers import number, shown
 from ..render.summary import table
 from .check import Case
 
@@ -42,7 +42,7 @@ def cells(c: Case) -> list[str]:
         return [c.run, c.quantity, show(c.baseline), show(c.value), c.message, "-", "-" if c.ok else "inf"]
     if c.kind == "history" and c.rating is not None:
         r = c.rating
-        return [c.run, c.quantity, "-", f"ISO 18571 {r.overall:.3f} ({r.grade})",
+        return [c.run, c.quantity, "-", f"ISO 18571 {shown(r.overall)} ({r.grade})",
                 f"max {r.max_error:.2e}, RMS {r.rms_error:.2e}", "see message", f"{c.ratio:.3g}"]
     if c.kind == "new":
         return [c.run, c.quantity, "not in the baseline", "-", c.message, "-", "-"]

@@ -7,7 +7,7 @@ from typing import Any
 from crashval.reference import DEFINITIONS
 
 from .causes import causes
-from .numbers import number
+from .numbers import number, shown
 
 
 def table(header: list[str], rows: list[list[str]]) -> str:
@@ -63,7 +63,7 @@ RATING_HEADER = ["run", "history", "corridor", "phase", "magnitude", "slope", "o
 
 def rating_rows(ratings: dict[str, dict[str, Any]]) -> list[list[str]]:
     """Rows of RATING_HEADER: per run and history the ISO 18571 ratings and normalised errors."""
-    return [[name, history] + [f"{getattr(r, k):.3f}" for k in ("corridor", "phase", "magnitude", "slope", "overall")]
+    return [[name, history] + [shown(getattr(r, k)) for k in ("corridor", "phase", "magnitude", "slope", "overall")]
             + [r.grade, f"{r.max_error:.2e}", f"{r.rms_error:.2e}"]
             for name, per in ratings.items() for history, r in per.items()]
 

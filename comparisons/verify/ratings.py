@@ -25,7 +25,9 @@ HISTORIES = {  # name -> (unit, how to read it from a trajectory)
 GRADES = ((0.94, "excellent"), (0.8, "good"), (0.58, "fair"))
 
 
-def grade(rating: float) -> str:
+def grade(rating: float | None) -> str:
+    if rating is None:
+        return "not defined"
     return next((name for limit, name in GRADES if rating > limit), "poor")
 
 
@@ -38,10 +40,13 @@ def resampled(traj: Trajectory) -> dict[str, np.ndarray]:
 
 def iso18571(t: np.ndarray, reference: np.ndarray, comparison: np.ndarray) -> dict[str, Any]:
     """ISO/TS 18571 corridor, phase, magnitude, slope and overall ratings (0..1) of
-    `comparison` against `reference`, both sampled at RATE_HZ on `t`, with the grade."""
+    `comparison` against `reference`, both sampled at RATE_HZ on `t`, with the grade. A
+    history rated against itself is 1.0 throughout, flat or not. A rating the histories do
+    not define (the slope rating of a flat one is 0/0) is None, and the overall rating
+    with it: never a NaN that would read as a failure."""
     from objective_rating_metrics.rating import ISO18571
 
-    if np.max(np.abs(reference)) == 0 and np.max(np.abs(comparison)) == 0:
+    if np.array_equal(reference, comparison):
         ratings = dict.fromkeys(("corridor", "phase", "magnitude", "slope", "overall"), 1.0)
     else:
         # The phase rating correlates shifted windows; where a pulse is over, a window is all
@@ -51,7 +56,9 @@ def iso18571(t: np.ndarray, reference: np.ndarray, comparison: np.ndarray) -> di
             ratings = {"corridor": iso.corridor_rating(), "phase": iso.phase_rating(),
                        "magnitude": iso.magnitude_rating(), "slope": iso.slope_rating(),
                        "overall": iso.overall_rating()}
-    ratings = {k: float(v) for k, v in ratings.items()}
+    ratings = {k: float(v) if np.isfinite(v) else None for k, v in ratings.items()}
+    if None in ratings.values():
+        ratings["overall"] = None
     return {**ratings, "grade": grade(ratings["overall"])}
 
 

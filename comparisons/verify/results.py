@@ -98,11 +98,11 @@ class Rating:
     """One history of a run against the reference's: the ISO/TS 18571 ratings (0..1) and
     grade, and the max and RMS errors over the reference's largest value."""
 
-    corridor: float
-    phase: float
-    magnitude: float
-    slope: float
-    overall: float
+    corridor: float | None  # None: not defined for these histories (see ratings.iso18571)
+    phase: float | None
+    magnitude: float | None
+    slope: float | None
+    overall: float | None
     grade: str
     max_error: float
     rms_error: float
