@@ -98,12 +98,23 @@ class Engine:
         raise KeyError(f"{self.name}:{name}")
 
 
+def said(value: float | None, spec: str, scale: float = 1.0) -> str:
+    """A number in a cause's sentence (times `scale`), or "not defined": a relative
+    difference from a reference of 0, a prediction that could not be made."""
+    return "not defined" if value is None else format(scale * value, spec)
+
+
+def minus(a: float | None, b: float | None) -> float | None:
+    return None if a is None or b is None else a - b
+
+
 def another_method(model: Model, comparison: dict[str, Any], settings: dict[str, Any]) -> tuple[str, str]:
     """The cause of a variant that is another method for the same model."""
     f, bal = comparison["peak_contact_force_kN"], comparison["energy_balance_error_pct"]
     return ("another method for the same model.",
             f"It differs by its own and the reference's discretisation error: peak force "
-            f"{f.value - f.reference:+.4g} kN, energy balance error {bal.value:.3g} % (reference {bal.reference:.3g} %).")
+            f"{said(minus(f.value, f.reference), '+.4g')} kN, energy balance error {said(bal.value, '.3g')} % "
+            f"(reference {said(bal.reference, '.3g')} %).")
 
 
 def _richardson(model: Model) -> dict[str, float | None]:

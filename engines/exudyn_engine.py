@@ -20,7 +20,7 @@ from crashval.reference import Model, Trajectory, compute, solve, staggered_star
 from crashval.reference.crush import commit, pack
 from crashval.reference.metrics import wall_force
 
-from .base import ANOTHER_METHOD, MECHANISM, Basis, Engine, Variant, another_method
+from .base import ANOTHER_METHOD, MECHANISM, Basis, Engine, Variant, another_method, minus, said
 
 # Exudyn solver names accepted as variants (lower case) -> exudyn.DynamicSolverType name.
 SOLVERS = {s.lower(): s for s in ("VelocityVerlet", "ExplicitEuler", "ExplicitMidpoint", "RK33", "RK44",
@@ -299,17 +299,18 @@ def _velocity_verlet(model: Model, comparison: dict, settings: dict) -> tuple[st
     positions = ("Started on the reference's staggered grid, its positions are the reference's: "
                  if settings.get("start") == "staggered" else "Its positions are the reference's when a_0 = 0; here ")
     return ("velocity Verlet samples velocities half a step from semi-implicit Euler.",
-            f"Final kinetic energy {1e3 * (ke.value - ke.reference):+.4g} J (predicted "
-            f"{1e3 * (ke.predicted - ke.reference):+.4g} J, from v + dt/2 a); energy balance error {bal.value:.3g} % "
-            f"against the reference's {bal.reference:.3g} % (velocity Verlet's energy error is second order without "
-            f"dampers). {positions}peak force differs by {f.rel_diff:.1e} (relative).")
+            f"Final kinetic energy {said(minus(ke.value, ke.reference), '+.4g', 1e3)} J (predicted "
+            f"{said(minus(ke.predicted, ke.reference), '+.4g', 1e3)} J, from v + dt/2 a); energy balance error "
+            f"{said(bal.value, '.3g')} % against the reference's {said(bal.reference, '.3g')} % (velocity Verlet's "
+            f"energy error is second order without dampers). {positions}peak force differs by "
+            f"{said(f.rel_diff, '.1e')} (relative).")
 
 
 def _forward_euler(model: Model, comparison: dict, settings: dict) -> tuple[str, str]:
     f, bal = comparison["peak_contact_force_kN"], comparison["energy_balance_error_pct"]
     return ("forward Euler gains energy on an undamped oscillator at any step.",
-            f"Its energy balance error is {bal.value:.3g} % (reference {bal.reference:.3g} %), and its peak force "
-            f"{f.value - f.reference:+.4g} kN.")
+            f"Its energy balance error is {said(bal.value, '.3g')} % (reference {said(bal.reference, '.3g')} %), and "
+            f"its peak force {said(minus(f.value, f.reference), '+.4g')} kN.")
 
 
 ORDERS = {"velocityverlet": 1, "expliciteuler": 1, "explicitmidpoint": 2, "rk33": 3, "rk44": 4, "rk67": 6,

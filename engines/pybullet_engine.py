@@ -33,7 +33,7 @@ import numpy as np
 from crashval.reference import Model, Trajectory, compute, solve
 from crashval.reference.crush import pack, step_forces
 
-from .base import MECHANISM, SAME_EQUATIONS, Basis, Engine, Variant
+from .base import MECHANISM, SAME_EQUATIONS, Basis, Engine, Variant, minus, said
 
 CONTACTS = ("native", "exact")
 EXACT_CONTACT_DAMPING = -1000.0  # N s/m in the URDF; measured: -1e6 gives the same history
@@ -201,18 +201,19 @@ def _contact_damper(model: Model) -> dict[str, float | None]:
 
 def _native(model: Model, comparison: dict, settings: dict) -> tuple[str, str]:
     f, bal = comparison["peak_contact_force_kN"], comparison["energy_balance_error_pct"]
+    relative = f.value / f.reference - 1 if f.reference else None
     return (f"Bullet's contact acts as an extra damper k_w dt = {model.wall_stiffness * model.step:.3g} N s/m.",
             f"Bullet solves the soft contact implicitly, from the penetration at the end of the step. Peak force "
-            f"{f.value - f.reference:+.4g} kN ({100 * (f.value / f.reference - 1):+.3f} %); the reference with that "
-            f"damper predicts {f.predicted - f.reference:+.4g} kN. The energy that damper removes shows up as a "
-            f"balance error of {bal.value:.3g} % (reference {bal.reference:.3g} %), because the model has no such "
-            "damper.")
+            f"{said(minus(f.value, f.reference), '+.4g')} kN ({said(relative, '+.3f', 100)} %); the reference with "
+            f"that damper predicts {said(minus(f.predicted, f.reference), '+.4g')} kN. The energy that damper removes "
+            f"shows up as a balance error of {said(bal.value, '.3g')} % (reference {said(bal.reference, '.3g')} %), "
+            "because the model has no such damper.")
 
 
 def _exact(model: Model, comparison: dict, settings: dict) -> tuple[str, str]:
     return ("the URDF contact with damping -1000 N s/m",
             "makes Bullet apply the explicit penalty force, as the reference does. This is an implementation detail "
-            f"of Bullet's solver, not physics. Peak force differs by {comparison['peak_contact_force_kN'].rel_diff:.1e} "
+            f"of Bullet's solver, not physics. Peak force differs by {said(comparison['peak_contact_force_kN'].rel_diff, '.1e')} "
             "(relative).")
 
 

@@ -98,3 +98,21 @@ def test_sweep_refuses_a_database_it_did_not_write_and_leaves_it_unchanged(tmp_p
     refused(["sweep", "--preset", "seed", "--vary", "impact.speed=8:20:3", "--db", str(db), "--out", str(tmp_path / "o")],
             "--db:", tmp_path / "o")
     assert db.read_bytes() == before
+
+
+@pytest.mark.parametrize("change, method, runs", [({"gap = 0.0": "gap = 10.0"}, "semi-implicit-euler", []),
+                                                  ({"gap = 0.0": "gap = 10.0"}, "exact", []),
+                                                  ({"duration = 0.15": "duration = 2.0e-5"}, "semi-implicit-euler",
+                                                   ["--engines", "exudyn,pybullet:exact"])])
+def test_valid_but_degenerate_runs_are_results(tmp_path, write_scenario, capsys, change, method, runs):
+    # A car that never reaches the wall (a peak force of 0: no relative difference to state)
+    # and a run of two steps (too short for any ISO 18571 rating) once raised TypeError and
+    # ValueError after writing files. Each is a result now, its undefined cells "not defined".
+    # (Over two steps Bullet's native contact falls outside its first-order tolerance model:
+    # left to issue 12, so that run is not part of this test.)
+    from crashval.cli import main
+
+    code = main(["run", str(write_scenario(change)), "--method", method, "--out", str(tmp_path / "o"), *runs])
+    err = capsys.readouterr().err
+    assert code == 0 and "Traceback" not in err
+    assert "not defined" in (tmp_path / "o" / "index.html").read_text()

@@ -23,6 +23,7 @@ HISTORIES = {  # name -> (unit, how to read it from a trajectory)
     "rear_velocity": ("m/s", lambda tr: tr.v[:, -1]),
 }
 GRADES = ((0.94, "excellent"), (0.8, "good"), (0.58, "fair"))
+MIN_SAMPLES = 10  # at RATE_HZ: 1 ms; fewer samples define no rating
 
 
 def grade(rating: float | None) -> str:
@@ -46,8 +47,11 @@ def iso18571(t: np.ndarray, reference: np.ndarray, comparison: np.ndarray) -> di
     with it: never a NaN that would read as a failure."""
     from objective_rating_metrics.rating import ISO18571
 
+    names = ("corridor", "phase", "magnitude", "slope", "overall")
     if np.array_equal(reference, comparison):
-        ratings = dict.fromkeys(("corridor", "phase", "magnitude", "slope", "overall"), 1.0)
+        ratings = dict.fromkeys(names, 1.0)
+    elif len(t) < MIN_SAMPLES:  # the slope rating's gradient needs three, its windows more
+        ratings = dict.fromkeys(names, np.nan)
     else:
         # The phase rating correlates shifted windows; where a pulse is over, a window is all
         # zeros and numpy warns of 0/0, which the package then handles (a self-rating stays 1.0).
