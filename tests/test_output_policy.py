@@ -116,3 +116,53 @@ def test_valid_but_degenerate_runs_are_results(tmp_path, write_scenario, capsys,
     err = capsys.readouterr().err
     assert code == 0 and "Traceback" not in err
     assert "not defined" in (tmp_path / "o" / "index.html").read_text()
+
+
+TWO_MASSES = """name = "two"
+[vehicle]
+masses = [700.0, 700.0]
+length = 4.0
+stiffness = 8.0e5
+damping = 400.0
+[impact]
+speed = 12.0
+[wall]
+stiffness = 5.0e6
+[time]
+duration = 0.15
+step = 1.0e-5
+"""
+ONE_MASS = """name = "one"
+[vehicle]
+masses = [100.0]
+stiffness = 1.0
+damping = 0.0
+[impact]
+speed = 3.0
+[wall]
+stiffness = 5.0e6
+[time]
+duration = 0.02
+step = 1.0e-5
+"""
+
+
+@pytest.mark.parametrize("command, scenario, extra", [
+    ("converge", TWO_MASSES, []),  # ZeroDivisionError in the GCI (r^p - s = 0 at p = 0)
+    ("converge", ONE_MASS, []),  # ZeroDivisionError: one free mass has omega_max 0
+    ("converge", "seed-front", []),  # ZeroDivisionError in the GCI
+    ("converge", "seed-free", ["--runs", "exudyn"]),  # StopIteration: no reference run, no contact-free study
+    ("stability", ONE_MASS, []),
+    ("stability", "seed-occupant", []),  # TypeError: the linear versions carried the occupant
+])
+def test_degenerate_models_in_every_study(tmp_path, write_scenario, command, scenario, extra):
+    from crashval.cli import main
+
+    if scenario == "seed-free":
+        source = [str(write_scenario({"gap = 0.0": "gap = 10.0"}))]
+    elif "\n" in scenario:
+        source = [str(write_scenario(text=scenario))]
+    else:
+        source = ["--preset", scenario]
+    assert main([command, *source, *extra, "--out", str(tmp_path / "o")]) == 0
+    assert (tmp_path / "o" / "stability.json").is_file()

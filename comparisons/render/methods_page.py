@@ -80,8 +80,8 @@ def convergence_figure(seed: dict[str, Any], smooth: dict[str, Any], path: Path)
     _loglog(smooth, lambda e: e["histories"]["displacement_max"]["errors"], "step (s)",
             "max |u - u_exact| / max |u_exact|", "contact-free: displacement history", axes[2])
     for ax, study in zip(axes, (seed, seed, smooth)):
-        steps = next(iter(study.values()))["steps"]
-        _slopes(ax, steps, 1e-1)
+        if study:  # no reference run asked for: no contact-free study
+            _slopes(ax, next(iter(study.values()))["steps"], 1e-1)
     _legend(fig, axes)
     fig.suptitle("Error against the exact solution vs step, with reference slopes", fontsize=13)
     fig.tight_layout(rect=(0, 0.12, 1, 1))
@@ -137,7 +137,7 @@ def build(model: Model, seed: dict[str, Any], smooth: dict[str, Any], stability:
     work_precision_figure(seed, folder / "methods_work_precision.png")
     largest = energy_figure(model, trajs, folder / "methods_energy.png")
     steps = next(iter(seed.values()))["steps"]
-    smooth_steps = next(iter(smooth.values()))["steps"]
+    smooth_steps = next(iter(smooth.values()))["steps"] if smooth else []
 
     rows = []
     for name, entry in seed.items():
@@ -182,14 +182,14 @@ def build(model: Model, seed: dict[str, Any], smooth: dict[str, Any], stability:
     rk4 = seed.get("reference:rk4", {})
     fe_run = seed.get("reference:forward-euler", {})
     say = []
-    if ref:
-        e0, e1 = ref["histories"]["wall_force_max"]["errors"][:2]
+    e0, e1 = ref["histories"]["wall_force_max"]["errors"][:2] if ref else (0.0, 0.0)
+    if e0 > 0:  # a car that never reaches the wall has no wall-force error to halve
         say.append(f"Halving the step from {steps[1]:g} s to {steps[0]:g} s cuts the seed method's wall-force "
                    f"error from {e1:.2e} to {e0:.2e}, a factor {e1 / e0:.2f}: a first-order method halves its "
                    "error when the step halves.")
-    if rk4 and smooth.get("reference:rk4"):
-        p_free = smooth["reference:rk4"]["histories"]["displacement_max"]["order"]
-        p_seed = rk4["histories"]["wall_force_max"]["order"]
+    p_free = smooth.get("reference:rk4", {}).get("histories", {}).get("displacement_max", {}).get("order")
+    p_seed = rk4.get("histories", {}).get("wall_force_max", {}).get("order")
+    if p_free is not None and p_seed is not None:
         say.append(f"RK4 is fourth order where the forces are smooth: {p_free:.2f} on the contact-free chain. "
                    f"On the crash it shows {p_seed:.2f} in the wall force. Each time the front mass touches "
                    "or leaves the wall, the wall force has a kink (k_w max(0, p)), and a method that steps "

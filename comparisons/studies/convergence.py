@@ -80,7 +80,8 @@ def gci(steps: list[float], values: list[float]) -> dict[str, Any]:
     s = math.copysign(1.0, e32 / e21)
     p = abs(math.log(abs(e32 / e21))) / math.log(r21)
     for _ in range(100):
-        q = math.log((r21**p - s) / (r32**p - s)) if (r21**p - s) / (r32**p - s) > 0 else 0.0
+        num, den = r21**p - s, r32**p - s  # both 0 at p = 0 with monotone changes
+        q = math.log(num / den) if den and num / den > 0 else 0.0
         p_new = abs(math.log(abs(e32 / e21)) + q) / math.log(r21)
         if abs(p_new - p) < 1e-12:
             break
@@ -91,7 +92,7 @@ def gci(steps: list[float], values: list[float]) -> dict[str, Any]:
     gci21 = SAFETY_FACTOR * abs((f1 - f2) / f1) / (r21**p - 1)
     gci32 = SAFETY_FACTOR * abs((f2 - f3) / f2) / (r32**p - 1)
     return {"p": p, "oscillatory": s < 0, "extrapolated": extrapolated,
-            "e_a21": abs((f1 - f2) / f1), "e_ext21": abs((extrapolated - f1) / extrapolated),
+            "e_a21": abs((f1 - f2) / f1), "e_ext21": abs((extrapolated - f1) / extrapolated) if extrapolated else None,
             "gci_fine21": gci21, "gci32": gci32,
             "asymptotic_ratio": gci32 / (r21**p * gci21) if gci21 else None}
 

@@ -46,6 +46,9 @@ def linear_cases(model: Model) -> dict[str, Model]:
     reach, the front mass set moving so the chain's modes are excited)."""
     # 1 km: out of reach (the centre of mass moves at speed / n), and near enough that the
     # absolute positions keep their rounding far below the finite differences of G.
+    # The occupant's belt is one-sided like the wall and far softer than the chain; the
+    # stability limit crashval enforces (reference.stable_step) is the chain's, so is this.
+    model = dataclasses.replace(model, occupant=None)
     return {"bonded wall": dataclasses.replace(model, wall_bonded=True, gap=0.0),
             "free chain": dataclasses.replace(model, gap=1e3, moving="front")}
 
@@ -124,6 +127,10 @@ def study(model: Model) -> dict[str, Any]:
                            "observe_steps": OBSERVE_STEPS, "divergence_factor": DIVERGENCE_FACTOR, "cases": {}}
     for case, m in linear_cases(model).items():
         omega = float(natural_frequencies(m, wall=case == "bonded wall")[-1])
+        if omega == 0:  # one free mass: no spring, no mode to go unstable
+            out["cases"][case] = {"omega_max_rad_per_s": 0.0, "methods": {},
+                                  "note": "a single free mass has no oscillating mode: every method is stable"}
+            continue
         rows: dict[str, Any] = {}
         for method in WITH_LIMIT:
             predicted = predicted_limit(m, PREDICTED_AS.get(method, method), omega)
