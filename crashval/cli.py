@@ -60,8 +60,10 @@ def _parser() -> argparse.ArgumentParser:
         c.add_argument("--out", help=out)
         return c
 
-    def listed(text: str | None) -> list[str] | None:
-        return text.split(",") if text else None
+    def listed(text: str) -> list[str]:
+        if not text.strip(","):
+            raise argparse.ArgumentTypeError("give at least one run name (leave the option out for the default)")
+        return text.split(",")
 
     run = command("run", "run a scenario on the reference and the engines, and compare")
     run.add_argument("--engines", type=listed, help=f"comma-separated runs (default: {','.join(default_runs())}); "
@@ -123,6 +125,8 @@ def _model(args: argparse.Namespace) -> crashval.Model:
 
 def _out(args: argparse.Namespace, default: Path) -> Path:
     """--out, or `default`; BadInput if it names something that is not a folder."""
+    if args.out == "":
+        raise BadInput("--out: give a folder name (leave the option out for the default)")
     out = Path(args.out) if args.out else default
     if out.exists() and not out.is_dir():
         raise BadInput(f"--out: {out} exists and is not a folder")
@@ -172,8 +176,8 @@ def cmd_baseline(args: argparse.Namespace, command: str) -> int:
 
 def cmd_check(args: argparse.Namespace, command: str) -> int:
     for option, path in (("--junit", args.junit), ("--summary", args.summary)):
-        if path and Path(path).is_dir():
-            raise BadInput(f"{option}: {path} is a folder; give a file name")
+        if path and (Path(path).is_dir() or not Path(path).resolve().parent.is_dir()):
+            raise BadInput(f"{option}: {path} is a folder or in a folder that does not exist; give a file name")
     if args.out and Path(args.out).exists() and not Path(args.out).is_dir():
         raise BadInput(f"--out: {args.out} exists and is not a folder")
     result = crashval.check(args.baseline, args.scenario, args.tolerances, _progress, command)

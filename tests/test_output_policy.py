@@ -166,3 +166,18 @@ def test_degenerate_models_in_every_study(tmp_path, write_scenario, command, sce
         source = ["--preset", scenario]
     assert main([command, *source, *extra, "--out", str(tmp_path / "o")]) == 0
     assert (tmp_path / "o" / "stability.json").is_file()
+
+
+@pytest.mark.parametrize("argv, field", [
+    (["run", "--out", ""], "--out: give a folder name"),  # these meant the default, silently
+    (["run", "--engines", "", "--out", "{o}"], "--engines: give at least one run name"),
+    (["converge", "--runs", ",", "--out", "{o}"], "--runs: give at least one run name"),
+    (["check", "reports/baselines/seed", "--junit", "{o}/missing/j.xml", "--out", "{o}"], "--junit:"),  # a traceback
+    (["check", "reports/baselines/seed", "--summary", "{o}/missing/s.md", "--out", "{o}"], "--summary:"),  # after writing
+])
+def test_empty_options_and_unwritable_files_are_refused(tmp_path, refused, argv, field):
+    from conftest import ROOT
+
+    argv = [a.replace("{o}", str(tmp_path / "o")).replace("reports/baselines", str(ROOT / "reports" / "baselines"))
+            for a in argv]
+    refused(argv, field, tmp_path / "o")

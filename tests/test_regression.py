@@ -118,6 +118,10 @@ def test_a_metric_added_since_the_baseline_is_listed_not_failed(small_baseline, 
     ("metric", "has metrics this crashval does not know: max_crush_depth"),
     ("tolerances", "--tolerances: metrics.peak: unknown"),
     ("engine", "holds a run no registered engine makes (unknown run 'ansys'"),  # once a traceback
+    ("tolerances nan", "--tolerances: metrics.rel must be a finite number >= 0, got nan"),  # once accepted
+    ("tolerances rating", "--tolerances: histories.min_rating must be a number from 0 to 1, got 5"),  # likewise
+    ("tolerances huge", "--tolerances: metrics.abs must be a finite number >= 0"),
+    ("tolerances folder", "--tolerances: cannot read"),  # once IsADirectoryError
 ])
 def test_bad_baseline_is_exit_2(small_baseline, tmp_path, capsys, damage, words):
     copy = tmp_path / "b"
@@ -140,8 +144,12 @@ def test_bad_baseline_is_exit_2(small_baseline, tmp_path, capsys, damage, words)
         doc = json.loads((copy / "baseline.json").read_text())
         doc["runs"]["reference"]["metrics"]["max_crush_depth"] = doc["runs"]["reference"]["metrics"].pop("max_crush_mm")
         (copy / "baseline.json").write_text(json.dumps(doc))
+    elif damage == "tolerances folder":
+        extra = ["--tolerances", str(tmp_path)]
     else:
-        (tmp_path / "t.toml").write_text("[metrics.peak]\nrel = 1\n")
+        text = {"tolerances": "[metrics.peak]\nrel = 1\n", "tolerances nan": "[metrics]\nrel = nan\n",
+                "tolerances rating": "[histories]\nmin_rating = 5\n", "tolerances huge": "[metrics]\nabs = " + "9" * 400 + "\n"}
+        (tmp_path / "t.toml").write_text(text[damage])
         extra = ["--tolerances", str(tmp_path / "t.toml")]
     assert main(["check", str(copy), "--out", str(tmp_path / "r")] + extra) == 2
     err = capsys.readouterr().err

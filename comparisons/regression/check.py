@@ -7,6 +7,7 @@ its ISO/TS 18571 overall rating against the baseline's.
 
 from __future__ import annotations
 
+import math
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -86,6 +87,8 @@ def load_tolerances(path: str | Path, step: float) -> Tolerances:
         data = tomllib.loads(Path(path).read_text())
     except FileNotFoundError:
         raise BaselineError(f"--tolerances: no such file {path}") from None
+    except OSError as exc:  # a folder, no permission
+        raise BaselineError(f"--tolerances: cannot read {path} ({exc.strerror})") from None
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise BaselineError(f"--tolerances: malformed TOML in {path}: {exc}") from None
     t = default_tolerances(step)
@@ -114,9 +117,16 @@ def _override(table: dict, names, fields: dict[str, dict[str, float]], where: st
 
 
 def _number(value: Any, where: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or value < 0:
-        raise BaselineError(f"--tolerances: {where} must be a number >= 0, got {value!r}")
-    return float(value)
+    """A tolerance: finite and >= 0; a minimum rating also at most 1 (ratings are 0..1)."""
+    top = 1.0 if where.endswith("min_rating") else math.inf
+    try:
+        number = float(value) if isinstance(value, (int, float)) and not isinstance(value, bool) else math.nan
+    except OverflowError:  # a TOML integer beyond any float
+        number = math.inf
+    if not (math.isfinite(number) and 0 <= number <= top):
+        allowed = "a number from 0 to 1" if top == 1 else "a finite number >= 0"
+        raise BaselineError(f"--tolerances: {where} must be {allowed}, got {value!r}")
+    return number
 
 
 
