@@ -25,6 +25,9 @@ STANDARD_GRAVITY = 9.80665  # m/s^2, the g of "deceleration in g"
 # Histories of every mass at every step are stored; this caps their memory (4 float64
 # arrays of samples x masses: 5e7 cells is 1.6 GB).
 MAX_CELLS = 50_000_000
+# Stiffness and damping above this (N/m, N s/m) only overflow what is built from them (the
+# stiffness matrix, omega^2 = k / m); a 1e15 N/m spring on 1 kg already needs dt < 6e-8 s.
+MAX_COEFFICIENT = 1e15
 
 
 class ModelError(ValueError):
@@ -87,8 +90,10 @@ class Model:
                    f"has {len(values)} values, expected {n - 1} (one per segment, masses - 1)")
         for k in self.stiffness:
             _positive("vehicle.stiffness", k, "N/m")
+            _at_most("vehicle.stiffness", k, "N/m")
         for c in self.damping:
             _non_negative("vehicle.damping", c, "N s/m")
+            _at_most("vehicle.damping", c, "N s/m")
         if self.crush:
             _check(len(self.crush) == n - 1, "vehicle.crush", f"has {len(self.crush)} laws, expected {n - 1}")
             for i, law in enumerate(self.crush):
@@ -105,11 +110,15 @@ class Model:
                    f"must be a mass index from 0 to {n - 1}, got {o.anchor!r}")
             _non_negative("occupant.slack", o.slack, "m")
             _positive("occupant.stiffness", o.stiffness, "N/m")
+            _at_most("occupant.stiffness", o.stiffness, "N/m")
             _non_negative("occupant.damping", o.damping, "N s/m")
+            _at_most("occupant.damping", o.damping, "N s/m")
         _positive("impact.speed", self.speed, "m/s")
         _check(self.moving in ("all", "front"), "impact.moving",
                f"must be \"all\" or \"front\", got {self.moving!r}")
         _positive("wall.stiffness", self.wall_stiffness, "N/m")
+        _at_most("wall.stiffness", self.wall_stiffness, "N/m")
+        _at_most("wall.damping", self.wall_damping, "N s/m")
         _non_negative("wall.gap", self.gap, "m")
         _non_negative("wall.damping", self.wall_damping, "N s/m")
         _positive("time.duration", self.duration, "s")
@@ -117,7 +126,7 @@ class Model:
         _check(self.step <= self.duration, "time.step",
                f"must be <= time.duration ({self.duration:g} s), got {self.step:g} s")
         smallest = self.duration * n / MAX_CELLS
-        _check(self.n_steps * n <= MAX_CELLS, "time.step",
+        _check(self.duration / self.step * n <= MAX_CELLS and self.n_steps * n <= MAX_CELLS, "time.step",
                f"must be >= {smallest:.3g} s for {n} masses over {self.duration:g} s "
                f"(histories are capped at {MAX_CELLS:.0e} samples x masses), got {self.step:g} s")
 
@@ -232,6 +241,10 @@ def _check(ok: bool, field_name: str, message: str) -> None:
 
 def _positive(field_name: str, value: float, unit: str) -> None:
     _check(math.isfinite(value) and value > 0, field_name, f"must be > 0 {unit}, got {value!r}")
+
+
+def _at_most(field_name: str, value: float, unit: str) -> None:
+    _check(value <= MAX_COEFFICIENT, field_name, f"must be <= {MAX_COEFFICIENT:.0e} {unit}, got {value!r}")
 
 
 def _non_negative(field_name: str, value: float, unit: str) -> None:

@@ -306,6 +306,13 @@ def _is_number(value: Any) -> bool:
     return isinstance(value, (int, float)) and not isinstance(value, bool)
 
 
+def _float(where: str, value: int | float) -> float:
+    try:
+        return float(value)
+    except OverflowError:  # a TOML integer beyond any float
+        raise ModelError(where, f"must be a finite number, got an integer of {len(str(abs(value)))} digits") from None
+
+
 def _typed(where: str, value: Any, kind: Any) -> Any:
     if kind is str:
         if not isinstance(value, str):
@@ -314,12 +321,12 @@ def _typed(where: str, value: Any, kind: Any) -> Any:
     if kind is float:
         if not _is_number(value):
             raise ModelError(where, f"must be a number, got {value!r}")
-        return float(value)
+        return _float(where, value)
     if kind == "masses":
         if isinstance(value, int) and not isinstance(value, bool):
             return value
         if isinstance(value, list) and all(_is_number(v) for v in value):
-            return [float(v) for v in value]
+            return [_float(where, v) for v in value]
         raise ModelError(where, f"must be an integer count or a list of kg, got {value!r}")
     if kind == "index":
         if isinstance(value, int) and not isinstance(value, bool):
@@ -331,9 +338,9 @@ def _typed(where: str, value: Any, kind: Any) -> Any:
         raise ModelError(where, "must be an array of tables [[vehicle.crush]]")
     if kind == "segments":
         if _is_number(value):
-            return float(value)
+            return _float(where, value)
         if isinstance(value, list) and all(_is_number(v) for v in value):
-            return [float(v) for v in value]
+            return [_float(where, v) for v in value]
         raise ModelError(where, f"must be a number or a list of numbers, got {value!r}")
     raise AssertionError(kind)
 

@@ -102,6 +102,11 @@ BAD = [
     ({"speed = 12.0": "speed = \"fast\""}, "impact.speed"),
     ({"total_mass = 1400.0": ""}, "vehicle.total_mass"),
     ({"[vehicle]": "[vehicle\n"}, "malformed TOML"),
+    # Numbers that overflowed what is built from them: tracebacks once (issue 12).
+    ({"stiffness = 8.0e5": "stiffness = 1e308"}, "vehicle.stiffness: must be <= 1e+15 N/m"),
+    ({"stiffness = 8.0e5": "stiffness = 1" + "0" * 400}, "vehicle.stiffness: must be a finite number"),
+    ({"duration = 0.15": "duration = 1e308"}, "time.step"),
+    ({"stiffness = 5.0e6": "stiffness = 1e16"}, "wall.stiffness: must be <= 1e+15 N/m"),
 ]
 
 
