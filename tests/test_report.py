@@ -132,6 +132,42 @@ def test_report_of_a_bad_folder_is_exit_2(tmp_path, capsys, damage):
     assert err.startswith("crashval: error: results_dir:") and err.count("\n") == 1
 
 
+def _damaged(doc, how):
+    if how == "a list":
+        return [doc]
+    if how == "no comparison":
+        del doc["comparison"]
+    elif how == "no runs":
+        doc["runs"] = {}
+    elif how == "a metric that is text":
+        doc["runs"]["exudyn"]["metrics"]["peak_contact_force_kN"] = "big"
+    elif how == "an unknown status":
+        doc["runs"]["exudyn"]["status"] = "great"
+    return doc
+
+
+@pytest.mark.parametrize("how, words", [
+    ("a list", "the document must be a JSON object"), ("no comparison", "comparison must map"),
+    ("no runs", "runs must hold the reference's run"), ("a metric that is text", "runs.exudyn.metrics must map"),
+    ("an unknown status", "runs.exudyn.status must be one of"), ("a truncated npz", "BadZipFile"),
+])
+def test_report_of_a_damaged_run_folder_names_what_is_wrong_and_writes_nothing(seed_report, tmp_path, refused,
+                                                                               how, words):
+    # Each was a traceback, some after writing seven figures (issue 12).
+    import shutil
+
+    folder = tmp_path / "copy"
+    shutil.copytree(seed_report, folder, ignore=shutil.ignore_patterns("*.png", "index.html"))
+    if how == "a truncated npz":
+        data = (folder / "trajectories.npz").read_bytes()
+        (folder / "trajectories.npz").write_bytes(data[: len(data) // 3])
+    else:
+        doc = json.loads((folder / "results.json").read_text())
+        (folder / "results.json").write_text(json.dumps(_damaged(doc, how)))
+    refused(["report", str(folder)], words, folder / "index.html")
+    assert not list(folder.glob("*.png"))
+
+
 def test_plastic_report_plots_the_hysteresis_loops(tmp_path):
     assert main(["run", "--preset", "seed-plastic", "--engines", "pybullet:exact", "--out", str(tmp_path)]) == 0
     page = (tmp_path / "index.html").read_text()

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -107,6 +108,29 @@ class Rating:
     max_error: float
     rms_error: float
     unit: str
+
+
+def _check_document(doc: Any, path: Path) -> None:
+    """ModelError naming the file and the field where a results.json is not one."""
+    def bad(field: str, why: str) -> None:
+        raise ModelError("results_dir", f"{path}: {field} {why}")
+
+    if not isinstance(doc, dict):
+        bad("the document", "must be a JSON object")
+    runs = doc.get("runs")
+    if not isinstance(runs, dict) or "reference" not in runs:
+        bad("runs", "must hold the reference's run")
+    statuses = {s.value for s in Status}
+    for name, run in runs.items():
+        if not isinstance(run, dict) or run.get("status") not in statuses:
+            bad(f"runs.{name}.status", f"must be one of {', '.join(sorted(statuses))}")
+        metrics = run.get("metrics", {})
+        if not isinstance(metrics, dict) or any(v is not None and (isinstance(v, bool) or not isinstance(v, (int, float)))
+                                                for v in metrics.values()):
+            bad(f"runs.{name}.metrics", "must map metric names to numbers or null")
+    comparison = doc.get("comparison")
+    if not isinstance(comparison, dict) or not set(comparison) <= set(runs):
+        bad("comparison", "must map names of its runs to their metric comparisons")
 
 
 def _run_dict(run: Run) -> dict[str, Any]:
@@ -201,9 +225,12 @@ class Results:
             if not (folder / name).is_file():
                 raise ModelError("results_dir", f"{folder} has no {name} (a folder that `crashval run` wrote is needed)")
         try:
-            results = cls.from_dict(json.loads((folder / "results.json").read_text()),
-                                    load_trajectories(folder / TRAJECTORIES))
-        except (ValueError, KeyError, TypeError, OSError) as exc:
+            doc = json.loads((folder / "results.json").read_text())
+            _check_document(doc, folder / "results.json")
+            results = cls.from_dict(doc, load_trajectories(folder / TRAJECTORIES))
+        except ModelError:
+            raise
+        except (ValueError, KeyError, TypeError, OSError, EOFError, zipfile.BadZipFile) as exc:
             raise ModelError("results_dir", f"{folder} holds an unreadable run ({type(exc).__name__}: {exc})") from None
         missing = [n for n, r in results.runs.items() if r.ok and r.trajectory is None]
         if missing:
