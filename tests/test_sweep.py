@@ -95,6 +95,12 @@ def test_progress_prints_plain_lines_off_a_terminal():
     # An unreachable scheduler: refused after its 10 s connection timeout.
     (["--vary", "impact.speed=8:20:3", "--dask", "tcp://127.0.0.1:1"], "--dask: cannot reach"),
     ([], "--vary: give at least one"),
+    # Sizes that grew past 8.6 GB before they were killed (issue 12): refused before any variant is made.
+    (["--vary", "impact.speed=1:2:1000000000"], "--vary: 1,000,000,000 variants; at most 1,000,000"),
+    (["--vary", "impact.speed=1:2:10", "--sample", "lhs:1000000000"], "--sample: 1,000,000,000 variants"),
+    ([arg for k in ("vehicle.stiffness", "vehicle.damping", "impact.speed", "wall.stiffness", "wall.gap",
+                    "time.step", "time.duration", "vehicle.length", "vehicle.total_mass")
+      for arg in ("--vary", f"{k}*=1:2:9")], "--vary: 387,420,489 variants"),
     # Once a traceback (UnknownRun was not caught).
     (["--vary", "impact.speed=8:20:3", "--verify", "3", "--engines", "nosuch"], "--engines: unknown run 'nosuch'"),
 ])

@@ -13,6 +13,7 @@ is then not used; scipy.stats.qmc, seeded, so the same command gives the same va
 from __future__ import annotations
 
 import itertools
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -26,6 +27,8 @@ from ..studies.calibrate import apply
 
 CRUSH_KEYS = ("vehicle.crush.yield_force", "vehicle.crush.hardening")
 LHS_SEED = 0
+# A bound on one command's work and memory: every variant's parameters are held while it runs.
+MAX_VARIANTS = 1_000_000
 
 
 @dataclass(frozen=True)
@@ -77,15 +80,28 @@ def numeric_keys(model: Model) -> list[str]:
     return keys
 
 
-def sample(varies: list[Vary], how: str) -> list[dict[str, float]]:
-    """The variants' parameters: a grid, or lhs:N."""
+def size(varies: list[Vary], how: str) -> int:
+    """How many variants `sample` gives, counted without making them; ModelError for a
+    malformed --sample."""
     if how == "grid":
-        axes = [np.linspace(v.start, v.stop, v.count) for v in varies]
-        return [{v.name: float(x) for v, x in zip(varies, point)} for point in itertools.product(*axes)]
+        return math.prod(v.count for v in varies)
     kind, _, count = how.partition(":")
     if kind != "lhs" or not count.isdigit() or int(count) < 1:
         raise ModelError("--sample", f"{how!r}: expected grid or lhs:N with N >= 1")
-    unit = scipy.stats.qmc.LatinHypercube(len(varies), seed=LHS_SEED).random(int(count))
+    return int(count)
+
+
+def sample(varies: list[Vary], how: str) -> list[dict[str, float]]:
+    """The variants' parameters: a grid, or lhs:N; ModelError past MAX_VARIANTS, before
+    any of them is made."""
+    n = size(varies, how)
+    if n > MAX_VARIANTS:
+        raise ModelError("--vary" if how == "grid" else "--sample",
+                         f"{n:,} variants; at most {MAX_VARIANTS:,} in one sweep (split it, or sample it with lhs:N)")
+    if how == "grid":
+        axes = [np.linspace(v.start, v.stop, v.count) for v in varies]
+        return [{v.name: float(x) for v, x in zip(varies, point)} for point in itertools.product(*axes)]
+    unit = scipy.stats.qmc.LatinHypercube(len(varies), seed=LHS_SEED).random(n)
     return [{v.name: float(v.start + u * (v.stop - v.start)) for v, u in zip(varies, point)} for point in unit]
 
 
