@@ -9,6 +9,8 @@ import tempfile
 from collections.abc import Callable
 from pathlib import Path
 
+from crashval.reference import ModelError
+
 REPORTS = Path("reports")  # every command's default output root
 
 
@@ -17,6 +19,17 @@ def safe_name(name: str) -> str:
     and control characters become "_", and an empty name, "." or ".." becomes "unnamed"."""
     cleaned = re.sub(r"[\x00-\x1f\x7f/\\]", "_", name)[:120]
     return "unnamed" if cleaned in ("", ".", "..") else cleaned
+
+
+def output_folder(given: str | None, default: Path) -> Path:
+    """The folder a command writes into: --out as `given`, or `default` when not given;
+    ModelError naming --out for an empty one or one that exists and is no folder."""
+    if given == "":
+        raise ModelError("--out", "give a folder name (leave the option out for the default)")
+    out = Path(given) if given else default
+    if out.exists() and not out.is_dir():
+        raise ModelError("--out", f"{out} exists and is not a folder")
+    return out
 
 
 def default_out(name: str, prefix: str = "", suffix: str = "", under: Path = REPORTS) -> Path:
@@ -47,6 +60,21 @@ def write_atomically(folder: Path, files: dict[str, str]) -> None:
         for tmp, _ in staged:
             if os.path.exists(tmp):
                 os.unlink(tmp)
+
+
+def replace_file(path: Path, fill: Callable[[object], object]) -> None:
+    """Write a binary file whole or not at all: `fill(f)` writes into a temporary file
+    beside `path`, which is then renamed into place."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            fill(f)
+        os.chmod(tmp, 0o666 & ~umask())
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
 
 
 def replace_folder(out: Path, fill: Callable[[Path], object]) -> None:

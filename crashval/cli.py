@@ -26,7 +26,7 @@ import sys
 from pathlib import Path
 
 import crashval
-from crashval.comparisons.files import REPORTS, default_out
+from crashval.comparisons.files import REPORTS, default_out, output_folder
 from crashval.comparisons.regression import BaselineError, NotFinished
 from crashval.comparisons.render.summary import scenario_line, table, tables, verdict
 from crashval.comparisons.studies.calibrate import KEYS as CALIBRATION_KEYS
@@ -124,13 +124,7 @@ def _model(args: argparse.Namespace) -> crashval.Model:
 
 
 def _out(args: argparse.Namespace, default: Path) -> Path:
-    """--out, or `default`; BadInput if it names something that is not a folder."""
-    if args.out == "":
-        raise BadInput("--out: give a folder name (leave the option out for the default)")
-    out = Path(args.out) if args.out else default
-    if out.exists() and not out.is_dir():
-        raise BadInput(f"--out: {out} exists and is not a folder")
-    return out
+    return output_folder(args.out, default)
 
 
 def cmd_run(args: argparse.Namespace, command: str) -> int:
@@ -240,6 +234,9 @@ def main(argv: list[str] | None = None) -> int:
     except (BadInput, ModelError, BaselineError) as exc:
         print(f"crashval: error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:  # Ctrl-C: what was written is whole (files are renamed into place)
+        print("crashval: interrupted", file=sys.stderr)
+        return 130
     except BrokenPipeError:  # the reader left (`crashval presets | head`): no traceback
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 1

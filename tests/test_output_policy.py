@@ -181,3 +181,22 @@ def test_empty_options_and_unwritable_files_are_refused(tmp_path, refused, argv,
     argv = [a.replace("{o}", str(tmp_path / "o")).replace("reports/baselines", str(ROOT / "reports" / "baselines"))
             for a in argv]
     refused(argv, field, tmp_path / "o")
+
+
+@pytest.mark.slow
+def test_ctrl_c_ends_quietly_with_exit_130_and_nothing_half_written(tmp_path):
+    # It printed a KeyboardInterrupt traceback (issue 12).
+    import signal
+    import subprocess
+    import sys
+
+    out = tmp_path / "o"
+    proc = subprocess.Popen([sys.executable, "-m", "crashval", "run", "--preset", "seed", "--out", str(out)],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    for line in proc.stderr:  # interrupt it while an engine runs
+        if line.startswith("running pybullet"):
+            proc.send_signal(signal.SIGINT)
+            break
+    err = proc.stderr.read()
+    assert proc.wait() == 130 and "Traceback" not in err and err.strip().endswith("crashval: interrupted")
+    assert not out.exists() or not any(out.iterdir())  # interrupted before anything was written

@@ -27,7 +27,7 @@ from crashval.reference.trajectory import load as load_trajectories
 from crashval.reference.trajectory import save as save_trajectories
 
 from .. import extensions
-from ..files import write_atomically
+from ..files import replace_file, write_atomically
 from ..render import report, summary
 from ..status import Status
 
@@ -244,9 +244,11 @@ class Results:
         summary_text replaces summary.md's (a check writes its own); lead_html leads the
         report and `baseline`'s histories are overlaid in its figures."""
         folder = Path(folder)
+        # The histories first, whole (renamed into place): a results.json beside them means
+        # they are complete.
+        replace_file(folder / TRAJECTORIES, lambda f: save_trajectories(f, self.trajectories))
         write_atomically(folder, {"results.json": self.to_json(),
                                   "summary.md": summary_text if summary_text is not None else summary.markdown(self)})
-        save_trajectories(folder / TRAJECTORIES, self.trajectories)
         return self.report(folder, lead_html, baseline)
 
     def report(self, folder: str | Path, lead_html: str = "", baseline: dict[str, Any] | None = None) -> Path:
