@@ -78,6 +78,8 @@ def test_a_group_of_segments_is_scaled_alone_and_calibrated():
     (["--vary", "vehicle.stiffness@3:2", "--target", "max_crush_mm=400"], "a group is KEY@A:B"),
     (["--vary", "vehicle.stiffness@0:20", "--target", "max_crush_mm=400"], "segments 0 to 13"),
     (["--vary", "impact.speed@0:2", "--target", "max_crush_mm=400"], "groups are for"),
+    # Once ValueError: Residuals are not finite (issue 12).
+    (["--vary", "vehicle.stiffness", "--target", "olc_rear_g=20"], "--target: olc_rear_g is not defined for this scenario"),
 ])
 def test_bad_calibration_request_is_exit_2(tmp_path, refused, argv, field):
     refused(["calibrate", "--preset", "seed", *argv, "--out", str(tmp_path / "c.toml")], field, tmp_path / "c.toml")

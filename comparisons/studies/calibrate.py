@@ -18,7 +18,7 @@ import numpy as np
 import scipy.optimize
 import scipy.stats
 
-from crashval.reference import DEFINITIONS, Model, ModelError, compute, solve
+from crashval.reference import DEFINITIONS, Model, ModelError, compute, compute_with_notes, solve
 from crashval.reference.crush import scaled
 
 KEYS = ("vehicle.stiffness", "vehicle.damping", "wall.stiffness", "wall.damping", "impact.speed",
@@ -106,6 +106,11 @@ def check_request(model: Model, targets: dict[str, float], keys: list[str]) -> N
             raise ModelError("--vary", f"{key}: this scenario has no [[vehicle.crush]] law to vary")
     if len(set(keys)) != len(keys) or not keys:
         raise ModelError("--vary", "give each key once, at least one")
+    got, why = compute_with_notes(model, solve(model), names=list(targets))
+    for metric in targets:  # a residual of None / target is not a number: least_squares raised ValueError
+        if got[metric] is None:
+            raise ModelError("--target", f"{metric} is not defined for this scenario "
+                             f"({why.get(metric, 'no value')}): there is nothing to calibrate it to")
 
 
 @dataclass(frozen=True)
