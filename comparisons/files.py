@@ -29,6 +29,11 @@ def output_folder(given: str | None, default: Path) -> Path:
     out = Path(given) if given else default
     if out.exists() and not out.is_dir():
         raise ModelError("--out", f"{out} exists and is not a folder")
+    existing = next(p for p in [out, *out.absolute().parents] if p.exists())  # what would hold it
+    if not existing.is_dir():
+        raise ModelError("--out", f"{out} would be below {existing}, which is a file")
+    if not os.access(existing, os.W_OK | os.X_OK):
+        raise ModelError("--out", f"{out}: {existing} is not writable")
     return out
 
 

@@ -172,8 +172,8 @@ def cmd_check(args: argparse.Namespace, command: str) -> int:
     for option, path in (("--junit", args.junit), ("--summary", args.summary)):
         if path and (Path(path).is_dir() or not Path(path).resolve().parent.is_dir()):
             raise BadInput(f"{option}: {path} is a folder or in a folder that does not exist; give a file name")
-    if args.out and Path(args.out).exists() and not Path(args.out).is_dir():
-        raise BadInput(f"--out: {args.out} exists and is not a folder")
+    if args.out is not None:
+        output_folder(args.out, Path())
     result = crashval.check(args.baseline, args.scenario, args.tolerances, _progress, command)
     index = result.write(args.out, args.junit, args.summary)
     print(result.markdown())
@@ -240,6 +240,9 @@ def main(argv: list[str] | None = None) -> int:
     except BrokenPipeError:  # the reader left (`crashval presets | head`): no traceback
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 1
+    except OSError as exc:  # a place the checks above could not foresee (a full disk, /proc)
+        print(f"crashval: error: {exc.filename or 'output'}: {exc.strerror or exc}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

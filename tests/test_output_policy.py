@@ -200,3 +200,24 @@ def test_ctrl_c_ends_quietly_with_exit_130_and_nothing_half_written(tmp_path):
     err = proc.stderr.read()
     assert proc.wait() == 130 and "Traceback" not in err and err.strip().endswith("crashval: interrupted")
     assert not out.exists() or not any(out.iterdir())  # interrupted before anything was written
+
+
+@pytest.mark.parametrize("command", [["run", "--engines", "reference"], ["stability"], ["baseline", "--engines", "reference"],
+                                     ["converge", "--runs", "reference", "--steps", "1e-5,2e-5,4e-5"],
+                                     ["check", "reports/baselines/seed-front"]])
+def test_an_out_below_a_file_is_refused_before_any_work(tmp_path, refused, command):
+    # FileNotFoundError / NotADirectoryError tracebacks once, after the run (issue 12).
+    from conftest import ROOT
+
+    (tmp_path / "a-file").write_text("mine")
+    argv = [a.replace("reports/baselines", str(ROOT / "reports" / "baselines")) for a in command]
+    if argv[0] != "check":
+        argv += ["--preset", "seed-front"]
+    refused(argv + ["--out", str(tmp_path / "a-file" / "out")], "which is a file", tmp_path / "a-file" / "out")
+    assert (tmp_path / "a-file").read_text() == "mine"
+
+
+def test_an_out_the_system_will_not_create_is_one_line(refused):
+    # Under /proc: a traceback once; now the writing's own error, in one line.
+    refused(["stability", "--preset", "seed-front", "--out", "/proc/crashval-test"], "/proc/crashval-test",
+            "/proc/crashval-test")
