@@ -89,11 +89,9 @@ class Model:
             _check(len(values) == n - 1, name,
                    f"has {len(values)} values, expected {n - 1} (one per segment, masses - 1)")
         for k in self.stiffness:
-            _positive("vehicle.stiffness", k, "N/m")
-            _at_most("vehicle.stiffness", k, "N/m")
+            _stiffness("vehicle.stiffness", k)
         for c in self.damping:
-            _non_negative("vehicle.damping", c, "N s/m")
-            _at_most("vehicle.damping", c, "N s/m")
+            _damping("vehicle.damping", c)
         if self.crush:
             _check(len(self.crush) == n - 1, "vehicle.crush", f"has {len(self.crush)} laws, expected {n - 1}")
             for i, law in enumerate(self.crush):
@@ -109,18 +107,14 @@ class Model:
             _check(isinstance(o.anchor, int) and 0 <= o.anchor < n, "occupant.anchor",
                    f"must be a mass index from 0 to {n - 1}, got {o.anchor!r}")
             _non_negative("occupant.slack", o.slack, "m")
-            _positive("occupant.stiffness", o.stiffness, "N/m")
-            _at_most("occupant.stiffness", o.stiffness, "N/m")
-            _non_negative("occupant.damping", o.damping, "N s/m")
-            _at_most("occupant.damping", o.damping, "N s/m")
+            _stiffness("occupant.stiffness", o.stiffness)
+            _damping("occupant.damping", o.damping)
         _positive("impact.speed", self.speed, "m/s")
         _check(self.moving in ("all", "front"), "impact.moving",
                f"must be \"all\" or \"front\", got {self.moving!r}")
-        _positive("wall.stiffness", self.wall_stiffness, "N/m")
-        _at_most("wall.stiffness", self.wall_stiffness, "N/m")
-        _at_most("wall.damping", self.wall_damping, "N s/m")
+        _stiffness("wall.stiffness", self.wall_stiffness)
         _non_negative("wall.gap", self.gap, "m")
-        _non_negative("wall.damping", self.wall_damping, "N s/m")
+        _damping("wall.damping", self.wall_damping)
         _positive("time.duration", self.duration, "s")
         _positive("time.step", self.step, "s")
         _check(self.step <= self.duration, "time.step",
@@ -243,8 +237,14 @@ def _positive(field_name: str, value: float, unit: str) -> None:
     _check(math.isfinite(value) and value > 0, field_name, f"must be > 0 {unit}, got {value!r}")
 
 
-def _at_most(field_name: str, value: float, unit: str) -> None:
-    _check(value <= MAX_COEFFICIENT, field_name, f"must be <= {MAX_COEFFICIENT:.0e} {unit}, got {value!r}")
+def _stiffness(field_name: str, value: float) -> None:
+    _positive(field_name, value, "N/m")
+    _check(value <= MAX_COEFFICIENT, field_name, f"must be <= {MAX_COEFFICIENT:.0e} N/m, got {value!r}")
+
+
+def _damping(field_name: str, value: float) -> None:
+    _non_negative(field_name, value, "N s/m")
+    _check(value <= MAX_COEFFICIENT, field_name, f"must be <= {MAX_COEFFICIENT:.0e} N s/m, got {value!r}")
 
 
 def _non_negative(field_name: str, value: float, unit: str) -> None:

@@ -7,6 +7,20 @@ import pytest
 from crashval import engines, reference
 
 ROOT = Path(__file__).resolve().parent.parent
+# One mass at 3 m/s on the wall spring alone: a half-sine pulse with a closed form.
+ONE_MASS = """
+[vehicle]
+masses = [100.0]
+stiffness = 1.0
+damping = 0.0
+[impact]
+speed = 3.0
+[wall]
+stiffness = 5.0e6
+[time]
+duration = 0.02
+step = 1.0e-5
+"""
 SCENARIOS = {"seed": lambda: reference.load_preset("seed"),
              "seed-front": lambda: reference.load_preset("seed-front"),
              "seed-plastic": lambda: reference.load_preset("seed-plastic"),

@@ -1,9 +1,11 @@
-"""Where files go: under the folder the user names, or reports/; a scenario's name never
-chooses a place outside it (issue 12's output policy, its first part)."""
+"""Issue 12's cases: where files go (under the folder the user names, or reports/; a
+scenario's name never chooses a place outside it), what is never touched (a user's files,
+another application's database), and input that once crashed a command."""
 
 import os
 
 import pytest
+from conftest import ONE_MASS
 
 from crashval.cli import main
 from crashval.comparisons.files import safe_name
@@ -130,19 +132,6 @@ speed = 12.0
 stiffness = 5.0e6
 [time]
 duration = 0.15
-step = 1.0e-5
-"""
-ONE_MASS = """name = "one"
-[vehicle]
-masses = [100.0]
-stiffness = 1.0
-damping = 0.0
-[impact]
-speed = 3.0
-[wall]
-stiffness = 5.0e6
-[time]
-duration = 0.02
 step = 1.0e-5
 """
 

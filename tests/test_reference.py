@@ -5,23 +5,9 @@ import math
 
 import numpy as np
 import pytest
-from conftest import metrics, model, trajectory
+from conftest import ONE_MASS, metrics, model, trajectory
 
 from crashval import reference
-
-ONE_MASS = """
-[vehicle]
-masses = [100.0]
-stiffness = 1.0
-damping = 0.0
-[impact]
-speed = 3.0
-[wall]
-stiffness = 5.0e6
-[time]
-duration = 0.02
-step = 1.0e-5
-"""
 
 
 def test_one_mass_on_the_wall_spring_is_a_half_sine_pulse():
