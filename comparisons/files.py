@@ -21,7 +21,7 @@ def safe_name(name: str) -> str:
     return "unnamed" if cleaned in ("", ".", "..") else cleaned
 
 
-def output_folder(given: str | None, default: Path) -> Path:
+def output_folder(given: str | Path | None, default: Path) -> Path:
     """The folder a command writes into: --out as `given`, or `default` when not given;
     ModelError naming --out for an empty one or one that exists and is no folder."""
     if given == "":
@@ -48,17 +48,27 @@ def umask() -> int:
     return mask
 
 
+def _staged(path: Path, write: Callable[[object], object], mode: str) -> str:
+    """A temporary file beside `path` holding what `write(f)` wrote, readable as reports
+    are (mkstemp makes 0600); removed again if writing fails."""
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
+    try:
+        with os.fdopen(fd, mode) as f:
+            write(f)
+        os.chmod(tmp, 0o666 & ~umask())
+    except BaseException:
+        os.unlink(tmp)
+        raise
+    return tmp
+
+
 def write_atomically(folder: Path, files: dict[str, str]) -> None:
     """Write every file or none: each goes to a temporary name first, then is renamed."""
     folder.mkdir(parents=True, exist_ok=True)
     staged = []
     try:
         for name, text in files.items():
-            fd, tmp = tempfile.mkstemp(dir=folder, prefix=f".{name}.")
-            with os.fdopen(fd, "w") as f:
-                f.write(text)
-            os.chmod(tmp, 0o666 & ~umask())  # mkstemp makes 0600; reports are for sharing
-            staged.append((tmp, folder / name))
+            staged.append((_staged(folder / name, lambda f, text=text: f.write(text), "w"), folder / name))
         for tmp, final in staged:
             os.replace(tmp, final)
     finally:
@@ -71,11 +81,8 @@ def replace_file(path: Path, fill: Callable[[object], object]) -> None:
     """Write a binary file whole or not at all: `fill(f)` writes into a temporary file
     beside `path`, which is then renamed into place."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
+    tmp = _staged(path, fill, "wb")
     try:
-        with os.fdopen(fd, "wb") as f:
-            fill(f)
-        os.chmod(tmp, 0o666 & ~umask())
         os.replace(tmp, path)
     finally:
         if os.path.exists(tmp):

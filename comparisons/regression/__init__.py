@@ -12,7 +12,7 @@ from typing import Any
 from crashval import engines
 from crashval.reference import Model, ModelError, load_file
 
-from ..files import REPORTS, default_out, replace_files, replace_folder
+from ..files import REPORTS, default_out, output_folder, replace_files, replace_folder
 from ..verify.results import Results
 from ..verify.runs import run_all
 from . import outputs
@@ -42,9 +42,7 @@ def baseline(model: Model, runs: list[str], out: str | Path | None = None,
     an older baseline is replaced whole; one that holds anything else is refused
     (ModelError naming --out) unless `force`, and then only the baseline's own files are
     replaced: a user's file is never deleted."""
-    out = Path(out) if out else default_out(model.name, under=REPORTS / "baselines")
-    if out.exists() and not out.is_dir():
-        raise ModelError("--out", f"{out} exists and is not a folder")
+    out = output_folder(out, default_out(model.name, under=REPORTS / "baselines"))
     theirs = foreign_file(out) if out.exists() else None
     if theirs and not force:
         raise ModelError("--out", f"{out} holds files crashval did not write ({theirs.relative_to(out)}, ...); give "

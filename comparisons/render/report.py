@@ -13,7 +13,7 @@ from . import figures
 from .causes import causes
 from .html import bullets, escape, figure_html, html_table, page
 from .numbers import number
-from .summary import RATING_HEADER, comparison_notes, rating_rows, scenario_line, verdict
+from .summary import RATING_HEADER, comparison_notes, rating_rows, run_rows, scenario_line, verdict
 
 SEED_TERMS = [("max_crush_mm", "maximum crush"), ("max_front_penetration_mm", "front penetration (seed's \"crush depth\")"),
               ("peak_contact_force_kN", "peak wall force"), ("peak_deceleration_g", "peak deceleration"),
@@ -124,11 +124,9 @@ def _figures(results: Any, folder: Path, baseline: dict[str, Any] | None) -> str
 
 
 def _facts(results: Any) -> str:
-    def text(s: str) -> tuple[str, str]:  # wrapping text, not a number
-        return escape(s), ""
-    rows = [[escape(n), escape(r.status.value), "-" if r.wall_time_s is None else f"{r.wall_time_s:.3f}",
-             text(", ".join(f"{k} {v}" for k, v in r.versions.items())),
-             text("; ".join(f"{k}={v}" for k, v in r.settings.items()))] for n, r in results.runs.items()]
+    # The versions and settings are wrapping text, not numbers: no "num" class for them.
+    rows = [[escape(n), escape(status), wall, (escape(versions), ""), (escape(settings), "")]
+            for n, status, wall, versions, settings in run_rows(results)]
     return (html_table(["run", "status", "wall time (s)", "versions", "settings"], rows, numeric_from=2)
             + f"<p>crashval {escape(results.crashval_version)}, run {escape(results.created)}. Reproduce: "
             f"<code>{escape(results.command or 'crashval run')}</code></p>"

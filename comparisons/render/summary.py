@@ -57,6 +57,16 @@ def verdict(results: Any) -> str:
     return f"Verdict: {len(failed)} outside tolerance or not finished: " + ", ".join(failed) + "."
 
 
+RUN_HEADER = ["run", "status", "wall time s", "versions", "settings"]
+
+
+def run_rows(results: Any) -> list[list[str]]:
+    """Rows of RUN_HEADER: each run's status, wall time, versions and settings."""
+    return [[n, r.status.value, "-" if r.wall_time_s is None else f"{r.wall_time_s:.3f}",
+             ", ".join(f"{k} {v}" for k, v in r.versions.items()),
+             "; ".join(f"{k}={v}" for k, v in r.settings.items())] for n, r in results.runs.items()]
+
+
 RATING_HEADER = ["run", "history", "corridor", "phase", "magnitude", "slope", "overall", "grade",
                  "max error", "RMS error"]
 
@@ -131,10 +141,7 @@ def markdown(results: Any) -> str:
     known = causes(results)
     if known:
         out += ["## Why the engines differ", ""] + [f"- **{n}: {head}** {detail}" for n, head, detail in known] + [""]
-    rows = [[n, r.status.value, "-" if r.wall_time_s is None else f"{r.wall_time_s:.3f}",
-             ", ".join(f"{k} {v}" for k, v in r.versions.items()),
-             "; ".join(f"{k}={v}" for k, v in r.settings.items())] for n, r in runs.items()]
-    out += ["## Runs", "", table(["run", "status", "wall time s", "versions", "settings"], rows), ""]
+    out += ["## Runs", "", table(RUN_HEADER, run_rows(results)), ""]
     rows = [[k, u, d] for k, (u, d) in DEFINITIONS.items()]
     out += ["## Metric definitions", "", table(["metric", "unit", "definition"], rows), "",
             f"crashval {results.crashval_version}, {results.created}. Reproduce: `{results.command}`", ""]

@@ -14,7 +14,7 @@ from crashval import engines
 from crashval.reference import Model, ModelError
 from crashval.reference.scenario import to_toml
 
-from ..files import default_out
+from ..files import default_out, output_folder
 from . import chunk, cluster, page
 from .spec import Vary, parse_vary, sample
 from .store import Store, check_file
@@ -65,8 +65,6 @@ def _check(model: Model, vary: list[str], how: str, out: Path, db: Path, csv: st
         check_file(db)
     except ValueError as exc:
         raise ModelError("--db", str(exc)) from None
-    if out.exists() and not out.is_dir():
-        raise ModelError("--out", f"{out} is a file")
     if dask and dask != "local" and "://" not in dask and ":" not in dask:
         raise ModelError("--dask", f"{dask!r} is neither local nor a scheduler address (tcp://host:port)")
     if csv and (Path(csv).is_dir() or not Path(csv).resolve().parent.is_dir()):
@@ -88,7 +86,7 @@ def sweep(model: Model, vary: list[str], how: str = "grid", out: str | Path | No
     many finished variants spread over the space on `runs` (default: every default engine
     run but the reference); write OUT/index.html. ModelError for a request it cannot run."""
     requested = runs or engines.default_runs()
-    out = Path(out) if out else default_out(model.name, suffix="-sweep")
+    out = output_folder(out, default_out(model.name, suffix="-sweep"))
     db = Path(db) if db else out / "sweep.sqlite"
     varies = _check(model, vary, how, out, db, csv, dask, chunk_size, count, requested)
     runs = [n for n in dict.fromkeys(engines.canonical(n) for n in requested) if n != "reference"]

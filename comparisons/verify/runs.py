@@ -47,9 +47,10 @@ def stability(model: Model) -> dict[str, float]:
 
 
 def run_one(model: Model, name: str, reference_method: str = DEFAULT_METHOD,
-            progress: Callable[[str], None] = lambda s: None) -> Run:
+            progress: Callable[[str], None] = lambda s: None, limit: float | None = None) -> Run:
     """Run `name` on `model` (the reference with `reference_method`); a run that diverges,
-    goes unstable, is unsupported or fails is a Run with that status and why."""
+    goes unstable (its step above `limit`, default stable_step(model)), is unsupported or
+    fails is a Run with that status and why."""
     engine, variant, config = engines.parse(f"reference:{reference_method}" if name == "reference" else name)
     basis = None if name == "reference" else engines.variant_of(name).basis
     tolerance_basis = basis and ToleranceBasis(basis.kind, basis.reason, basis.safety)
@@ -68,7 +69,7 @@ def run_one(model: Model, name: str, reference_method: str = DEFAULT_METHOD,
     common = dict(name=name, engine=traj.engine, variant=traj.variant, settings=traj.settings, versions=traj.versions,
                   wall_time_s=wall_time, tolerance_basis=tolerance_basis, trajectory=traj)
     diverged, ratio = divergence(model, traj)
-    limit = stable_step(model)
+    limit = stable_step(model) if limit is None else limit
     where = (f"step {model.step:g} s is above the stability limit {limit:.6g} s of semi-implicit "
              f"Euler (2 / omega_max)" if model.step > limit else f"step {model.step:g} s")
     if diverged is not None:
@@ -93,7 +94,8 @@ def run_all(model: Model, names: list[str], progress: Callable[[str], None] = la
     `reference_method`), compare each with it, rate their histories, and (with
     `with_extensions`) add the material of each extension that applies to `model` (null
     keys where it does not, or when not asked for)."""
-    runs = {name: run_one(model, name, reference_method, progress) for name in names}
+    facts = stability(model)
+    runs = {name: run_one(model, name, reference_method, progress, facts["stable_step_s"]) for name in names}
     ref = runs["reference"]
     comparison, history_ratings = {}, {}
     for name in names[1:]:
@@ -106,7 +108,7 @@ def run_all(model: Model, names: list[str], progress: Callable[[str], None] = la
                                                  ratings.resampled(runs[name].trajectory))
     scenario = to_dict(model)
     scenario["description"] = model.description
-    return Results(scenario=scenario, stability=stability(model), runs=runs, comparison=comparison,
+    return Results(scenario=scenario, stability=facts, runs=runs, comparison=comparison,
                    ratings=history_ratings, crashval_version=crashval_version(),
                    created=datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
                    command=command, extensions=extensions.evaluate(model) if with_extensions else
