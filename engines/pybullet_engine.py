@@ -10,8 +10,8 @@ with a static box whose face is the wall at x = 0.
 Contact variants:
 - native: changeDynamics(contactStiffness=k_w, contactDamping=c_w). Bullet turns these into
   ERP/CFM and solves the contact implicitly, which acts as an extra damper of k_w dt.
-- exact: the same contact loaded from URDF with a negative damping (-1000 N s/m, which
-  Bullet accepts only from URDF): the solver then applies the explicit penalty force
+- exact: the same contact loaded from URDF with a negative damping d (accepted only from
+  URDF; exact_contact_damping): the solver then applies the explicit penalty force
   k_w p from the penetration at the start of the step, as the reference does. An
   implementation detail of Bullet's solver, not a physical setting: labelled so in every
   output. A wall damper c_w (the scenario's wall.damping) is then a joint force on the
@@ -36,7 +36,16 @@ from crashval.reference.crush import pack, step_forces
 from .base import MECHANISM, SAME_EQUATIONS, Basis, Engine, Variant, minus, said
 
 CONTACTS = ("native", "exact")
-EXACT_CONTACT_DAMPING = -1000.0  # N s/m in the URDF; measured: -1e6 gives the same history
+
+
+def exact_contact_damping(model: Model) -> float:
+    """The URDF contact damping d, N s/m, of the exact variant. Bullet forms its contact's
+    erp = k_w dt / (k_w dt + d) and cfm = 1 / (k_w dt + d); with k_w dt + d < 0 its solver
+    applies the explicit penalty force k_w p of the step's start, with k_w dt + d > 0 its
+    implicit soft contact (measured at k_w = 1e12 N/m, dt = 1e-5 s: d = -1.01e7 matches the
+    reference to 1.5e-13 of the peak force, d = -0.99e7 is 2 % off, -1000 was 52 % off).
+    -1000, or -20 k_w dt where that is lower, keeps k_w dt + d far below 0."""
+    return -max(1000.0, 20.0 * model.wall_stiffness * model.step)
 
 
 def sphere_radius(model: Model) -> float:
@@ -48,7 +57,7 @@ def sphere_radius(model: Model) -> float:
 
 @dataclass(frozen=True)
 class PyBulletSettings:
-    """contact: "native" (Bullet's soft contact) or "exact" (URDF damping -k_w dt)."""
+    """contact: "native" (Bullet's soft contact) or "exact" (exact_contact_damping's URDF damping)."""
 
     contact: str = "native"
 
@@ -94,7 +103,14 @@ def _urdf(model: Model, contact_damping: float) -> str:
         joints.append(f'<joint name="belt" type="prismatic"><parent link="m{o.anchor}"/><child link="occupant"/>'
                       f'<origin xyz="0 0 0"/><axis xyz="1 0 0"/>'
                       f'<limit lower="1" upper="-1" effort="0" velocity="1e9"/></joint>')
-    return '<?xml version="1.0"?><robot name="chain">' + "".join(links + joints) + "</robot>"
+    # One element a line: Bullet reads a URDF file in fixed-size pieces and corrupts a line
+    # longer than them (a 15-mass chain in one line loads; 60 masses, 20 kB, did not).
+    return '<?xml version="1.0"?>\n<robot name="chain">\n' + "\n".join(links + joints) + "\n</robot>\n"
+
+
+# PyBullet's client API carries at most MAX_DEGREE_OF_FREEDOM = 128 joint states of a body
+# (SharedMemoryPublic.h); measured: 127 prismatic links run, 128 fail in getJointStates.
+MAX_JOINTS = 127
 
 
 def run(model: Model, config: PyBulletSettings) -> Trajectory:
@@ -102,6 +118,10 @@ def run(model: Model, config: PyBulletSettings) -> Trajectory:
     import pybullet as p
 
     dt, steps, n = model.step, model.n_steps, model.n
+    links = n + (model.occupant is not None)
+    if links > MAX_JOINTS:
+        raise NotImplementedError(f"a chain of {links} links (masses and occupant): PyBullet reports the state of at "
+                                  f"most {MAX_JOINTS} joints of one body (its API's MAX_DEGREE_OF_FREEDOM is 128)")
     cid = p.connect(p.DIRECT)
     try:
         p.setGravity(0, 0, 0, physicsClientId=cid)
@@ -110,7 +130,7 @@ def run(model: Model, config: PyBulletSettings) -> Trajectory:
         wall_shape = p.createCollisionShape(p.GEOM_BOX, halfExtents=[half, half, half], physicsClientId=cid)
         wall = p.createMultiBody(baseMass=0, baseCollisionShapeIndex=wall_shape,
                                  basePosition=[-half, 0, 0], physicsClientId=cid)
-        contact_damping = EXACT_CONTACT_DAMPING if config.contact == "exact" else 0.0
+        contact_damping = exact_contact_damping(model) if config.contact == "exact" else 0.0
         with tempfile.TemporaryDirectory() as tmp:
             path = os.path.join(tmp, "chain.urdf")
             with open(path, "w") as f:
@@ -182,8 +202,8 @@ def run(model: Model, config: PyBulletSettings) -> Trajectory:
                                 "contactDamping": contact_damping if config.contact == "exact" else model.wall_damping,
                                 "wallDamping": model.wall_damping,
                                 "sphereRadius": sphere_radius(model),
-                                "note": ("URDF contact damping -1000 makes Bullet apply the explicit "
-                                         "penalty force: an implementation detail, not physics")
+                                "note": (f"URDF contact damping {contact_damping:g} (below -k_w dt) makes Bullet "
+                                         "apply the explicit penalty force: an implementation detail, not physics")
                                 if config.contact == "exact" else "Bullet's own soft contact (ERP/CFM)"})
 
 
@@ -211,7 +231,7 @@ def _native(model: Model, comparison: dict, settings: dict) -> tuple[str, str]:
 
 
 def _exact(model: Model, comparison: dict, settings: dict) -> tuple[str, str]:
-    return ("the URDF contact with damping -1000 N s/m",
+    return (f"the URDF contact with damping {exact_contact_damping(model):g} N s/m (below -k_w dt)",
             "makes Bullet apply the explicit penalty force, as the reference does. This is an implementation detail "
             f"of Bullet's solver, not physics. Peak force differs by {said(comparison['peak_contact_force_kN'].rel_diff, '.1e')} "
             "(relative).")

@@ -182,3 +182,44 @@ def test_an_occupant_belted_to_a_front_mass_is_the_reference_exactly(run_name, m
     ref, got = reference.solve(m, method), engines.run(m, run_name)
     assert np.max(np.abs(got.occupant_x - ref.occupant_x)) < 1e-9  # measured 3e-13 and 2e-13 m
     assert np.max(np.abs(got.x - ref.x)) < 1e-9
+
+
+def _seed_with(replace: dict[str, str]):
+    text = reference.preset_text("seed")
+    for old, new in replace.items():
+        assert old in text, old
+        text = text.replace(old, new)
+    return reference.load_text(text)
+
+
+@pytest.mark.parametrize("masses", [60, 64, 100, 127])
+def test_pybullet_builds_long_chains_and_matches_the_reference(masses):
+    # 60-65 and 100+ masses once failed with "Cannot load URDF file": Bullet corrupted the
+    # one-line URDF past about 20 kB. 127 links is the most its API reports (MAX_JOINTS).
+    m = _seed_with({"masses = 15": f"masses = {masses}", "duration = 0.15": "duration = 0.004"})
+    ref = engines.parse("reference")[0].run(m, engines.parse("reference")[2])
+    engine, _, config = engines.parse("pybullet:exact")
+    traj = engine.run(m, config)
+    scale = np.abs(ref.wall_force).max()
+    assert scale > 0 and np.abs(traj.wall_force - ref.wall_force).max() <= 1e-9 * scale  # the same equations
+
+
+@pytest.mark.parametrize("masses, occupant", [(128, False), (127, True), (reference.scenario.MAX_MASSES, False)])
+def test_pybullet_says_which_chains_it_cannot_hold(masses, occupant):
+    text = reference.preset_text("seed-occupant" if occupant else "seed")
+    m = reference.load_text(text.replace("masses = 15", f"masses = {masses}"))
+    engine, _, config = engines.parse("pybullet")
+    with pytest.raises(NotImplementedError, match=r"of 128 links|of 1000 links") as info:
+        engine.run(m, config)
+    assert "127 joints" in str(info.value)
+
+
+def test_pybullet_exact_with_a_very_stiff_wall_is_the_reference():
+    # A 1e12 N/m wall made k_w dt (1e7) outweigh the URDF damping -1000: Bullet then solved
+    # its contact implicitly, 52 % off in peak force. The damping now follows k_w dt.
+    m = _seed_with({"stiffness = 5.0e6": "stiffness = 1.0e12", "duration = 0.15": "duration = 0.02"})
+    ref = engines.parse("reference")[0].run(m, engines.parse("reference")[2])
+    engine, _, config = engines.parse("pybullet:exact")
+    traj = engine.run(m, config)
+    assert np.abs(traj.wall_force - ref.wall_force).max() <= 1e-9 * np.abs(ref.wall_force).max()
+    assert traj.settings["contactDamping"] == -20 * 1e12 * m.step
