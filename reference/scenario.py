@@ -49,6 +49,9 @@ else:  # pragma: no cover
     import tomli as tomllib
 
 MAX_MASSES = 1000
+# A scenario of MAX_MASSES masses, each segment with a crush curve of 100 points, is about
+# 4 MB of TOML; a larger file is refused before it is read (a 50 MB one took 23 s to parse).
+MAX_SCENARIO_BYTES = 8_000_000
 
 _SCHEMA: dict[str, Any] = {
     "name": str,
@@ -97,6 +100,9 @@ def load_file(path: str | Path) -> Model:
     """A scenario file as a Model; ModelError for a missing, unreadable or invalid file."""
     path = Path(path)
     try:
+        if path.stat().st_size > MAX_SCENARIO_BYTES:
+            raise ModelError(str(path), f"{path.stat().st_size} bytes; a scenario file may have up to "
+                             f"{MAX_SCENARIO_BYTES} bytes")
         text = path.read_text()
     except FileNotFoundError:
         raise ModelError(str(path), "no such scenario file") from None
@@ -107,6 +113,8 @@ def load_file(path: str | Path) -> Model:
 
 def load_text(text: str, default_name: str = "scenario", source: str = "scenario") -> Model:
     """TOML text as a Model (see the module docstring for the schema)."""
+    if len(text) > MAX_SCENARIO_BYTES:
+        raise ModelError(source, f"{len(text)} characters; a scenario may have up to {MAX_SCENARIO_BYTES}")
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:

@@ -24,7 +24,16 @@ from typing import Any
 
 import numpy as np
 
-from crashval.reference import METHODS, ORDERS, STABILITY, Model, Trajectory, energies, natural_frequencies
+from crashval.reference import (
+    METHODS,
+    ORDERS,
+    STABILITY,
+    Model,
+    ModelError,
+    Trajectory,
+    energies,
+    natural_frequencies,
+)
 from crashval.reference.integrators import integrate, stability
 
 OBSERVE_STEPS = 4000
@@ -39,6 +48,17 @@ GROWING = [m for m, s in STABILITY.items() if s == stability.NONE]
 UNCONDITIONAL = [m for m, s in STABILITY.items() if s == stability.UNCONDITIONAL]
 PREDICTED_AS = {m: module.STABILITY_AS for m, module in METHODS.items() if hasattr(module, "STABILITY_AS")}
 IMPLICIT_TEST_STEP = 1e-3  # s: the implicit methods must run at it without diverging
+# G is 2n x 2n, built from 2n + 1 one-step runs and bisected on for every method: the study's
+# time grows as about n^2.3 (benchmarks/bench_converge.py); at this size it takes half a minute.
+MAX_MASSES = 100
+
+
+def check_size(model: Model) -> None:
+    """ModelError naming vehicle.masses for a chain too long for the stability study."""
+    if model.n > MAX_MASSES:
+        raise ModelError("vehicle.masses", f"{model.n} masses: the stability study bisects on the 2n x 2n one-step "
+                         f"matrix of every method, which grows as about n^2.3 in time; allowed: 1 to {MAX_MASSES} "
+                         "masses (crashval run takes up to 1000)")
 
 
 def linear_cases(model: Model) -> dict[str, Model]:
