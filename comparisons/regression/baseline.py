@@ -11,6 +11,7 @@ from __future__ import annotations
 import csv
 import io
 import json
+import math
 from pathlib import Path
 from typing import Any
 
@@ -72,6 +73,11 @@ def read(folder: str | Path) -> dict[str, Any]:
             if unknown:  # metrics are extended, never renamed: an unknown one is not ours
                 raise BaselineError(f"BASELINE: {path}: run {name} has metrics this crashval does not know: "
                                     f"{', '.join(sorted(unknown))}")
+            for key, value in run["metrics"].items():
+                if value is not None and (isinstance(value, bool) or not isinstance(value, (int, float))
+                                          or not math.isfinite(value)):
+                    raise BaselineError(f"BASELINE: {path}: runs.{name}.metrics.{key} is {value!r}; allowed: a "
+                                        "finite number, or null for a metric that is not defined")
             run["histories"] = _read_histories(folder / "histories" / f"{_file_name(name)}.csv")
         from_dict(doc["scenario"], doc["scenario"].get("name", "baseline"))
     except BaselineError:
@@ -102,20 +108,3 @@ def _read_histories(path: Path) -> dict[str, np.ndarray]:
 
 def baseline_model(doc: dict[str, Any]) -> Model:
     return from_dict(doc["scenario"], doc["scenario"].get("name", "baseline"))
-
-
-def own_files(folder: Path) -> list[Path] | None:
-    """The files a baseline in `folder` consists of (baseline.json and the history CSV of
-    each of its runs), or None if `folder` holds no readable baseline.json."""
-    path = Path(folder) / "baseline.json"
-    try:
-        runs = json.loads(path.read_text())["runs"]
-        return [path] + [path.parent / "histories" / f"{_file_name(name)}.csv" for name in runs]
-    except (OSError, ValueError, KeyError, TypeError):
-        return None
-
-
-def foreign_file(folder: Path) -> Path | None:
-    """A file in `folder` that is not part of the baseline there (None if there is none)."""
-    ours = set(own_files(folder) or [])
-    return next((p for p in Path(folder).rglob("*") if not p.is_dir() and p not in ours), None)

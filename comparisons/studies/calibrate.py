@@ -111,6 +111,10 @@ def check_request(model: Model, targets: dict[str, float], keys: list[str]) -> N
         if got[metric] is None:
             raise ModelError("--target", f"{metric} is not defined for this scenario "
                              f"({why.get(metric, 'no value')}): there is nothing to calibrate it to")
+        if got[metric] * targets[metric] < 0:  # e.g. a negative peak force
+            raise ModelError("--target", f"{metric}={targets[metric]:g} has the opposite sign of the scenario's "
+                             f"{got[metric]:.6g}; the search scales the varied keys from the scenario's values: "
+                             "give a target of the same sign")
 
 
 @dataclass(frozen=True)

@@ -12,6 +12,7 @@ from crashval.reference import (
     DEFAULT_METHOD,
     DIVERGENCE_ENERGY_FACTOR,
     Model,
+    ModelError,
     compute_with_notes,
     divergence,
     natural_frequencies,
@@ -23,6 +24,17 @@ from .. import extensions
 from . import ratings
 from .compare import compare
 from .results import Results, Run, Status, ToleranceBasis
+
+
+def check_step(model: Model, allow_unstable: bool = False) -> Model:
+    """`model`, or ModelError naming time.step if its step is above semi-implicit Euler's
+    stability limit (2 / omega_max, the wall spring included) and that is not allowed."""
+    limit = stable_step(model)
+    if model.step > limit and not allow_unstable:
+        raise ModelError("time.step", f"{model.step:g} s is above the stability limit {limit:.6g} s of "
+                         "semi-implicit Euler (2 / omega_max, the wall spring included); allowed: "
+                         f"0 < step <= {limit:.6g} s, or pass --allow-unstable to watch it diverge")
+    return model
 
 
 def crashval_version() -> str:
