@@ -26,17 +26,16 @@ from crashval.reference import (
     load_preset,
     load_text,
     preset_names,
-    stable_step,
 )
 from crashval.reference.scenario import to_toml
 
 from . import regression, studies
 from . import sweep as sweeps
-from .files import default_out
+from .files import default_out, output_folder, write_text
 from .studies.calibrate import Calibration, check_request
 from .studies.calibrate import calibrate as find_factors
 from .verify.results import Results
-from .verify.runs import run_all, run_names
+from .verify.runs import check_step, run_all, run_names
 
 Progress = Callable[[str], None]
 
@@ -59,17 +58,6 @@ def load(source: str | Path | Model) -> Model:
         return load_file(source)
     raise ModelError("scenario", f"{source!r} is neither a preset ({', '.join(preset_names())}), a scenario file "
                      "nor TOML text")
-
-
-def check_step(model: Model, allow_unstable: bool = False) -> Model:
-    """`model`, or ModelError naming time.step if its step is above semi-implicit Euler's
-    stability limit (2 / omega_max, the wall spring included) and that is not allowed."""
-    limit = stable_step(model)
-    if model.step > limit and not allow_unstable:
-        raise ModelError("time.step", f"{model.step:g} s is above the stability limit {limit:.6g} s of "
-                         "semi-implicit Euler (2 / omega_max, the wall spring included); allowed: "
-                         f"0 < step <= {limit:.6g} s, or pass --allow-unstable to watch it diverge")
-    return model
 
 
 def _runs(requested: list[str] | None, option: str = "--engines") -> list[str]:
@@ -104,15 +92,17 @@ def run(model_or_name: str | Path | Model, engines: list[str] | None = None, met
 
 
 def converge(model_or_name: str | Path | Model, runs: list[str] | None = None, steps: list[float] | str | None = None,
-             out: str | Path | None = None, progress: Progress = _quiet) -> studies.ConvergenceResult:
+             out: str | Path | None = None, progress: Progress = _quiet, force: bool = False) -> studies.ConvergenceResult:
     """The convergence study (studies.converge), writing convergence.json, stability.json
-    and methods.html into `out`."""
-    return studies.converge(check_step(load(model_or_name)), runs, steps, out, progress)
+    and methods.html into `out` (into a folder holding files crashval did not write only
+    with `force`, as every command)."""
+    return studies.converge(check_step(load(model_or_name)), runs, steps, out, progress, force)
 
 
-def stability(model_or_name: str | Path | Model, out: str | Path | None = None) -> studies.StabilityResult:
+def stability(model_or_name: str | Path | Model, out: str | Path | None = None,
+              force: bool = False) -> studies.StabilityResult:
     """Predicted and observed stability limits of every reference method (studies.stability)."""
-    return studies.stability_study(check_step(load(model_or_name)), out)
+    return studies.stability_study(check_step(load(model_or_name)), out, force)
 
 
 def calibrate(model_or_name: str | Path | Model, targets: dict[str, float], vary: list[str],
@@ -128,13 +118,13 @@ def calibrate(model_or_name: str | Path | Model, targets: dict[str, float], vary
     out = Path(out) if out else default_out(model.name, suffix="-calibrated.toml")
     if out.is_dir():
         raise ModelError("--out", f"{out} is a folder; give a file name")
+    output_folder(str(out.parent), out.parent)
     described = ", ".join(f"{k}={v:g}" for k, v in targets.items())
     progress(f"calibrating {', '.join(vary)} of {model.name} to {described} ...")
     result = find_factors(model, targets, vary)
     calibrated = dataclasses.replace(result.model, name=f"{model.name}-calibrated",
                                      description=f"{model.name} calibrated to {described}")
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(to_toml(calibrated))
+    write_text(out, to_toml(calibrated))
     verification = run_all(calibrated, run_names(None), progress=progress) if verify and result.all_met else None
     return dataclasses.replace(result, model=calibrated, verification=verification)
 
@@ -154,6 +144,8 @@ def baseline(model_or_name: str | Path | Model, engines: list[str] | None = None
 
 
 def check(baseline_dir: str | Path, scenario: str | Path | None = None, tolerances: str | Path | None = None,
-          progress: Progress = _quiet, command: str = "") -> regression.CheckResult:
-    """Run a baseline's scenario (or `scenario`) and runs again and compare (regression.check)."""
-    return regression.check(baseline_dir, scenario, tolerances, progress, command)
+          progress: Progress = _quiet, command: str = "", out: str | Path | None = None,
+          force: bool = False) -> regression.CheckResult:
+    """Run a baseline's scenario (or `scenario`) and runs again and compare
+    (regression.check); `out` and `force`, the report's folder, are checked before."""
+    return regression.check(baseline_dir, scenario, tolerances, progress, command, out, force)

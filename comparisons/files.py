@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import ctypes
+import json
 import os
 import re
 import shutil
@@ -34,7 +36,25 @@ def output_folder(given: str | Path | None, default: Path) -> Path:
         raise ModelError("--out", f"{out} would be below {existing}, which is a file")
     if not os.access(existing, os.W_OK | os.X_OK):
         raise ModelError("--out", f"{out}: {existing} is not writable")
+    try:  # what os.access cannot tell (/proc, a read-only mount): an unnamed file, gone on close
+        tempfile.TemporaryFile(dir=existing).close()
+    except OSError as exc:
+        raise ModelError("--out", f"{out}: cannot create files in {existing} ({exc.strerror})") from None
     return out
+
+
+def output_file(given: str | Path | None, option: str) -> Path | None:
+    """The file an option such as --junit names (None when not given); ModelError naming
+    `option` for an empty name, a folder, or a missing or unwritable folder to hold it."""
+    if given is None:
+        return None
+    path = Path(given)
+    where = path.absolute().parent
+    if given == "" or path.is_dir():
+        raise ModelError(option, f"{given!r} is a folder; give a file name")
+    if not where.is_dir() or not os.access(where, os.W_OK | os.X_OK):
+        raise ModelError(option, f"{path}: the folder {where} does not exist or is not writable")
+    return path
 
 
 def default_out(name: str, prefix: str = "", suffix: str = "", under: Path = REPORTS) -> Path:
@@ -51,7 +71,10 @@ def umask() -> int:
 def _staged(path: Path, write: Callable[[object], object], mode: str) -> str:
     """A temporary file beside `path` holding what `write(f)` wrote, readable as reports
     are (mkstemp makes 0600); removed again if writing fails."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
+    try:
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.crashval-{os.getpid()}-")
+    except OSError as exc:  # the system's refusal, named by the file the user gave
+        raise OSError(exc.errno, exc.strerror, str(path)) from None
     try:
         with os.fdopen(fd, mode) as f:
             write(f)
@@ -62,26 +85,12 @@ def _staged(path: Path, write: Callable[[object], object], mode: str) -> str:
     return tmp
 
 
-def write_atomically(folder: Path, files: dict[str, str]) -> None:
-    """Write every file or none: each goes to a temporary name first, then is renamed."""
-    folder.mkdir(parents=True, exist_ok=True)
-    staged = []
-    try:
-        for name, text in files.items():
-            staged.append((_staged(folder / name, lambda f, text=text: f.write(text), "w"), folder / name))
-        for tmp, final in staged:
-            os.replace(tmp, final)
-    finally:
-        for tmp, _ in staged:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
-
-
-def replace_file(path: Path, fill: Callable[[object], object]) -> None:
-    """Write a binary file whole or not at all: `fill(f)` writes into a temporary file
-    beside `path`, which is then renamed into place."""
+def replace_file(path: Path, fill: Callable[[object], object], mode: str = "wb") -> None:
+    """Write one file whole or not at all: `fill(f)` writes into a temporary file beside
+    `path`, which is then renamed into place."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = _staged(path, fill, "wb")
+    remove_stale(path.parent)
+    tmp = _staged(path, fill, mode)
     try:
         os.replace(tmp, path)
     finally:
@@ -89,39 +98,139 @@ def replace_file(path: Path, fill: Callable[[object], object]) -> None:
             os.unlink(tmp)
 
 
-def replace_folder(out: Path, fill: Callable[[Path], object]) -> None:
-    """Build a folder with `fill(staging)` beside `out`, then put it in out's place: `out`
-    is either the old folder or the whole new one, never a mix. Only for an `out` that
-    holds nothing but what an earlier `fill` wrote (see replace_files)."""
-    out = out.resolve()
-    out.parent.mkdir(parents=True, exist_ok=True)  # the staging folder must be on out's file system
-    staging = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}."))
-    try:
-        fill(staging)
-        os.chmod(staging, 0o777 & ~umask())  # mkdtemp makes 0700; a baseline is for sharing
-        if out.exists():
-            shutil.rmtree(out)
-        os.replace(staging, out)
-    finally:
-        shutil.rmtree(staging, ignore_errors=True)
+def write_text(path: str | Path, text: str) -> None:
+    """`text` into the file `path`, whole or not at all."""
+    replace_file(Path(path), lambda f: f.write(text), "w")
 
 
-def replace_files(out: Path, old: list[Path], fill: Callable[[Path], object]) -> None:
-    """Write what `fill(staging)` writes into the existing folder `out`, file by file (each
-    renamed into place), after removing the files in `old` (the previous output's own) that
-    the new output does not have. Nothing else in `out` is touched."""
-    staging = Path(tempfile.mkdtemp(dir=out, prefix=".crashval."))
+# An output folder's manifest: {path relative to the folder: the part of crashval that wrote
+# it}. A folder whose every file is in its manifest is crashval's to replace.
+MANIFEST = ".crashval-manifest.json"
+_STAGING = re.compile(r"^\..*\.crashval-(\d+)-")  # ._staged's and publish's temporary names
+
+
+def manifest(out: Path) -> dict[str, str]:
     try:
-        fill(staging)
-        new = [p for p in staging.rglob("*") if p.is_file()]
-        keep = {out / p.relative_to(staging) for p in new}
-        for path in old:
-            if path not in keep and path.is_file():
-                path.unlink()
-        for path in new:
-            final = out / path.relative_to(staging)
-            final.parent.mkdir(parents=True, exist_ok=True)
-            os.chmod(path, 0o666 & ~umask())
-            os.replace(path, final)
+        doc = json.loads((Path(out) / MANIFEST).read_text())
+        return {str(k): str(v) for k, v in doc["files"].items()}
+    except (OSError, ValueError, KeyError, TypeError, AttributeError):
+        return {}
+
+
+def _files(folder: Path) -> set[str]:
+    return {p.relative_to(folder).as_posix() for p in folder.rglob("*") if p.is_file() or p.is_symlink()}
+
+
+def foreign(out: Path) -> str | None:
+    """A file in the folder `out` that crashval did not write (None if there is none)."""
+    if not Path(out).is_dir():
+        return None
+    ours = set(manifest(out)) | {MANIFEST}
+    return next((f for f in sorted(_files(Path(out))) if f not in ours
+                 and not any(_STAGING.match(part) for part in f.split("/"))), None)
+
+
+def check_out(out: Path, force: bool = False, option: str = "--out") -> None:
+    """ModelError naming `option` if `out` holds a file crashval did not write, unless `force`."""
+    theirs = foreign(out)
+    if theirs and not force:
+        raise ModelError(option, f"{out} holds files crashval did not write ({theirs}, ...); give a new or empty "
+                         "folder, or --force to replace only crashval's own files there")
+
+
+def remove_stale(folder: Path) -> None:
+    """Remove the temporary files and folders that a killed crashval left in `folder`."""
+    for entry in folder.iterdir() if folder.is_dir() else []:
+        found = _STAGING.match(entry.name)
+        if found and not _alive(int(found.group(1))):
+            shutil.rmtree(entry, ignore_errors=True) if entry.is_dir() else entry.unlink(missing_ok=True)
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def publish(out: str | Path, parts: dict[str, Callable[[Path], object]], force: bool = False,
+            whole: bool = True) -> Path:
+    """Write an output folder whole: each `parts[owner](staging)` writes its files into a
+    staging folder beside `out`; the files of other owners already in `out` are linked in,
+    and the staging folder then takes out's place in one atomic exchange (renameat2), so
+    `out` holds either the previous complete output or the new one, never a mix. Old files
+    of the same owners that the new output lacks are gone. A folder holding files crashval
+    did not write is refused (check_out) unless `force`; then, as for the folder the
+    command stands in and when not `whole` (a folder with a database in use), the new
+    files are renamed in one by one and nothing else is touched. Returns `out`."""
+    out = Path(out)
+    check_out(out, force)
+    in_place = out.is_dir() and (not whole or foreign(out) is not None
+                                 or Path.cwd().resolve().is_relative_to(out.resolve()))
+    old = manifest(out)
+    parent = out.absolute().parent
+    parent.mkdir(parents=True, exist_ok=True)
+    remove_stale(out if in_place else parent)
+    try:
+        staging = Path(tempfile.mkdtemp(dir=out if in_place else parent, prefix=f".{out.name}.crashval-{os.getpid()}-"))
+    except OSError as exc:  # the system's refusal, named by the folder the user gave
+        raise OSError(exc.errno, exc.strerror, str(out)) from None
+    try:
+        written: dict[str, str] = {}
+        for owner, fill in parts.items():
+            before = _files(staging)
+            fill(staging)
+            written.update(dict.fromkeys(_files(staging) - before, owner))
+        files = {**{f: o for f, o in old.items() if o not in parts and f not in written and (out / f).is_file()},
+                 **written}
+        (staging / MANIFEST).write_text(json.dumps({"files": dict(sorted(files.items()))}, indent=1) + "\n")
+        for path in [staging, *staging.rglob("*")]:
+            os.chmod(path, (0o777 if path.is_dir() else 0o666) & ~umask())  # mkdtemp's 0700 is for no one else
+        if in_place:
+            _move_in(staging, out, [f for f, o in old.items() if o in parts and f not in written], [*written, MANIFEST])
+        else:
+            for f in set(files) - set(written):
+                _link(out / f, staging / f)
+            _exchange(staging, out) if out.exists() else os.rename(staging, out)
     finally:
         shutil.rmtree(staging, ignore_errors=True)
+    return out
+
+
+def claim(out: Path, files: list[str], owner: str) -> None:
+    """Enter `files` (relative to the folder `out`, written there by `owner` directly, such
+    as a database) in out's manifest."""
+    entries = {**manifest(out), **dict.fromkeys(files, owner)}
+    write_text(Path(out) / MANIFEST, json.dumps({"files": dict(sorted(entries.items()))}, indent=1) + "\n")
+
+
+def _move_in(staging: Path, out: Path, dropped: list[str], new: list[str]) -> None:
+    for f in dropped:
+        (out / f).unlink(missing_ok=True)
+    for f in new:  # the manifest last: until it is in place, the new files are not yet crashval's
+        (out / f).parent.mkdir(parents=True, exist_ok=True)
+        os.replace(staging / f, out / f)
+
+
+def _link(source: Path, target: Path) -> None:
+    target.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        os.link(source, target)
+    except OSError:  # a file system without hard links
+        shutil.copy2(source, target)
+
+
+def _exchange(a: Path, b: Path) -> None:
+    """Swap the folders `a` and `b` atomically (Linux renameat2 RENAME_EXCHANGE); where the
+    system cannot, move `b` aside and `a` into its place, which leaves a moment without `b`."""
+    libc = ctypes.CDLL(None, use_errno=True)
+    renameat2 = getattr(libc, "renameat2", None)
+    if renameat2 is not None and renameat2(-100, os.fsencode(a), -100, os.fsencode(b), 2) == 0:  # AT_FDCWD
+        return
+    aside = Path(tempfile.mkdtemp(dir=b.parent, prefix=f".{b.name}.crashval-{os.getpid()}-old-"))
+    os.replace(b, aside / "old")
+    os.rename(a, b)
+    os.rename(aside, a)

@@ -26,7 +26,7 @@ import sys
 from pathlib import Path
 
 import crashval
-from crashval.comparisons.files import REPORTS, default_out, output_folder
+from crashval.comparisons.files import REPORTS, check_out, default_out, output_file, output_folder
 from crashval.comparisons.regression import BaselineError, NotFinished
 from crashval.comparisons.render.summary import scenario_line, table, tables, verdict
 from crashval.comparisons.studies.calibrate import KEYS as CALIBRATION_KEYS
@@ -53,11 +53,15 @@ def _parser() -> argparse.ArgumentParser:
     p = _Parser(prog="crashval", description="Cross-engine verification of lumped-mass crash models.")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
-    def command(name: str, text: str, out: str = "output folder (default: reports/<scenario name>)"):
+    def command(name: str, text: str, out: str = "output folder (default: reports/<scenario name>)", scenario=True):
         c = sub.add_parser(name, help=text)
-        c.add_argument("scenario", nargs="?", help="scenario TOML file (default: --preset seed)")
-        c.add_argument("--preset", help=f"a shipped scenario: {', '.join(preset_names())}")
+        if scenario:
+            c.add_argument("scenario", nargs="?", help="scenario TOML file (default: --preset seed)")
+            c.add_argument("--preset", help=f"a shipped scenario: {', '.join(preset_names())}")
         c.add_argument("--out", help=out)
+        if "folder" in out:
+            c.add_argument("--force", action="store_true", help="write into a folder that holds files crashval did "
+                           "not write (only crashval's own files there are replaced)")
         return c
 
     def listed(text: str) -> list[str]:
@@ -81,15 +85,13 @@ def _parser() -> argparse.ArgumentParser:
     base = command("baseline", "write a regression baseline (metrics JSON, 10 kHz history CSVs)",
                    "baseline folder (default: reports/baselines/<scenario name>)")
     base.add_argument("--engines", type=listed, help="comma-separated runs (default: the run command's)")
-    base.add_argument("--force", action="store_true", help="write into a folder that holds other files too "
-                      "(only the baseline's own files are replaced)")
-    check = sub.add_parser("check", help="run a baseline's scenario and runs, and compare with the baseline")
+    check = command("check", "run a baseline's scenario and runs, and compare with the baseline",
+                    "folder for the new run's report (default: reports/check-<scenario name>)", scenario=False)
     check.add_argument("baseline", help="a folder `crashval baseline` wrote")
     check.add_argument("--scenario", help="check this scenario file (the model as it now stands) instead")
     check.add_argument("--tolerances", help="TOML overriding the default tolerances")
     check.add_argument("--junit", help="write JUnit XML here")
     check.add_argument("--summary", help="write the Markdown summary here (e.g. $GITHUB_STEP_SUMMARY)")
-    check.add_argument("--out", help="folder for the new run's report (default: reports/check-<scenario name>)")
     cal = command("calibrate", "find the factors on chosen parameters that give target metrics (reference), "
                                "write the scenario, verify it on the engines",
                   "calibrated scenario file (default: reports/<name>-calibrated.toml)")
@@ -124,7 +126,9 @@ def _model(args: argparse.Namespace) -> crashval.Model:
 
 
 def _out(args: argparse.Namespace, default: Path) -> Path:
-    return output_folder(args.out, default)
+    out = output_folder(args.out, default)
+    check_out(out, args.force)
+    return out
 
 
 def cmd_run(args: argparse.Namespace, command: str) -> int:
@@ -133,7 +137,7 @@ def cmd_run(args: argparse.Namespace, command: str) -> int:
     results = crashval.run(model, args.engines, args.method, allow_unstable=args.allow_unstable, progress=_progress,
                            command=command)
     _progress("writing the report ...")
-    index = results.write(out)
+    index = results.write(out, force=args.force)
     print(f"# crashval: {model.name}\n\n{scenario_line(results)}\n\n{tables(results)}")
     print(f"Wrote {out / 'results.json'}, {out / 'summary.md'}, {out / 'trajectories.npz'} and {index}")
     return 0 if results.ok else 1
@@ -142,7 +146,7 @@ def cmd_run(args: argparse.Namespace, command: str) -> int:
 def cmd_converge(args: argparse.Namespace, command: str) -> int:
     model = _model(args)
     out = _out(args, default_out(model.name))
-    result = crashval.converge(model, args.runs, args.steps, out, _progress)
+    result = crashval.converge(model, args.runs, args.steps, out, _progress, args.force)
     print(result.order_table())
     print(f"Wrote {out / 'convergence.json'}, {out / 'stability.json'} and {result.page} in {result.seconds:.1f} s")
     return 0
@@ -150,7 +154,7 @@ def cmd_converge(args: argparse.Namespace, command: str) -> int:
 
 def cmd_stability(args: argparse.Namespace, command: str) -> int:
     model = _model(args)
-    result = crashval.stability(model, _out(args, default_out(model.name)))
+    result = crashval.stability(model, _out(args, default_out(model.name)), args.force)
     print(result.table())
     print(f"Wrote {result.path}")
     return 0
@@ -169,13 +173,9 @@ def cmd_baseline(args: argparse.Namespace, command: str) -> int:
 
 
 def cmd_check(args: argparse.Namespace, command: str) -> int:
-    for option, path in (("--junit", args.junit), ("--summary", args.summary)):
-        if path and (Path(path).is_dir() or not Path(path).resolve().parent.is_dir()):
-            raise BadInput(f"{option}: {path} is a folder or in a folder that does not exist; give a file name")
-    if args.out is not None:
-        output_folder(args.out, Path())
-    result = crashval.check(args.baseline, args.scenario, args.tolerances, _progress, command)
-    index = result.write(args.out, args.junit, args.summary)
+    output_file(args.junit, "--junit"), output_file(args.summary, "--summary")
+    result = crashval.check(args.baseline, args.scenario, args.tolerances, _progress, command, args.out, args.force)
+    index = result.write(args.out, args.junit, args.summary, args.force)
     print(result.markdown())
     print(f"Wrote {index}" + "".join(f", {p}" for p in (args.junit, args.summary) if p))
     return 0 if result.ok else 1
@@ -198,7 +198,7 @@ def cmd_calibrate(args: argparse.Namespace, command: str) -> int:
 def cmd_sweep(args: argparse.Namespace, command: str) -> int:
     result = crashval.sweep(_model(args), args.vary, args.sample, out=args.out, db=args.db, csv=args.csv,
                             dask=args.dask, chunk_size=args.chunk, all_metrics=args.all_metrics, count=args.verify,
-                            runs=args.engines, command=command)
+                            runs=args.engines, command=command, force=args.force)
     c = result.counts
     print(f"{c['variants']} variants ({c['computed']} computed now), "
           + ", ".join(f"{k}: {v}" for k, v in c.items() if k not in ("variants", "computed"))

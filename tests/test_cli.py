@@ -45,10 +45,10 @@ def test_seed_front_run_writes_results_and_summary(capsys, tmp_path):
 
 def test_difference_outside_tolerance_exits_1(capsys, tmp_path):
     code, stdout, _ = run(capsys, "run", "--preset", "seed-front", "--engines", "exudyn:expliciteuler",
-                          "--out", str(tmp_path))
+                          "--out", str(tmp_path / "out"))
     assert code == 1
     assert "FAIL" in stdout
-    results = json.loads((tmp_path / "results.json").read_text())
+    results = json.loads((tmp_path / "out" / "results.json").read_text())
     assert results["ok"] is False and not results["comparison"]["exudyn:expliciteuler"]["energy_balance_error_pct"]["ok"]
 
 
@@ -150,9 +150,9 @@ def test_installed_command_exits_2_without_traceback(tmp_path):
 def test_bounded_run_above_the_limit_is_unstable_not_a_result(capsys, write_scenario, tmp_path):
     # 1.05 x the limit: the one-sided wall keeps the seed bounded, yet its energy passes KE_0.
     path = write_scenario({"step = 1.0e-5": "step = 0.0083", "duration = 0.15": "duration = 0.5"})
-    code, stdout, _ = run(capsys, "run", str(path), "--engines", "reference", "--out", str(tmp_path),
+    code, stdout, _ = run(capsys, "run", str(path), "--engines", "reference", "--out", str(tmp_path / "out"),
                           "--allow-unstable")
-    entry = json.loads((tmp_path / "results.json").read_text())["runs"]["reference"]
+    entry = json.loads((tmp_path / "out" / "results.json").read_text())["runs"]["reference"]
     assert code == 1 and entry["status"] == "unstable" and entry["metrics"] == {}
     assert entry["max_energy_ratio"] > 1 and "only because the wall spring acts in contact alone" in entry["error"]
     assert re.search(r"\| peak_contact_force_kN +\| kN +\| unstable", stdout)
@@ -161,11 +161,11 @@ def test_bounded_run_above_the_limit_is_unstable_not_a_result(capsys, write_scen
 def test_outputs_are_readable_by_others(capsys, tmp_path):
     old = os.umask(0o022)
     try:
-        code, _, _ = run(capsys, "run", "--engines", "reference", "--out", str(tmp_path))
+        code, _, _ = run(capsys, "run", "--engines", "reference", "--out", str(tmp_path / "out"))
     finally:
         os.umask(old)
     assert code == 0
     for name in ("results.json", "summary.md"):
-        assert (tmp_path / name).stat().st_mode & 0o777 == 0o644
-    results = json.loads((tmp_path / "results.json").read_text())
-    assert results["command"] == f"crashval run --engines reference --out {tmp_path}"
+        assert (tmp_path / "out" / name).stat().st_mode & 0o777 == 0o644
+    results = json.loads((tmp_path / "out" / "results.json").read_text())
+    assert results["command"] == f"crashval run --engines reference --out {tmp_path / 'out'}"

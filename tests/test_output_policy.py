@@ -2,13 +2,15 @@
 scenario's name never chooses a place outside it), what is never touched (a user's files,
 another application's database), and input that once crashed a command."""
 
+import json
 import os
+import subprocess
 
 import pytest
 from conftest import ONE_MASS
 
 from crashval.cli import main
-from crashval.comparisons.files import safe_name
+from crashval.comparisons.files import MANIFEST, safe_name
 
 
 @pytest.mark.parametrize("name, folder", [("../../escaped", ".._.._escaped"), ("/abs/x", "_abs_x"), ("", "unnamed"),
@@ -210,3 +212,117 @@ def test_an_out_the_system_will_not_create_is_one_line(refused):
     # Under /proc: a traceback once; now the writing's own error, in one line.
     refused(["stability", "--preset", "seed-front", "--out", "/proc/crashval-test"], "/proc/crashval-test",
             "/proc/crashval-test")
+
+
+RUN_ARGS = ["run", "--preset", "seed-front", "--engines", "reference"]
+FOLDER_COMMANDS = {"run": RUN_ARGS, "converge": ["converge", "--preset", "seed-front", "--runs", "reference"],
+                   "stability": ["stability", "--preset", "seed-front"],
+                   "sweep": ["sweep", "--preset", "seed-front", "--vary", "impact.speed=10:12:2"]}
+
+
+@pytest.mark.parametrize("command", sorted(FOLDER_COMMANDS))
+def test_every_command_refuses_a_folder_with_user_files_and_with_force_keeps_them(tmp_path, refused, command):
+    from crashval.cli import main
+
+    folder = tmp_path / "mine"
+    files = _user_files(folder)
+    argv = FOLDER_COMMANDS[command] + ["--out", str(folder)]
+    refused(argv, "--out:", folder / MANIFEST)
+    assert {p: p.read_text() for p in folder.rglob("*") if p.is_file()} == files
+    for _ in range(2):  # the second time over its own earlier output
+        assert main(argv + ["--force"]) in (0, 1)
+        assert all(p.read_text() == text for p, text in files.items())
+        written = set(json.loads((folder / MANIFEST).read_text())["files"])
+        assert written and not written & {str(p.relative_to(folder)) for p in files}
+        assert all((folder / f).is_file() for f in written)
+    assert not [p for p in folder.rglob("*") if ".crashval-" in p.name and p.name != MANIFEST]  # no staging left
+
+
+def test_commands_share_a_folder_of_their_own_and_replace_only_their_part(tmp_path):
+    # run, converge and stability all default to reports/<name>: each keeps the others' files.
+    from crashval.cli import main
+
+    out = ["--out", str(tmp_path / "o")]
+    assert main(RUN_ARGS + out) == 0
+    assert main(FOLDER_COMMANDS["converge"] + out) == 0
+    owners = json.loads((tmp_path / "o" / MANIFEST).read_text())["files"]
+    assert owners["results.json"] == "run" and owners["index.html"] == "report" and owners["methods.html"] == "converge"
+    before = (tmp_path / "o" / "methods.html").stat().st_ino
+    assert main(RUN_ARGS + out) == 0  # no --force needed: every file there is crashval's
+    assert (tmp_path / "o" / "methods.html").stat().st_ino == before  # converge's page, linked in untouched
+    assert set(json.loads((tmp_path / "o" / MANIFEST).read_text())["files"]) == set(owners)
+
+
+def test_what_a_killed_command_left_is_removed_by_the_next_one(tmp_path):
+    from crashval.cli import main
+
+    dead = _dead_pid()
+    stale = tmp_path / f".o.crashval-{dead}-x"
+    (stale / "half").mkdir(parents=True)
+    alive = tmp_path / f".o.crashval-{os.getpid()}-y"  # a command still writing: left alone
+    alive.mkdir()
+    assert main(RUN_ARGS + ["--out", str(tmp_path / "o")]) == 0
+    assert not stale.exists() and alive.exists()
+
+
+def _dead_pid() -> int:
+    proc = subprocess.Popen(["true"])
+    proc.wait()
+    return proc.pid
+
+
+@pytest.mark.parametrize("command", ["stability", "converge"])
+@pytest.mark.parametrize("masses", [101, 1000])
+def test_a_chain_too_long_for_the_stability_study_is_refused_at_once(tmp_path, write_scenario, refused, command,
+                                                                      masses):
+    # 1000 masses ran past 600 s with no progress; the study's limit is stated and checked first.
+    import time
+
+    path = write_scenario({"masses = 15": f"masses = {masses}"})
+    start = time.perf_counter()
+    err = refused([command, str(path), "--out", str(tmp_path / "o")], "vehicle.masses", tmp_path / "o")
+    assert time.perf_counter() - start < 1.0 and "1 to 100 masses" in err
+
+
+def test_a_50_mb_scenario_is_refused_before_it_is_read(tmp_path, refused):
+    import time
+
+    path = tmp_path / "huge.toml"
+    path.write_text('name = "huge"\n' + "# padding\n" * 5_000_000)  # 50 MB
+    start = time.perf_counter()
+    err = refused(["run", str(path), "--out", str(tmp_path / "o")], str(path), tmp_path / "o")
+    assert time.perf_counter() - start < 1.0 and "up to 8000000 bytes" in err
+
+
+@pytest.fixture(scope="module")
+def seed_front_baseline(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("baseline") / "b"
+    assert main(BASELINE + ["--out", str(folder)]) == 0
+    return folder
+
+
+@pytest.mark.parametrize("change, field", [
+    (lambda d: d["runs"]["reference"]["metrics"].update(peak_contact_force_kN="big"),
+     "runs.reference.metrics.peak_contact_force_kN"),
+    (lambda d: d["scenario"]["time"].update(step=0.01), "time.step"),  # above the stability limit
+])
+def test_check_refuses_a_baseline_it_cannot_compare_with(tmp_path, seed_front_baseline, refused, change, field):
+    # A string metric was a TypeError traceback; a step above the limit ran, exit 1, files written.
+    import shutil
+
+    folder = tmp_path / "b"
+    shutil.copytree(seed_front_baseline, folder)
+    doc = json.loads((folder / "baseline.json").read_text())
+    change(doc)
+    (folder / "baseline.json").write_text(json.dumps(doc))
+    refused(["check", str(folder), "--out", str(tmp_path / "c")], field, tmp_path / "c")
+
+
+@pytest.mark.parametrize("argv, field", [
+    (["--target", "peak_contact_force_kN=-5"], "opposite sign"),  # exit 1 with a file written, once
+    (["--target", "peak_contact_force_kN=100", "--out", "/proc/x.toml"], "/proc"),  # a traceback, once
+])
+def test_calibrate_refuses_before_it_searches(tmp_path, refused, argv, field):
+    out = [] if "--out" in argv else ["--out", str(tmp_path / "cal.toml")]
+    refused(["calibrate", "--preset", "seed-front", "--vary", "wall.stiffness", *argv, *out], field,
+            tmp_path / "cal.toml")

@@ -10,13 +10,13 @@ from pathlib import Path
 from typing import Any
 
 from crashval import engines
-from crashval.reference import Model, ModelError, load_file
+from crashval.reference import Model, load_file
 
-from ..files import REPORTS, default_out, output_folder, replace_files, replace_folder
+from ..files import REPORTS, check_out, default_out, output_folder, publish, write_text
 from ..verify.results import Results
-from ..verify.runs import run_all
+from ..verify.runs import check_step, run_all
 from . import outputs
-from .baseline import BaselineError, baseline_model, foreign_file, own_files, read, write
+from .baseline import BaselineError, baseline_model, read, write
 from .check import (
     Case,
     Tolerances,
@@ -38,24 +38,16 @@ class NotFinished(RuntimeError):
 def baseline(model: Model, runs: list[str], out: str | Path | None = None,
              progress: Callable[[str], None] = lambda s: None, force: bool = False) -> Results:
     """Run `runs` on `model` and write their baseline to `out` (default
-    reports/baselines/<name>); NotFinished if a run did not finish. A folder that holds only
-    an older baseline is replaced whole; one that holds anything else is refused
-    (ModelError naming --out) unless `force`, and then only the baseline's own files are
-    replaced: a user's file is never deleted."""
+    reports/baselines/<name>) whole (files.publish: a folder holding files crashval did not
+    write is refused unless `force`, and a user's file is never deleted); NotFinished if a
+    run did not finish."""
     out = output_folder(out, default_out(model.name, under=REPORTS / "baselines"))
-    theirs = foreign_file(out) if out.exists() else None
-    if theirs and not force:
-        raise ModelError("--out", f"{out} holds files crashval did not write ({theirs.relative_to(out)}, ...); give "
-                         "a new or empty folder, or --force to replace only the baseline's own files there")
+    check_out(out, force)
     results = run_all(model, runs, progress=progress)
     failed = [n for n, r in results.runs.items() if not r.ok]
     if failed:
         raise NotFinished(f"no baseline written: {', '.join(failed)} did not finish")
-    here = Path.cwd()
-    if theirs or out.resolve() == here or out.resolve() in here.parents:  # never remove the folder we stand in
-        replace_files(out, own_files(out) or [], lambda staging: write(staging, results))
-    else:
-        replace_folder(out, lambda staging: write(staging, results))
+    publish(out, {"baseline": lambda staging: write(staging, results)}, force)
     return results
 
 
@@ -89,27 +81,31 @@ class CheckResult:
         return outputs.check_html(self.cases, self.baseline_path, self.versions, self.scenario)
 
     def write(self, out: str | Path | None = None, junit: str | Path | None = None,
-              summary: str | Path | None = None) -> Path:
+              summary: str | Path | None = None, force: bool = False) -> Path:
         """The new run's folder (default reports/check-<name>) with the check's summary.md
         and its verdict leading the report, the baseline overlaid; and, if named, the
         summary and the JUnit XML as files too. Returns the report's index path."""
         out = Path(out) if out else default_out(self.results.scenario["name"], prefix="check-")
         text = self.markdown()
-        index = self.results.write(out, summary_text=text, lead_html=self.html(), baseline=self.baseline)
+        index = self.results.write(out, summary_text=text, lead_html=self.html(), baseline=self.baseline, force=force)
         if summary:
-            Path(summary).write_text(text)
+            write_text(summary, text)
         if junit:
-            Path(junit).write_text(self.junit())
+            write_text(junit, self.junit())
         return index
 
 
 def check(baseline_dir: str | Path, scenario: str | Path | None = None, tolerances: str | Path | None = None,
-          progress: Callable[[str], None] = lambda s: None, command: str = "") -> CheckResult:
+          progress: Callable[[str], None] = lambda s: None, command: str = "", out: str | Path | None = None,
+          force: bool = False) -> CheckResult:
     """Run the baseline's scenario (or the file `scenario`, the model as it now stands) on
     the baseline's runs and compare with it, under the default tolerances or those of the
-    TOML file `tolerances`. BaselineError (or ModelError) for a bad baseline or file."""
+    TOML file `tolerances`. BaselineError (or ModelError) for a bad baseline or file, or
+    for a report folder `out` (default reports/check-<name>) that CheckResult.write would
+    refuse."""
     doc = read(baseline_dir)
-    model = load_file(scenario) if scenario else baseline_model(doc)
+    model = check_step(load_file(scenario) if scenario else baseline_model(doc))
+    check_out(output_folder(out, default_out(model.name, prefix="check-")), force)
     tol = load_tolerances(tolerances, model.step) if tolerances else default_tolerances(model.step)
     try:
         names = list(dict.fromkeys(["reference"] + [engines.canonical(n) for n in doc["runs"]]))

@@ -17,7 +17,7 @@ from crashval import engines
 from crashval.reference import Model, ModelError, stable_step
 from crashval.reference.scenario import to_dict
 
-from ..files import default_out, write_atomically
+from ..files import check_out, default_out, publish
 from ..render import methods_page
 from ..render.numbers import number
 from ..render.summary import table
@@ -51,15 +51,18 @@ class StabilityResult:
                 + table(["case", "method", "predicted limit s", "observed limit s", "observed - predicted"], rows))
 
 
-def stability_study(model: Model, out: str | Path | None = None) -> StabilityResult:
+def stability_study(model: Model, out: str | Path | None = None, force: bool = False) -> StabilityResult:
     """Predicted and observed stability limits of the reference's methods on `model`; with
-    `out`, written to OUT/stability.json."""
-    study = stability.study(model)
-    path = None
+    `out`, written to OUT/stability.json (files.publish; `force` as there)."""
+    stability.check_size(model)
     if out is not None:
-        write_atomically(Path(out), {"stability.json": json.dumps(study, indent=2) + "\n"})
-        path = Path(out) / "stability.json"
-    return StabilityResult(study, path)
+        check_out(Path(out), force)
+    study = stability.study(model)
+    if out is None:
+        return StabilityResult(study, None)
+    text = json.dumps(study, indent=2) + "\n"
+    return StabilityResult(study, publish(out, {"stability": lambda f: (f / "stability.json").write_text(text)},
+                                          force) / "stability.json")
 
 
 @dataclass(frozen=True)
@@ -110,7 +113,8 @@ def check_steps(model: Model, steps: list[float] | str | None) -> list[float]:
 
 
 def converge(model: Model, runs: list[str] | None = None, steps: list[float] | str | None = None,
-             out: str | Path | None = None, progress: Callable[[str], None] = lambda s: None) -> ConvergenceResult:
+             out: str | Path | None = None, progress: Callable[[str], None] = lambda s: None,
+             force: bool = False) -> ConvergenceResult:
     """Step sweeps of `runs` (default: engines.study_runs()) on `model` and on its
     contact-free version against the exact solution, and the stability study; writes
     OUT/convergence.json, OUT/stability.json and OUT/methods.html (OUT default
@@ -120,11 +124,13 @@ def converge(model: Model, runs: list[str] | None = None, steps: list[float] | s
         raise ModelError("scenario", "the convergence study measures errors against the exact solution, which covers "
                          "linear models only (no crush laws, no occupant)")
     steps = check_steps(model, steps)
+    stability.check_size(model)
     try:
         runs = list(dict.fromkeys(engines.canonical(n) for n in (runs or engines.study_runs())))
     except engines.UnknownRun as exc:
         raise ModelError("--runs", str(exc)) from None
     out = Path(out) if out else default_out(model.name)
+    check_out(out, force)
     start = time.perf_counter()
     finest: dict = {}
     progress(f"convergence of {model.name}: {len(runs)} runs x {len(steps)} steps")
@@ -138,8 +144,12 @@ def converge(model: Model, runs: list[str] | None = None, steps: list[float] | s
     stab = stability.study(model)
     document = {"crashval_version": crashval_version(), "scenario": to_dict(model), "steps": steps, "runs": seed,
                 "contact_free": {"scenario": to_dict(free_model), "steps": free_steps, "runs": smooth}}
-    write_atomically(out, {"convergence.json": json.dumps(document, indent=2) + "\n",
-                           "stability.json": json.dumps(stab, indent=2) + "\n"})
-    page = methods_page.build(model, seed, smooth, stab, finest, out)
-    return ConvergenceResult(document, StabilityResult(stab, out / "stability.json"), page,
+
+    def fill(folder: Path) -> None:
+        (folder / "convergence.json").write_text(json.dumps(document, indent=2) + "\n")
+        (folder / "stability.json").write_text(json.dumps(stab, indent=2) + "\n")
+        methods_page.build(model, seed, smooth, stab, finest, folder)
+
+    publish(out, {"converge": fill}, force)
+    return ConvergenceResult(document, StabilityResult(stab, out / "stability.json"), out / "methods.html",
                              time.perf_counter() - start)

@@ -14,7 +14,7 @@ from crashval import engines
 from crashval.reference import Model, ModelError
 from crashval.reference.scenario import to_toml
 
-from ..files import default_out, output_folder
+from ..files import check_out, claim, default_out, output_file, output_folder, publish
 from . import chunk, cluster, page
 from .spec import Vary, parse_vary, sample
 from .store import Store, check_file
@@ -41,7 +41,7 @@ class SweepResult:
 
 
 def _check(model: Model, vary: list[str], how: str, out: Path, db: Path, csv: str | None, dask: str | None,
-           chunk_size: int, count: int, runs: list[str]) -> list[Vary]:
+           chunk_size: int, count: int, runs: list[str], force: bool) -> list[Vary]:
     """The request's varies; ModelError naming the option for anything it cannot run, before
     anything is written."""
     if not vary:
@@ -59,6 +59,7 @@ def _check(model: Model, vary: list[str], how: str, out: Path, db: Path, csv: st
             engines.parse(name)
     except engines.UnknownRun as exc:
         raise ModelError("--engines", str(exc)) from None
+    check_out(out, force)
     if db.is_dir():
         raise ModelError("--db", f"{db} is a folder; give a file name")
     try:
@@ -67,8 +68,7 @@ def _check(model: Model, vary: list[str], how: str, out: Path, db: Path, csv: st
         raise ModelError("--db", str(exc)) from None
     if dask and dask != "local" and "://" not in dask and ":" not in dask:
         raise ModelError("--dask", f"{dask!r} is neither local nor a scheduler address (tcp://host:port)")
-    if csv and (Path(csv).is_dir() or not Path(csv).resolve().parent.is_dir()):
-        raise ModelError("--csv", f"{csv} is a folder or in a folder that does not exist; give a file name")
+    output_file(csv, "--csv")
     if dask and dask != "local":  # reach the scheduler before anything is written
         problem = cluster.reachable(dask)
         if problem:
@@ -79,16 +79,17 @@ def _check(model: Model, vary: list[str], how: str, out: Path, db: Path, csv: st
 def sweep(model: Model, vary: list[str], how: str = "grid", out: str | Path | None = None, db: str | Path | None = None,
           csv: str | None = None, dask: str | None = None, chunk_size: int = chunk.CHUNK, all_metrics: bool = False,
           count: int = 0, runs: list[str] | None = None, command: str = "",
-          progress=chunk.Progress) -> SweepResult:
+          progress=chunk.Progress, force: bool = False) -> SweepResult:
     """Run every variant of `model` that `vary` (KEY=START:STOP:COUNT or KEY*=...) and `how`
     (grid or lhs:N) give, `chunk_size` variants a batch call and a transaction, into the SQLite file
     `db` (default OUT/sweep.sqlite; resumed where it holds some); with `count`, verify that
     many finished variants spread over the space on `runs` (default: every default engine
-    run but the reference); write OUT/index.html. ModelError for a request it cannot run."""
+    run but the reference); write OUT/index.html (files.publish: `force` for a folder
+    holding files crashval did not write). ModelError for a request it cannot run."""
     requested = runs or engines.default_runs()
     out = output_folder(out, default_out(model.name, suffix="-sweep"))
     db = Path(db) if db else out / "sweep.sqlite"
-    varies = _check(model, vary, how, out, db, csv, dask, chunk_size, count, requested)
+    varies = _check(model, vary, how, out, db, csv, dask, chunk_size, count, requested, force)
     runs = [n for n in dict.fromkeys(engines.canonical(n) for n in requested) if n != "reference"]
     db.parent.mkdir(parents=True, exist_ok=True)
     meta = {"scenario": to_toml(model), "vary": " ".join(vary), "sample": how,
@@ -97,6 +98,8 @@ def sweep(model: Model, vary: list[str], how: str = "grid", out: str | Path | No
         store = Store(db, [v.name for v in varies], meta)
     except ValueError as exc:
         raise ModelError("--db", str(exc)) from None
+    if db.resolve().parent == out.resolve():
+        claim(out, [db.name], "sweep-db")
     try:
         counts = chunk.run(model, varies, how, store, dask=dask, chunk=chunk_size, histories=all_metrics,
                            progress=progress)
@@ -108,5 +111,6 @@ def sweep(model: Model, vary: list[str], how: str = "grid", out: str | Path | No
     checked = verify(model, varies, rows, count, runs) if count else None
     command = command or "crashval " + shlex.join(["sweep", "--preset", model.name] + sum(
         (["--vary", v] for v in vary), []) + ["--sample", how] + (["--all-metrics"] if all_metrics else []))
-    index = page.build(rows, [v.name for v in varies], meta, out, command, checked.html() if checked else "")
-    return SweepResult(counts, checked, db, Path(csv) if csv else None, index)
+    publish(out, {"sweep": lambda folder: page.build(rows, [v.name for v in varies], meta, folder, command,
+                                                     checked.html() if checked else "")}, force, whole=False)
+    return SweepResult(counts, checked, db, Path(csv) if csv else None, out / "index.html")

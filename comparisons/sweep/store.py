@@ -15,6 +15,7 @@ what an uninterrupted one does.
 from __future__ import annotations
 
 import csv
+import io
 import json
 import sqlite3
 from collections.abc import Iterable
@@ -22,6 +23,8 @@ from pathlib import Path
 from typing import Any
 
 from crashval.reference import DEFINITIONS
+
+from ..files import write_text
 
 
 def variant_key(params: dict[str, float]) -> str:
@@ -104,12 +107,13 @@ class Store:
         return [dict(zip(names, row)) for row in cursor]
 
     def export_csv(self, path: str | Path) -> None:
-        rows = self.rows()
-        with open(path, "w", newline="") as f:
-            writer = csv.writer(f)
-            names = ["idx"] + self.params + self.metrics + ["status", "reason"]
-            writer.writerow(names)
-            writer.writerows([[row[n] for n in names] for row in rows])
+        """Every row into the CSV file `path`, whole or not at all."""
+        buffer = io.StringIO()
+        writer = csv.writer(buffer)
+        names = ["idx"] + self.params + self.metrics + ["status", "reason"]
+        writer.writerow(names)
+        writer.writerows([[row[n] for n in names] for row in self.rows()])
+        write_text(path, buffer.getvalue())
 
     def close(self) -> None:
         self.db.close()

@@ -27,7 +27,7 @@ from crashval.reference.trajectory import load as load_trajectories
 from crashval.reference.trajectory import save as save_trajectories
 
 from .. import extensions
-from ..files import replace_file, write_atomically
+from ..files import publish
 from ..render import report, summary
 from ..status import Status
 
@@ -238,21 +238,26 @@ class Results:
         return results
 
     def write(self, folder: str | Path, summary_text: str | None = None, lead_html: str = "",
-              baseline: dict[str, Any] | None = None) -> Path:
-        """Write results.json and summary.md (both or neither), trajectories.npz, and the
-        report (index.html and its figures) into `folder`; return the index's path.
+              baseline: dict[str, Any] | None = None, force: bool = False) -> Path:
+        """Write results.json, summary.md, trajectories.npz and the report (index.html and
+        its figures) into `folder`, all or none (files.publish: a folder holding files
+        crashval did not write only with `force`); return the index's path.
         summary_text replaces summary.md's (a check writes its own); lead_html leads the
         report and `baseline`'s histories are overlaid in its figures."""
-        folder = Path(folder)
-        # The histories first, whole (renamed into place): a results.json beside them means
-        # they are complete.
-        replace_file(folder / TRAJECTORIES, lambda f: save_trajectories(f, self.trajectories))
-        write_atomically(folder, {"results.json": self.to_json(),
-                                  "summary.md": summary_text if summary_text is not None else summary.markdown(self)})
-        return self.report(folder, lead_html, baseline)
+        def data(staging: Path) -> None:
+            save_trajectories(staging / TRAJECTORIES, self.trajectories)
+            (staging / "results.json").write_text(self.to_json())
+            (staging / "summary.md").write_text(summary_text if summary_text is not None else summary.markdown(self))
+
+        publish(folder, {"run": data, "report": lambda staging: self._report(staging, lead_html, baseline)}, force)
+        return Path(folder) / "index.html"
 
     def report(self, folder: str | Path, lead_html: str = "", baseline: dict[str, Any] | None = None) -> Path:
-        """Write index.html and its figures into `folder` (no engine runs); return its path."""
-        sections = [ext.section for ext in extensions.EXTENSIONS if ext.present(self.extensions)]
-        return report.build(self, Path(folder), sections=sections, lead_html=lead_html, baseline=baseline)
+        """Write index.html and its figures into `folder` (no engine runs), replacing the
+        report there whole; return its path."""
+        publish(folder, {"report": lambda staging: self._report(staging, lead_html, baseline)})
+        return Path(folder) / "index.html"
 
+    def _report(self, folder: Path, lead_html: str, baseline: dict[str, Any] | None) -> None:
+        sections = [ext.section for ext in extensions.EXTENSIONS if ext.present(self.extensions)]
+        report.build(self, folder, sections=sections, lead_html=lead_html, baseline=baseline)

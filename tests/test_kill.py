@@ -1,0 +1,112 @@
+"""kill -9 at a random moment leaves each output folder whole: the previous complete result,
+or the new complete one, never a mix (issue 12). The sweep's own kill test is in test_sweep."""
+
+import hashlib
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from crashval import Results
+from crashval.comparisons.files import MANIFEST
+from crashval.comparisons.regression import read as read_baseline
+
+KILLS = 5
+RUN = ["run", "--preset", "seed-front", "--engines", "reference"]
+BASELINE = ["baseline", "--preset", "seed-front", "--engines", "reference"]
+
+
+def _state(folder: Path) -> dict[str, str] | None:
+    if not folder.exists():
+        return None
+    return {p.relative_to(folder).as_posix(): hashlib.sha256(p.read_bytes()).hexdigest()
+            for p in folder.rglob("*") if p.is_file()}
+
+
+def _complete(folder: Path, kind: str) -> bool:
+    """Every file present is in the manifest and the manifest's every file is present, and
+    what the command wrote reads back."""
+    listed = set(json.loads((folder / MANIFEST).read_text())["files"])
+    present = set(_state(folder)) - {MANIFEST}
+    assert listed == present, (listed ^ present)
+    if kind == "baseline":
+        read_baseline(folder)
+    else:
+        Results.read(folder)
+        assert (folder / "index.html").read_text().rstrip().endswith("</html>")
+    return True
+
+
+def _command(argv: list[str]) -> list[str]:
+    return [sys.executable, "-m", "crashval", *argv]
+
+
+def _kill_at(argv: list[str], seconds: float, cwd: Path) -> int:
+    proc = subprocess.Popen(_command(argv), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=cwd)
+    try:
+        proc.wait(timeout=seconds)  # it may finish first: then the folder must be the new one
+    except subprocess.TimeoutExpired:
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+    return proc.returncode
+
+
+def _timed(argv: list[str], cwd: Path) -> tuple[float, float]:
+    """When one complete run printed its last progress line (the writing follows it), and
+    when it ended, in s."""
+    start = time.perf_counter()
+    proc = subprocess.Popen(_command(argv), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, cwd=cwd,
+                            env=dict(os.environ, PYTHONUNBUFFERED="1"))
+    last = 0.0
+    for _ in proc.stderr:
+        last = time.perf_counter() - start
+    assert proc.wait() == 0
+    return last, time.perf_counter() - start
+
+
+def _kills(kind: str, folder: Path, seed: int) -> list[str]:
+    """Make a previous result in `folder`, time one complete run of the command, then kill it
+    at KILLS random moments, checking the folder after each; finally let it finish."""
+    base, out = folder / "base", folder / "out"
+    setup = {"run": [RUN + ["--out", str(out)]],
+             "baseline": [BASELINE + ["--out", str(out)]],
+             "check": [BASELINE + ["--out", str(base)], ["check", str(base), "--out", str(out)]],
+             "report": [RUN + ["--out", str(out)]]}[kind]
+    again = setup[-1] if kind != "report" else ["report", str(out)]
+    done = "baseline" if kind == "baseline" else "results"
+    for argv in setup:
+        subprocess.run(_command(argv), check=True, capture_output=True, cwd=folder)
+    last, whole = _timed(again, folder)
+    rng = np.random.default_rng(seed)
+    outcomes = []
+    for i in range(KILLS + (3 if kind == "run" else 0)):
+        target = out if i < KILLS else folder / f"first{i}"  # the run's last three: a first write
+        argv = again if i < KILLS else RUN + ["--out", str(target)]
+        previous = _state(target)
+        code = _kill_at(argv, rng.uniform(0.9 * last, 1.05 * whole), folder)
+        now = _state(target)
+        assert now == previous or _complete(target, done), (kind, i)
+        outcomes.append("previous" if now == previous else "finished" if code == 0 else "killed, new")
+    subprocess.run(_command(again), check=True, capture_output=True, cwd=folder)  # which cleans up after the kills
+    assert _complete(out, done)
+    assert not [p.name for p in folder.iterdir() if ".crashval-" in p.name]
+    print(f"{kind}: last progress line at {last:.1f} s, whole {whole:.1f} s; {', '.join(outcomes)}")
+    return outcomes
+
+
+@pytest.mark.slow
+def test_kill_9_leaves_the_previous_result_or_the_new_one(tmp_path):
+    # Two at a time, as this machine has two cores; each command in its own folder.
+    kinds = ["run", "baseline", "check", "report"]
+    for kind in kinds:
+        (tmp_path / kind).mkdir()
+    with ThreadPoolExecutor(2) as pool:
+        outcomes = dict(zip(kinds, pool.map(lambda k: _kills(k, tmp_path / k, kinds.index(k)), kinds)))
+    assert all(o.count("finished") < KILLS for o in outcomes.values()), outcomes  # each was killed at least once
