@@ -8,8 +8,9 @@ semi-implicit Euler, like the reference). Only the front link collides, through 
 with a static box whose face is the wall at x = 0.
 
 Contact variants:
-- native: changeDynamics(contactStiffness=k_w, contactDamping=c_w). Bullet turns these into
-  ERP/CFM and solves the contact implicitly, which acts as an extra damper of k_w dt.
+- native: changeDynamics(contactStiffness=k_w, contactDamping=0). Bullet turns these into
+  ERP/CFM and solves the contact implicitly (native_steps: the force from the end-of-step
+  penetration), which acts as an extra damper of about k_w dt.
 - exact: the same contact loaded from URDF with a negative damping d (accepted only from
   URDF; exact_contact_damping): the solver then applies the explicit penalty force
   k_w p from the penetration at the start of the step, as the reference does. An
@@ -23,15 +24,16 @@ over that step, so it is sample j, as the reference's F(x_j).
 
 from __future__ import annotations
 
-import dataclasses
 import os
 import tempfile
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
-from crashval.reference import Model, Trajectory, compute, solve
-from crashval.reference.crush import pack, step_forces
+from crashval.reference import Model, Trajectory, compute
+from crashval.reference.crush import commit, pack, step_forces
+from crashval.reference.integrators.forces import accelerations, initial_state, parameters
 
 from .base import MECHANISM, SAME_EQUATIONS, Basis, Engine, Variant, minus, said
 
@@ -199,7 +201,7 @@ def run(model: Model, config: PyBulletSettings) -> Trajectory:
                       versions={"pybullet": _version(), "pybullet_api": version},
                       settings={"contact": config.contact, "dt": dt, "steps": steps, "numSubSteps": 0,
                                 "contactSlop": 0, "contactStiffness": model.wall_stiffness,
-                                "contactDamping": contact_damping if config.contact == "exact" else model.wall_damping,
+                                "contactDamping": contact_damping, "wallBodyContactDamping": WALL_BODY_CONTACT_DAMPING,
                                 "wallDamping": model.wall_damping,
                                 "sphereRadius": sphere_radius(model),
                                 "note": (f"URDF contact damping {contact_damping:g} (below -k_w dt) makes Bullet "
@@ -213,21 +215,74 @@ def _version() -> str:
     return version("pybullet")
 
 
-def _contact_damper(model: Model) -> dict[str, float | None]:
-    """The reference with Bullet's implicit contact as an extra wall damper k_w dt."""
-    damped = dataclasses.replace(model, wall_damping=model.wall_damping + model.wall_stiffness * model.step)
-    return compute(model, solve(damped))
+# The static wall box keeps btCollisionObject's default contact damping, 0.1 N s/m, and
+# Bullet adds the two bodies' dampings (btManifoldResult): the native contact has it.
+WALL_BODY_CONTACT_DAMPING = 0.1
+
+
+@njit(cache=True)
+def native_steps(x, v, dt, n_steps, m, k, c, rest, kw, cw, bonded, crush, belt, d, X, V, A, W):
+    """Bullet's native contact on the chain, as its solver computes it, filling X, V, A, W.
+    Springs, belt and wall damper act from the step's start, as `run` applies them; the
+    contact impulse makes the end-of-step velocity v' and penetration p' = -(x_0 + v' dt)
+    satisfy F = k_w p' - d v' (ERP = k_w dt / (k_w dt + d), CFM = 1 / (k_w dt + d)):
+
+        F = (k_w p_free - d u) / (1 + (k_w dt^2 + d dt) / m_0),   F >= 0,
+
+    p_free the penetration after a step without it, u the free velocity (plus x_0 / dt while
+    the mass is still short of the wall: Bullet's speculative contact). The wall damper:
+    max(-c_w v_0, -k_w p) while p > 0, as in `run`."""
+    n = x.shape[0]
+    for j in range(n_steps + 1):
+        commit(x, k, rest, crush)
+        X[j] = x
+        V[j] = v
+        a = A[j]
+        accelerations(x, v, m, k, c, rest, 0.0, 0.0, False, crush, belt, a)
+        damper = 0.0
+        if cw > 0.0 and x[0] < 0.0:
+            damper = max(-cw * v[0], kw * x[0])
+        a[0] += damper / m[0]
+        free = v[0] + a[0] * dt
+        lead = free + x[0] / dt if x[0] > 0.0 else free
+        force = (kw * -(x[0] + free * dt) - d * lead) / (1.0 + (kw * dt * dt + d * dt) / m[0])
+        force = max(force, 0.0)
+        a[0] += force / m[0]
+        W[j] = damper + force
+        if j < n_steps:
+            for i in range(n):
+                v[i] += a[i] * dt
+                x[i] += v[i] * dt
+
+
+def native_trajectory(model: Model) -> Trajectory:
+    """Bullet's native contact on `model`, reproduced with the reference's forces (native_steps)."""
+    x, v = initial_state(model)
+    steps, n = model.n_steps, model.n
+    X, V, A = (np.empty((steps + 1, x.shape[0])) for _ in range(3))
+    W = np.empty(steps + 1)
+    native_steps(x.copy(), v.copy(), model.step, steps, *parameters(model), WALL_BODY_CONTACT_DAMPING, X, V, A, W)
+    occupant = {} if model.occupant is None else {"occupant_x": X[:, n], "occupant_v": V[:, n], "occupant_a": A[:, n]}
+    return Trajectory(t=np.arange(steps + 1) * model.step, x=X[:, :n], v=V[:, :n], a=A[:, :n], wall_force=W,
+                      engine="pybullet-native-model", **occupant)
+
+
+def native_prediction(model: Model) -> dict[str, float | None]:
+    """The metrics of native_trajectory: the native variant's predicted metrics."""
+    return compute(model, native_trajectory(model))
 
 
 def _native(model: Model, comparison: dict, settings: dict) -> tuple[str, str]:
     f, bal = comparison["peak_contact_force_kN"], comparison["energy_balance_error_pct"]
     relative = f.value / f.reference - 1 if f.reference else None
-    return (f"Bullet's contact acts as an extra damper k_w dt = {model.wall_stiffness * model.step:.3g} N s/m.",
-            f"Bullet solves the soft contact implicitly, from the penetration at the end of the step. Peak force "
-            f"{said(minus(f.value, f.reference), '+.4g')} kN ({said(relative, '+.3f', 100)} %); the reference with "
-            f"that damper predicts {said(minus(f.predicted, f.reference), '+.4g')} kN. The energy that damper removes "
-            f"shows up as a balance error of {said(bal.value, '.3g')} % (reference {said(bal.reference, '.3g')} %), "
-            "because the model has no such damper.")
+    return (f"Bullet solves its contact implicitly: about an extra wall damper k_w dt = "
+            f"{model.wall_stiffness * model.step:.3g} N s/m.",
+            "Bullet's contact force comes from the penetration at the end of the step (and the wall body's default "
+            f"contact damping, {WALL_BODY_CONTACT_DAMPING:g} N s/m), where the reference's comes from its start. Peak "
+            f"force {said(minus(f.value, f.reference), '+.4g')} kN ({said(relative, '+.3f', 100)} %); that solve, "
+            f"reproduced with the reference's forces, predicts {said(minus(f.predicted, f.reference), '+.4g')} kN. "
+            f"The energy it removes shows up as a balance error of {said(bal.value, '.3g')} % (reference "
+            f"{said(bal.reference, '.3g')} %), because the model has no such damper.")
 
 
 def _exact(model: Model, comparison: dict, settings: dict) -> tuple[str, str]:
@@ -239,8 +294,8 @@ def _exact(model: Model, comparison: dict, settings: dict) -> tuple[str, str]:
 
 ENGINE = Engine(
     "pybullet",
-    (Variant("", 1, Basis(MECHANISM, "Bullet's native soft contact is solved implicitly and acts as an extra wall "
-                             "damper k_w dt: predicted by the reference with that damper (a first-order model of "
-                             "Bullet's solver), x2", _contact_damper, 2.0), _native, default=True),
+    (Variant("", 1, Basis(MECHANISM, "Bullet's native soft contact is solved implicitly, from the end-of-step "
+                             "penetration (about an extra wall damper k_w dt): that solve reproduced with the "
+                             "reference's forces, x1", native_prediction, 1.0), _native, default=True),
      Variant("exact", 1, SAME_EQUATIONS, _exact, default=True)),
     settings, run, lambda name: "" if name == "native" else name)

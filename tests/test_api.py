@@ -49,7 +49,7 @@ def test_results_are_typed_and_results_json_is_their_serialisation(seed_report):
     assert doc["schema_version"] == 2 and doc == json.loads(results.to_json())
     entry = results.comparison["pybullet"]["peak_contact_force_kN"]
     assert isinstance(entry, crashval.MetricComparison) and entry.basis == "mechanism" and entry.ok
-    assert results.runs["pybullet"].tolerance_basis.safety == 2.0
+    assert results.runs["pybullet"].tolerance_basis.safety == 1.0  # an exact reproduction of its contact solve
     assert isinstance(results.ratings["exudyn"]["wall_force"], crashval.Rating)
     assert results.ok is doc["ok"] is True and results.failures() == []
 

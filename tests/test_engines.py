@@ -14,6 +14,12 @@ ENGINE_RUNS = ["exudyn", "exudyn:se-start", "pybullet", "pybullet:exact"]
 NO_STAGGERED_START = {"seed-occupant"}  # the staggered start is for the chain alone
 
 
+def _compare_model(m, run_name):
+    runs = {name: engines.parse(name)[0].run(m, engines.parse(name)[2]) for name in ("reference", run_name)}
+    return compare(m, run_name, reference.compute(m, runs["reference"]), reference.compute(m, runs[run_name]),
+                   runs["reference"], runs[run_name])
+
+
 def _compare(scenario, run_name):
     return compare(model(scenario), run_name, metrics(scenario, "reference"), metrics(scenario, run_name),
                    trajectory(scenario, "reference"), trajectory(scenario, run_name))
@@ -70,16 +76,29 @@ def test_seed_front_exudyn_differs_by_the_velocity_verlet_start_exactly(expected
     assert np.abs(ex.wall_force - vv.wall_force).max() < 1e-6  # N, of 2.4e5
 
 
-@pytest.mark.parametrize("scenario", [s for s in SCENARIOS if not model(s).wall_damping])
-def test_pybullet_native_differs_as_an_extra_contact_damper(scenario):
-    # Bullet's native contact must differ (a native run that silently matched would mean the
-    # variant is not what it says), lower the peak force, and sit within 1 % of the
-    # difference predicted by a k_w dt wall damper (measured: within 0.8 %). Not with a
-    # wall damper: there the peak is the damper's jump c_w v at first touch (seed-claims).
-    entry = _compare(scenario, "pybullet")["peak_contact_force_kN"]
-    diff, predicted = entry.value - entry.reference, entry.predicted - entry.reference
-    assert predicted < 0 and diff < 0
-    assert diff / predicted == pytest.approx(1, abs=0.01)
+@pytest.mark.parametrize("scenario", SCENARIOS)
+def test_pybullet_native_is_its_implicit_contact_solve_to_rounding(scenario):
+    # Bullet's native contact is reproduced step by step (pybullet_engine.native_steps): the
+    # force from the end-of-step penetration, with the wall body's default 0.1 N s/m. It
+    # must still differ from the reference (a native run that silently matched would mean
+    # the variant is not what it says). The first-order model before it, an extra k_w dt
+    # wall damper, was 0.8 % off on the seed and failed runs of one to three steps.
+    from crashval.engines.pybullet_engine import native_trajectory
+
+    bullet, ref = trajectory(scenario, "pybullet"), trajectory(scenario, "reference")
+    solve = native_trajectory(model(scenario))
+    peak = np.abs(ref.wall_force).max()
+    assert np.abs(bullet.wall_force - solve.wall_force).max() <= 1e-9 * peak
+    assert np.abs(bullet.x - solve.x).max() <= 1e-9 * model(scenario).length
+    assert np.abs(bullet.wall_force - ref.wall_force).max() > 1e-4 * peak
+
+
+@pytest.mark.parametrize("steps", [1, 2, 3, 100])
+def test_pybullet_native_passes_on_runs_of_a_few_steps(steps):
+    # With the damper model, these failed their tolerance (exit 1) on five metrics at one step.
+    m = _seed_with({"duration = 0.15": f"duration = {steps * 1e-5!r}"})
+    result = _compare_model(m, "pybullet")
+    assert all(e.ok for e in result.values()), {k: (e.value, e.reference) for k, e in result.items() if not e.ok}
 
 
 def test_pybullet_native_history_differs_from_exact():
@@ -158,9 +177,13 @@ def test_a_damped_wall_never_pulls(run_name):
     leaving = (traj.v[:, 0] > 0) & (traj.x[:, 0] < 0)
     # Where the clamp holds, the contact and the held damper cancel to rounding (pybullet:exact:
     # -3e-10 N of 2.7e5 N). Bullet's native contact is k_w p at the step's end, the damper
-    # is held at -k_w p of its start: they may leave about -k_w dt v (17.5 N; measured
-    # -17.9 N), bounded here with the safety 2 of that first-order model of Bullet's solver.
-    slack = 2 * m.wall_stiffness * m.step * traj.v[:, 0].max() if run_name == "pybullet" else 1e-12 * traj.wall_force.max()
+    # is held at -k_w p of its start: they may leave about -k_w dt v (measured -17.9 N),
+    # which its reproduced contact solve (native_steps) shows too.
+    slack = 1e-12 * traj.wall_force.max()
+    if run_name == "pybullet":
+        from crashval.engines.pybullet_engine import native_trajectory
+
+        slack += -native_trajectory(m).wall_force.min()
     assert leaving.any() and traj.wall_force.min() >= -slack
 
 
@@ -223,3 +246,11 @@ def test_pybullet_exact_with_a_very_stiff_wall_is_the_reference():
     traj = engine.run(m, config)
     assert np.abs(traj.wall_force - ref.wall_force).max() <= 1e-9 * np.abs(ref.wall_force).max()
     assert traj.settings["contactDamping"] == -20 * 1e12 * m.step
+
+
+def test_the_schema_limit_is_what_the_reference_and_exudyn_build():
+    # 1000 masses (reference.scenario.MAX_MASSES): both build and agree; PyBullet's own limit
+    # is 127 links, said as unsupported above.
+    m = _seed_with({"masses = 15": f"masses = {reference.scenario.MAX_MASSES}", "duration = 0.15": "duration = 0.002"})
+    ref, exu = engines.run(m, "reference"), engines.run(m, "exudyn")
+    assert ref.x.shape[1] == 1000 and np.abs(exu.wall_force - ref.wall_force).max() <= 1e-9 * ref.wall_force.max()

@@ -40,7 +40,7 @@ def test_seed_report_holds_every_section_figure_and_claim(seed_report, expected)
     assert force["inside"] == {"all": False, "front": True}
     expected("seed.claims.peak_contact_force_all_kN", force["values"]["all"])
     # The known causes, each with its number.
-    assert "extra damper k_w dt = 50 N s/m" in page
+    assert "extra wall damper k_w dt = 50 N s/m" in page
     assert "velocity Verlet samples velocities half a step" in page
     assert "implementation detail" in page
     # Nothing from a network: no external scripts, styles, fonts or images.
