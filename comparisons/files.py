@@ -23,23 +23,24 @@ def safe_name(name: str) -> str:
     return "unnamed" if cleaned in ("", ".", "..") else cleaned
 
 
-def output_folder(given: str | Path | None, default: Path) -> Path:
-    """The folder a command writes into: --out as `given`, or `default` when not given;
-    ModelError naming --out for an empty one or one that exists and is no folder."""
+def output_folder(given: str | Path | None, default: Path, option: str = "--out") -> Path:
+    """The folder a command writes into: --out (or `option`) as `given`, or `default` when
+    not given; ModelError naming the option for an empty one, one that exists and is no
+    folder, or one that cannot be made or written."""
     if given == "":
-        raise ModelError("--out", "give a folder name (leave the option out for the default)")
+        raise ModelError(option, "give a folder name (leave the option out for the default)")
     out = Path(given) if given else default
     if out.exists() and not out.is_dir():
-        raise ModelError("--out", f"{out} exists and is not a folder")
+        raise ModelError(option, f"{out} exists and is not a folder")
     existing = next(p for p in [out, *out.absolute().parents] if p.exists())  # what would hold it
     if not existing.is_dir():
-        raise ModelError("--out", f"{out} would be below {existing}, which is a file")
+        raise ModelError(option, f"{out} would be below {existing}, which is a file")
     if not os.access(existing, os.W_OK | os.X_OK):
-        raise ModelError("--out", f"{out}: {existing} is not writable")
+        raise ModelError(option, f"{out}: {existing} is not writable")
     try:  # what os.access cannot tell (/proc, a read-only mount): an unnamed file, gone on close
         tempfile.TemporaryFile(dir=existing).close()
     except OSError as exc:
-        raise ModelError("--out", f"{out}: cannot create files in {existing} ({exc.strerror})") from None
+        raise ModelError(option, f"{out}: cannot create files in {existing} ({exc.strerror})") from None
     return out
 
 

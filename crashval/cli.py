@@ -12,9 +12,9 @@
                    [--all-metrics] [--verify N] [--engines NAME,...] [--out DIR] [--db FILE] [--csv FILE]
                    [--dask ADDRESS|local] [--chunk N]
     crashval presets
-
-Exit codes: 0 every run within tolerance, 1 a difference outside tolerance (or a run that
-diverged or failed), 2 bad input (one line on stderr naming the field, nothing written).
+Each command that writes a folder takes --force (README: what is never touched). Exit codes:
+0 every run within tolerance, 1 a difference outside tolerance (or a run that diverged or
+failed), 2 bad input (one line on stderr naming the field, nothing written), 130 Ctrl-C.
 """
 
 from __future__ import annotations

@@ -3,10 +3,18 @@ from functools import cache
 from pathlib import Path
 
 import pytest
+from hypothesis import HealthCheck, settings
 
 from crashval import engines, reference
 
 ROOT = Path(__file__).resolve().parent.parent
+# The hostile-input suite (test_hostile.py): 35 examples a test by default, about a minute
+# for both; --hypothesis-profile=thorough for ten times as many. No example database: each
+# run draws afresh, and nothing is left in the checkout.
+settings.register_profile("crashval", max_examples=35, deadline=None, database=None,
+                          suppress_health_check=[HealthCheck.too_slow])
+settings.register_profile("thorough", parent=settings.get_profile("crashval"), max_examples=350)
+settings.load_profile("crashval")
 # One mass at 3 m/s on the wall spring alone: a half-sine pulse with a closed form.
 ONE_MASS = """
 [vehicle]

@@ -5,8 +5,8 @@ values in any field, and hostile options on every subcommand. Whatever the input
 - nothing is written outside the output root: the folder given with --out (or reports/
   by default) and the files named by --junit, --summary, --csv and --db.
 
-Examples per test: HOSTILE_EXAMPLES below (the default profile, about a minute in all);
-`pytest tests/test_hostile.py --hypothesis-profile=thorough` runs 10 x as many, and
+Examples per test: the "crashval" profile's (tests/conftest.py: 35, about a minute for both
+tests); `pytest tests/test_hostile.py --hypothesis-profile=thorough` runs 10 x as many, and
 `--hypothesis-show-statistics` prints how many ran and how they ended.
 """
 
@@ -19,15 +19,11 @@ from pathlib import Path
 
 import pytest
 import tomllib
-from hypothesis import HealthCheck, given, settings
+from hypothesis import given
 from hypothesis import strategies as st
 
 from crashval import reference
 from crashval.cli import main
-
-HOSTILE_EXAMPLES = {"scenarios": 30, "options": 40}
-settings.register_profile("thorough", max_examples=10 * max(HOSTILE_EXAMPLES.values()))
-COMMON = {"deadline": None, "suppress_health_check": [HealthCheck.too_slow], "database": None}
 
 SEED = tomllib.loads(reference.preset_text("seed"))
 # Short and small, so that a valid example runs in well under a second before its report.
@@ -112,7 +108,6 @@ def sandbox():
         yield here
 
 
-@settings(max_examples=HOSTILE_EXAMPLES["scenarios"], **COMMON)
 @given(text=scenarios(), run=st.sampled_from(["reference", "reference", "exudyn", "pybullet:exact"]),
        out=st.sampled_from([None, "o", "o/deeper"]))
 def test_generated_scenarios_keep_the_contract(text, run, out):
@@ -158,7 +153,6 @@ def command_lines(draw) -> tuple[list[str], str | None]:
     return argv, out
 
 
-@settings(max_examples=HOSTILE_EXAMPLES["options"], **COMMON)
 @given(line=command_lines())
 def test_generated_options_keep_the_contract(line, seed_small_outputs):
     argv, out = line

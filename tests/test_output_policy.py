@@ -165,6 +165,8 @@ def test_degenerate_models_in_every_study(tmp_path, write_scenario, command, sce
     (["converge", "--runs", ",", "--out", "{o}"], "--runs: give at least one run name"),
     (["check", "reports/baselines/seed", "--junit", "{o}/missing/j.xml", "--out", "{o}"], "--junit:"),  # a traceback
     (["check", "reports/baselines/seed", "--summary", "{o}/missing/s.md", "--out", "{o}"], "--summary:"),  # after writing
+    (["sweep", "--preset", "seed-front", "--vary", "impact.speed=10:12:2", "--db", "/proc/x.sqlite", "--out", "{o}"],
+     "--db: /proc"),  # sqlite3.OperationalError, found by hand after the issue
 ])
 def test_empty_options_and_unwritable_files_are_refused(tmp_path, refused, argv, field):
     from conftest import ROOT

@@ -7,6 +7,7 @@ cluster), the SQLite store (store), the engines across the space (verify), the p
 from __future__ import annotations
 
 import shlex
+import sqlite3
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -62,6 +63,7 @@ def _check(model: Model, vary: list[str], how: str, out: Path, db: Path, csv: st
     check_out(out, force)
     if db.is_dir():
         raise ModelError("--db", f"{db} is a folder; give a file name")
+    output_folder(str(db.absolute().parent), db.parent, "--db")
     try:
         check_file(db)
     except ValueError as exc:
@@ -96,7 +98,7 @@ def sweep(model: Model, vary: list[str], how: str = "grid", out: str | Path | No
             "metrics": "all" if all_metrics else "accumulated"}
     try:
         store = Store(db, [v.name for v in varies], meta)
-    except ValueError as exc:
+    except (ValueError, sqlite3.Error) as exc:
         raise ModelError("--db", str(exc)) from None
     if db.resolve().parent == out.resolve():
         claim(out, [db.name], "sweep-db")
