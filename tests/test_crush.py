@@ -92,8 +92,22 @@ def test_exact_solution_refuses_plastic_models(tmp_path, capsys):
     with pytest.raises(ValueError, match="linear models only"):
         reference.solve(m, "exact")
     assert main(["run", "--preset", "seed-plastic", "--method", "exact", "--out", str(tmp_path / "x")]) == 2
-    assert main(["converge", "--preset", "seed-plastic", "--out", str(tmp_path / "y")]) == 2
     assert "linear models only" in capsys.readouterr().err
+
+
+def test_converge_on_a_plastic_car_is_a_self_convergence_study(tmp_path):
+    # Refused once (no exact solution); now each step's change from the next finer one. On the
+    # smooth contact-free chain the nominal orders show (measured 1.05 and 2.00): 0.1 is that
+    # pre-asymptotic drift of the first-order method, twice over.
+    import json
+
+    assert main(["converge", "--preset", "seed-plastic", "--runs", "reference,reference:velocity-verlet",
+                 "--out", str(tmp_path / "y")]) == 0
+    doc = json.loads((tmp_path / "y" / "convergence.json").read_text())
+    assert doc["truth"] == "consecutive" and doc["runs"]["reference"]["metrics"]["peak_contact_force_kN"]["errors"][0] is None
+    free = doc["contact_free"]["runs"]
+    assert free["reference"]["histories"]["displacement_max"]["order"] == pytest.approx(1, abs=0.1)
+    assert free["reference:velocity-verlet"]["histories"]["displacement_max"]["order"] == pytest.approx(2, abs=0.1)
 
 
 @pytest.mark.parametrize("crush, field", [

@@ -106,14 +106,13 @@ def test_sweep_refuses_a_database_it_did_not_write_and_leaves_it_unchanged(tmp_p
 
 @pytest.mark.parametrize("change, method, runs", [({"gap = 0.0": "gap = 10.0"}, "semi-implicit-euler", []),
                                                   ({"gap = 0.0": "gap = 10.0"}, "exact", []),
-                                                  ({"duration = 0.15": "duration = 2.0e-5"}, "semi-implicit-euler",
-                                                   ["--engines", "exudyn,pybullet:exact"])])
+                                                  ({"duration = 0.15": "duration = 1.0e-5"}, "semi-implicit-euler", []),
+                                                  ({"duration = 0.15": "duration = 2.0e-5"}, "semi-implicit-euler", [])])
 def test_valid_but_degenerate_runs_are_results(tmp_path, write_scenario, capsys, change, method, runs):
     # A car that never reaches the wall (a peak force of 0: no relative difference to state)
     # and a run of two steps (too short for any ISO 18571 rating) once raised TypeError and
-    # ValueError after writing files. Each is a result now, its undefined cells "not defined".
-    # (Over two steps Bullet's native contact falls outside its first-order tolerance model:
-    # left to issue 12, so that run is not part of this test.)
+    # ValueError after writing files. Each is a result now, its undefined cells "not defined",
+    # on every default engine (Bullet's native contact too, since its solve is reproduced).
     from crashval.cli import main
 
     code = main(["run", str(write_scenario(change)), "--method", method, "--out", str(tmp_path / "o"), *runs])
@@ -328,3 +327,29 @@ def test_calibrate_refuses_before_it_searches(tmp_path, refused, argv, field):
     out = [] if "--out" in argv else ["--out", str(tmp_path / "cal.toml")]
     refused(["calibrate", "--preset", "seed-front", "--vary", "wall.stiffness", *argv, *out], field,
             tmp_path / "cal.toml")
+
+
+DEGENERATE = {"contact-free": ("seed", {"gap = 0.0": "gap = 10.0"}), "one mass": (ONE_MASS, {}),
+              "two masses": (TWO_MASSES, {}), "one step": ("seed", {"duration = 0.15": "duration = 1.0e-5"}),
+              "seed-occupant": ("seed-occupant", {})}
+
+
+@pytest.mark.parametrize("command", ["run", "converge", "stability"])
+@pytest.mark.parametrize("case", sorted(DEGENERATE))
+def test_degenerate_but_valid_models_in_run_converge_and_stability(tmp_path, write_scenario, capsys, command, case):
+    # The acceptance line, the whole matrix: exit 0, no traceback, and what is not defined
+    # said so. converge on seed-occupant was refused (no exact solution): it is a
+    # self-convergence study now.
+    from conftest import ROOT
+
+    text, changes = DEGENERATE[case]
+    body = (ROOT / "reference" / "presets" / f"{text}.toml").read_text() if "\n" not in text else text
+    path = write_scenario(changes, text=body)
+    runs = {"run": ["--engines", "reference,exudyn"], "converge": ["--runs", "reference,reference:rk4,exudyn"],
+            "stability": []}[command]
+    code = main([command, str(path), *runs, "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err
+    assert code == 0 and "Traceback" not in err, err
+    page = tmp_path / "o" / ("index.html" if command == "run" else "methods.html" if command == "converge"
+                             else "stability.json")
+    assert page.is_file()

@@ -56,6 +56,8 @@ def _loglog(study: dict[str, Any], pick, xlabel: str, ylabel: str, title: str, a
     for name, entry in study.items():
         x = np.asarray(x_of(entry) if x_of else entry["steps"])
         y = np.asarray(pick(entry), dtype=float)
+        if y.shape != x.shape:  # not defined for this run
+            continue
         good = y > 0
         ax.loglog(x[good], y[good], label=name, **run_style(names, name))
     ax.set_xlabel(xlabel)
@@ -71,19 +73,34 @@ def _slopes(ax, steps: list[float], anchor: float) -> None:
         ax.annotate(f"slope {p}", (h[0], anchor * (h[0] / h[-1]) ** p), fontsize=7, color="grey")
 
 
+# What an error is measured against (studies.convergence.truth_of): the y labels and the
+# page's words for it.
+AGAINST = {"exact": ("F_exact", "u_exact", "the exact solution"),
+           "consecutive": ("F_h/r", "u_h/r", "the next finer step (self-convergence: no exact solution)")}
+
+
+def _truth(study: dict[str, Any]) -> str:
+    return next(iter(study.values()), {}).get("truth", "exact")
+
+
+def _errors(values: list | None) -> list[float]:
+    return [np.nan if e is None else e for e in values or []]
+
+
 def convergence_figure(seed: dict[str, Any], smooth: dict[str, Any], path: Path) -> None:
     fig, axes = plt.subplots(1, 3, figsize=(16, 5.5), dpi=DPI)
-    _loglog(seed, lambda e: e["metrics"]["peak_contact_force_kN"]["errors"], "step (s)",
+    (f_seed, _, _), (_, u_free, _) = AGAINST[_truth(seed)], AGAINST[_truth(smooth)]
+    _loglog(seed, lambda e: _errors(e["metrics"]["peak_contact_force_kN"]["errors"]), "step (s)",
             "relative error of the peak wall force", "scenario: peak force", axes[0])
-    _loglog(seed, lambda e: e["histories"]["wall_force_max"]["errors"], "step (s)",
-            "max |F - F_exact| / max F_exact", "scenario: wall-force history", axes[1])
-    _loglog(smooth, lambda e: e["histories"]["displacement_max"]["errors"], "step (s)",
-            "max |u - u_exact| / max |u_exact|", "contact-free: displacement history", axes[2])
+    _loglog(seed, lambda e: _errors(e["histories"]["wall_force_max"]["errors"]), "step (s)",
+            f"max |F - {f_seed}| / max {f_seed}", "scenario: wall-force history", axes[1])
+    _loglog(smooth, lambda e: _errors(e["histories"]["displacement_max"]["errors"]), "step (s)",
+            f"max |u - {u_free}| / max |{u_free}|", "contact-free: displacement history", axes[2])
     for ax, study in zip(axes, (seed, seed, smooth)):
         if study:  # no reference run asked for: no contact-free study
             _slopes(ax, next(iter(study.values()))["steps"], 1e-1)
     _legend(fig, axes)
-    fig.suptitle("Error against the exact solution vs step, with reference slopes", fontsize=13)
+    fig.suptitle(f"Error against {AGAINST[_truth(seed)][2]} vs step, with reference slopes", fontsize=13)
     fig.tight_layout(rect=(0, 0.12, 1, 1))
     fig.savefig(path)
     plt.close(fig)
@@ -91,8 +108,9 @@ def convergence_figure(seed: dict[str, Any], smooth: dict[str, Any], path: Path)
 
 def work_precision_figure(seed: dict[str, Any], path: Path) -> None:
     fig, ax = plt.subplots(figsize=(11, 7.5), dpi=DPI)
-    _loglog(seed, lambda e: e["histories"]["wall_force_max"]["errors"], "wall time of one run (s)",
-            "max |F - F_exact| / max F_exact", "Work-precision: wall-force error vs wall time (each point a step)",
+    f = AGAINST[_truth(seed)][0]
+    _loglog(seed, lambda e: _errors(e["histories"]["wall_force_max"]["errors"]), "wall time of one run (s)",
+            f"max |F - {f}| / max {f}", "Work-precision: wall-force error vs wall time (each point a step)",
             ax, x_of=lambda e: e["wall_time_s"])
     _legend(fig, ax)
     fig.tight_layout(rect=(0, 0.13, 1, 1))
@@ -129,8 +147,9 @@ def _table(header: list[str], rows: list[list[str]]) -> str:
 
 
 def build(model: Model, seed: dict[str, Any], smooth: dict[str, Any], stability: dict[str, Any],
-          trajs: dict[str, Trajectory], folder: Path) -> Path:
-    """Write methods.html and its figures into `folder`; return its path."""
+          trajs: dict[str, Trajectory], folder: Path, unsupported: dict[str, str] | None = None) -> Path:
+    """Write methods.html and its figures into `folder`; return its path. `unsupported`:
+    the runs left out, each with why."""
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     convergence_figure(seed, smooth, folder / "methods_convergence.png")
@@ -138,6 +157,8 @@ def build(model: Model, seed: dict[str, Any], smooth: dict[str, Any], stability:
     largest = energy_figure(model, trajs, folder / "methods_energy.png")
     steps = next(iter(seed.values()))["steps"]
     smooth_steps = next(iter(smooth.values()))["steps"] if smooth else []
+    against = AGAINST[_truth(seed)][2]
+    first = 0 if _truth(seed) == "exact" else 1  # self-convergence: no error at the finest step
 
     rows = []
     for name, entry in seed.items():
@@ -146,12 +167,12 @@ def build(model: Model, seed: dict[str, Any], smooth: dict[str, Any], stability:
                      _fmt(entry["histories"]["displacement_max"]["order"]),
                      _fmt(entry["histories"]["wall_force_max"]["order"]),
                      _fmt(entry["metrics"]["peak_contact_force_kN"]["order"]),
-                     _fmt(entry["histories"]["wall_force_max"]["errors"][0]),
-                     _fmt(entry["wall_time_s"][0])])
+                     _fmt(entry["histories"]["wall_force_max"]["errors"][first]),
+                     _fmt(entry["wall_time_s"][first])])
     order_table = _table(["run", "nominal order", "order, contact-free (displacement)",
                           "order, scenario (displacement)", "order, scenario (wall force)",
-                          "order, scenario (peak force)", f"wall-force error at {steps[0]:g} s",
-                          f"wall time at {steps[0]:g} s (s)"], rows)
+                          "order, scenario (peak force)", f"wall-force error at {steps[first]:g} s",
+                          f"wall time at {steps[first]:g} s (s)"], rows)
 
     gci_rows = []
     for name, entry in seed.items():
@@ -182,9 +203,9 @@ def build(model: Model, seed: dict[str, Any], smooth: dict[str, Any], stability:
     rk4 = seed.get("reference:rk4", {})
     fe_run = seed.get("reference:forward-euler", {})
     say = []
-    e0, e1 = ref["histories"]["wall_force_max"]["errors"][:2] if ref else (0.0, 0.0)
+    e0, e1 = ref["histories"]["wall_force_max"]["errors"][first:first + 2] if ref else (0.0, 0.0)
     if e0 > 0:  # a car that never reaches the wall has no wall-force error to halve
-        say.append(f"Halving the step from {steps[1]:g} s to {steps[0]:g} s cuts the seed method's wall-force "
+        say.append(f"Halving the step from {steps[first + 1]:g} s to {steps[first]:g} s cuts the seed method's wall-force "
                    f"error from {e1:.2e} to {e0:.2e}, a factor {e1 / e0:.2f}: a first-order method halves its "
                    "error when the step halves.")
     p_free = smooth.get("reference:rk4", {}).get("histories", {}).get("displacement_max", {}).get("order")
@@ -205,13 +226,19 @@ def build(model: Model, seed: dict[str, Any], smooth: dict[str, Any], stability:
                f"{se['observed_s'] / model.step:.0f} times the seed's step, yet at that step it is far from accurate.")
     intro = ("<p>A time step is how far a method jumps at once. A smaller step costs more work and, in a convergent "
              "method, gives a smaller error; the <i>order</i> says how fast: halving the step divides the error by "
-             "2 for order 1, 4 for order 2, 16 for order 4. Errors here are against the exact solution of the "
-             "same model, sampled on each run's own grid.</p>" + bullets([escape(s) for s in say]))
+             "2 for order 1, 4 for order 2, 16 for order 4. "
+             + ("Errors here are against the exact solution of the same model, sampled on each run's own grid."
+                if first == 0 else "This model has no exact solution (crush laws or an occupant's one-sided belt), "
+                "so an error here is a run's change from its next finer step, compared on the coarser grid: for a "
+                "method of order p it shrinks by 2^p per halving just as an error does, but the finest step has none.")
+             + "</p>" + bullets([escape(s) for s in say])
+             + ("<p>Left out (the engine cannot make this model): " + escape("; ".join(
+                 f"{name}: {why}" for name, why in unsupported.items())) + ".</p>" if unsupported else ""))
     sections = [
         ("order", "Observed order", f"<p>Steps: {escape(', '.join(f'{h:g}' for h in steps))} s (scenario); "
          f"{escape(', '.join(f'{h:g}' for h in smooth_steps))} s (contact-free). The order is from the two finest "
          "steps.</p>" + order_table
-         + figure_html(folder / "methods_convergence.png", "Errors against the exact solution, log-log, with slopes 1, 2, 4.")),
+         + figure_html(folder / "methods_convergence.png", f"Errors against {against}, log-log, with slopes 1, 2, 4.")),
         ("gci", "Grid Convergence Index of the peak wall force",
          "<p>Celik et al. (2008): from the three finest steps, the observed order p, the extrapolated value, "
          "GCI_fine = 1.25 |relative change| / (r^p - 1), and the asymptotic-range check GCI_32 / (r^p GCI_21), "

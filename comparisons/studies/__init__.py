@@ -97,7 +97,7 @@ def check_steps(model: Model, steps: list[float] | str | None) -> list[float]:
     comma-separated text) if they are at least 3 different ones in (0, the stability
     limit]; ModelError naming --steps otherwise."""
     if not steps:
-        return convergence.default_steps(model)
+        steps = convergence.default_steps(model)
     if isinstance(steps, str):
         try:
             steps = [float(s) for s in steps.split(",")]
@@ -105,10 +105,17 @@ def check_steps(model: Model, steps: list[float] | str | None) -> list[float]:
             raise ModelError("--steps", f"{steps!r} is not a comma-separated list of numbers (s)") from None
     steps = sorted(steps)
     limit = stable_step(model)
-    if len(steps) < 3 or len(set(steps)) != len(steps) or steps[0] <= 0 or steps[-1] > limit:
-        raise ModelError("--steps", f"give at least 3 different steps in (0, {limit:.6g}] s (the stability limit)")
+    top = min(limit, model.duration)
+    if len(steps) < 3 or len(set(steps)) != len(steps) or steps[0] <= 0 or steps[-1] > top:
+        raise ModelError("--steps", f"give at least 3 different steps in (0, {top:.6g}] s (the stability limit "
+                         "and the duration)")
     for h in steps:  # each must make a valid model (history cap)
         dataclasses.replace(model, step=h)
+    ratios = [b / a for a, b in zip(steps, steps[1:])]
+    if not model.is_linear and any(abs(r - round(r)) > 1e-9 * r for r in ratios):
+        raise ModelError("--steps", "this model has no exact solution, so its errors are the changes between "
+                         "consecutive steps on the coarser grid: give steps that are whole multiples of each other "
+                         "(the default doubles them)")
     return steps
 
 
@@ -116,13 +123,11 @@ def converge(model: Model, runs: list[str] | None = None, steps: list[float] | s
              out: str | Path | None = None, progress: Callable[[str], None] = lambda s: None,
              force: bool = False) -> ConvergenceResult:
     """Step sweeps of `runs` (default: engines.study_runs()) on `model` and on its
-    contact-free version against the exact solution, and the stability study; writes
+    contact-free version against the exact solution (or, for a model without one, by
+    self-convergence: convergence.truth_of), and the stability study; writes
     OUT/convergence.json, OUT/stability.json and OUT/methods.html (OUT default
-    reports/<name>). ModelError for a model the exact solution does not cover, bad steps
-    or an unknown run."""
-    if not model.is_linear:
-        raise ModelError("scenario", "the convergence study measures errors against the exact solution, which covers "
-                         "linear models only (no crush laws, no occupant)")
+    reports/<name>). Runs an engine cannot make are listed as unsupported. ModelError for
+    bad steps, an unknown run, or runs none of which can make the model."""
     steps = check_steps(model, steps)
     stability.check_size(model)
     try:
@@ -134,21 +139,30 @@ def converge(model: Model, runs: list[str] | None = None, steps: list[float] | s
     start = time.perf_counter()
     finest: dict = {}
     progress(f"convergence of {model.name}: {len(runs)} runs x {len(steps)} steps")
-    seed = convergence.sweep(model, runs, steps, progress, keep=finest)
+    unsupported: dict[str, str] = {}
+    seed = convergence.sweep(model, runs, steps, progress, keep=finest, unsupported=unsupported)
+    if not seed:
+        raise ModelError("--runs", "none of them can make this model: " + "; ".join(
+            f"{name}: {why}" for name, why in unsupported.items()))
     free_model = convergence.contact_free(model)
-    free_steps = [h * 4 for h in steps]  # RK4 reaches rounding at the scenario's own step there
+    factor = 4.0  # RK4 reaches rounding at the scenario's own step there; coarser, as far as they fit
+    while steps[-1] * factor > model.duration * (1 + 1e-12) and factor > 1:
+        factor /= 2
+    free_steps = [h * factor for h in steps]
     free_runs = [n for n in runs if n.startswith("reference")]
     progress(f"contact-free version: {len(free_runs)} runs x {len(free_steps)} steps")
     smooth = convergence.sweep(free_model, free_runs, free_steps, progress)
     progress("stability study ...")
     stab = stability.study(model)
-    document = {"crashval_version": crashval_version(), "scenario": to_dict(model), "steps": steps, "runs": seed,
-                "contact_free": {"scenario": to_dict(free_model), "steps": free_steps, "runs": smooth}}
+    document = {"crashval_version": crashval_version(), "scenario": to_dict(model), "steps": steps,
+                "truth": convergence.truth_of(model), "runs": seed, "unsupported": unsupported,
+                "contact_free": {"scenario": to_dict(free_model), "steps": free_steps,
+                                 "truth": convergence.truth_of(free_model), "runs": smooth}}
 
     def fill(folder: Path) -> None:
         (folder / "convergence.json").write_text(json.dumps(document, indent=2) + "\n")
         (folder / "stability.json").write_text(json.dumps(stab, indent=2) + "\n")
-        methods_page.build(model, seed, smooth, stab, finest, folder)
+        methods_page.build(model, seed, smooth, stab, finest, folder, unsupported)
 
     publish(out, {"converge": fill}, force)
     return ConvergenceResult(document, StabilityResult(stab, out / "stability.json"), out / "methods.html",

@@ -2,7 +2,12 @@
 
 For each run (a reference method or an engine setting) and each step h, the run's metrics
 and histories are compared with the exact solution sampled on the same grid, so an error
-is the method's alone, not the sampling's.
+is the method's alone, not the sampling's. A model without an exact solution (crush laws,
+an occupant's one-sided belt) is studied by self-convergence instead (truth "consecutive"):
+the "error" at step h_i is the change from the next finer step h_{i-1}, histories compared
+on the coarser grid; for a method of order p it is C h_{i-1}^p (r^p - 1), so the ratio of
+two of them gives p as errors against a truth do (Roache 1998, Verification and
+Validation in Computational Science and Engineering, ch. 5).
 
 Observed order: p = log(e(h2) / e(h1)) / log(h2 / h1) over the two finest steps, and a
 least-squares slope over all. GCI, as Celik et al. (2008), J. Fluids Eng. 130, 078001,
@@ -36,8 +41,12 @@ STEPS = 6  # the scenario's step and five doublings
 
 
 def default_steps(model: Model) -> list[float]:
-    """STEPS steps, s, finest first: the scenario's step times 1, 2, 4, ..."""
-    return [model.step * 2**k for k in range(STEPS)]
+    """STEPS steps, s, finest first, each twice the last: from the scenario's step, shifted
+    to finer ones as far as needed for every step to fit in the duration."""
+    first = model.step
+    while first * 2 ** (STEPS - 1) > model.duration * (1 + 1e-12) and first > model.step / 2**20:
+        first /= 2
+    return [first * 2**k for k in range(STEPS)]
 
 
 def contact_free(model: Model) -> Model:
@@ -97,46 +106,86 @@ def gci(steps: list[float], values: list[float]) -> dict[str, Any]:
             "asymptotic_ratio": gci32 / (r21**p * gci21) if gci21 else None}
 
 
+def truth_of(model: Model) -> str:
+    """"exact" (errors against reference.exact) or "consecutive" (self-convergence: the
+    model has no exact solution)."""
+    return "exact" if model.is_linear else "consecutive"
+
+
+def on_common_grid(fine: Trajectory, coarse: Trajectory) -> tuple[Trajectory, Trajectory]:
+    """`fine` at `coarse`'s sample times (every r-th sample: check_steps makes each step a
+    whole multiple of the finer one), both cut to the samples they share."""
+    r = round((coarse.t[1] - coarse.t[0]) / (fine.t[1] - fine.t[0])) if len(coarse.t) > 1 else 1
+    n = min(len(coarse.t), len(fine.t[::r]))
+
+    def cut(traj: Trajectory, every: int) -> Trajectory:
+        return dataclasses.replace(traj, t=traj.t[::every][:n], x=traj.x[::every][:n], v=traj.v[::every][:n],
+                                   a=traj.a[::every][:n], wall_force=traj.wall_force[::every][:n])
+    return cut(fine, r), cut(coarse, 1)
+
+
 def sweep(model: Model, runs: list[str], steps: list[float],
           progress: Callable[[str], None] = lambda s: None,
-          keep: dict[str, Trajectory] | None = None) -> dict[str, Any]:
+          keep: dict[str, Trajectory] | None = None, unsupported: dict[str, str] | None = None) -> dict[str, Any]:
     """The convergence study: per run name, the steps, wall times, and per metric and
-    history the values, exact values, errors, observed order and GCI. If `keep` is a dict,
-    each run's trajectory at the finest step is put in it."""
+    history the values, the truth's values (None in self-convergence), errors, observed
+    order and GCI. If `keep` is a dict, each run's trajectory at the finest step is put in
+    it; a run the engine cannot make (NotImplementedError) is left out, its reason put in
+    `unsupported`."""
     steps = sorted(steps)
-    exact: dict[float, tuple[Trajectory, dict[str, float]]] = {}
+    truth = truth_of(model)
+    exact: dict[float, tuple[Trajectory | None, dict[str, float | None]]] = {}
     for h in steps:
         m = dataclasses.replace(model, step=h)
-        traj = solve(m, "exact")
-        exact[h] = (traj, compute(m, traj))
+        traj = solve(m, "exact") if truth == "exact" else None
+        exact[h] = (traj, compute(m, traj) if traj is not None else dict.fromkeys(DEFINITIONS))
     out: dict[str, Any] = {}
     total, done = len(runs) * len(steps), 0
     for name in runs:
         rows = []
-        for h in steps:
-            m = dataclasses.replace(model, step=h)
-            start = time.perf_counter()
-            traj = engines.run(m, name)
-            wall = time.perf_counter() - start
-            done += 1
-            progress(f"[{done}/{total}] {name} dt={h:.3g} s: {wall:.3f} s")
-            rows.append((wall, compute(m, traj), history_errors(m, traj, exact[h][0])))
-            if keep is not None and h == steps[0]:
-                keep[name] = traj
-        entry: dict[str, Any] = {"steps": steps, "wall_time_s": [r[0] for r in rows], "metrics": {}, "histories": {}}
-        for key in DEFINITIONS:
-            values = [r[1][key] for r in rows]
-            truth = [exact[h][1][key] for h in steps]
-            if None in values or None in truth:  # an optional metric not defined here
-                entry["metrics"][key] = {"values": values, "exact": truth, "errors": None, "order": None,
-                                         "order_fit": None, "gci": {"p": None, "note": "not defined"}}
-                continue
-            errors = [abs(v - t) / abs(t) if t else abs(v - t) for v, t in zip(values, truth)]
-            entry["metrics"][key] = {"values": values, "exact": truth, "errors": errors,
-                                     "error_kind": "relative" if all(truth) else "absolute",
-                                     **observed_order(steps, errors), "gci": gci(steps, values)}
-        for key in HISTORIES:
-            errors = [r[2][key] for r in rows]
-            entry["histories"][key] = {"errors": errors, **observed_order(steps, errors)}
-        out[name] = entry
+        try:
+            for h in steps:
+                m = dataclasses.replace(model, step=h)
+                start = time.perf_counter()
+                traj = engines.run(m, name)
+                wall = time.perf_counter() - start
+                done += 1
+                progress(f"[{done}/{total}] {name} dt={h:.3g} s: {wall:.3f} s")
+                rows.append((wall, compute(m, traj), traj, m))
+        except NotImplementedError as exc:
+            progress(f"  {name}: UNSUPPORTED ({exc})")
+            if unsupported is not None:
+                unsupported[name] = str(exc)
+            continue
+        if keep is not None:
+            keep[name] = rows[0][2]
+        out[name] = _entry(steps, rows, exact, truth)
     return out
+
+
+def _entry(steps: list[float], rows: list, exact: dict, truth: str) -> dict[str, Any]:
+    """One run's errors, orders and GCI from its rows (wall time, metrics, trajectory, model)."""
+    first = 0 if truth == "exact" else 1  # self-convergence has no error at the finest step
+    entry: dict[str, Any] = {"steps": steps, "wall_time_s": [r[0] for r in rows], "truth": truth, "metrics": {},
+                             "histories": {}}
+    for key in DEFINITIONS:
+        values = [r[1][key] for r in rows]
+        truths = [exact[h][1][key] for h in steps] if truth == "exact" else [None] + values[:-1]
+        if None in values or None in truths[first:]:  # an optional metric not defined here
+            entry["metrics"][key] = {"values": values, "exact": truths, "errors": None, "order": None,
+                                     "order_fit": None, "gci": {"p": None, "note": "not defined"}}
+            continue
+        errors = [None] * first + [abs(v - t) / abs(t) if t else abs(v - t)
+                                   for v, t in zip(values[first:], truths[first:])]
+        entry["metrics"][key] = {"values": values, "exact": truths if truth == "exact" else [None] * len(steps),
+                                 "errors": errors, "error_kind": "relative" if all(truths[first:]) else "absolute",
+                                 **observed_order(steps[first:], errors[first:]), "gci": gci(steps, values)}
+    if truth == "exact":
+        histories = [history_errors(m, traj, exact[h][0]) for (_, _, traj, m), h in zip(rows, steps)]
+    else:
+        pairs = [on_common_grid(rows[i - 1][2], rows[i][2]) for i in range(1, len(rows))]
+        histories = [None] + [history_errors(rows[i][3], coarse, fine) for i, (fine, coarse) in enumerate(pairs, 1)]
+    for key in HISTORIES:
+        errors = [h[key] if h else None for h in histories]
+        entry["histories"][key] = {"errors": errors, **observed_order(steps[first:], errors[first:])}
+    return entry
