@@ -31,7 +31,8 @@ from crashval.reference.scenario import to_toml
 
 from . import regression, studies
 from . import sweep as sweeps
-from .files import default_out, output_folder, write_text
+from .files import default_out, output_folder
+from .publish import write_text
 from .studies.calibrate import Calibration, check_request
 from .studies.calibrate import calibrate as find_factors
 from .verify.results import Results

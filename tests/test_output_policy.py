@@ -137,13 +137,11 @@ step = 1.0e-5
 """
 
 
+# Two, one mass and seed-occupant (ZeroDivisionError in the GCI and omega_max 0, a TypeError
+# in stability) are in the matrix at the end; these two cases are not.
 @pytest.mark.parametrize("command, scenario, extra", [
-    ("converge", TWO_MASSES, []),  # ZeroDivisionError in the GCI (r^p - s = 0 at p = 0)
-    ("converge", ONE_MASS, []),  # ZeroDivisionError: one free mass has omega_max 0
     ("converge", "seed-front", []),  # ZeroDivisionError in the GCI
     ("converge", "seed-free", ["--runs", "exudyn"]),  # StopIteration: no reference run, no contact-free study
-    ("stability", ONE_MASS, []),
-    ("stability", "seed-occupant", []),  # TypeError: the linear versions carried the occupant
 ])
 def test_degenerate_models_in_every_study(tmp_path, write_scenario, command, scenario, extra):
     from crashval.cli import main

@@ -12,7 +12,8 @@ from typing import Any
 from crashval import engines
 from crashval.reference import Model, load_file
 
-from ..files import REPORTS, check_out, default_out, output_folder, publish, write_text
+from ..files import REPORTS, check_out, default_out, output_folder
+from ..publish import publish, write_text
 from ..verify.results import Results
 from ..verify.runs import check_step, run_all
 from . import outputs
@@ -38,7 +39,7 @@ class NotFinished(RuntimeError):
 def baseline(model: Model, runs: list[str], out: str | Path | None = None,
              progress: Callable[[str], None] = lambda s: None, force: bool = False) -> Results:
     """Run `runs` on `model` and write their baseline to `out` (default
-    reports/baselines/<name>) whole (files.publish: a folder holding files crashval did not
+    reports/baselines/<name>) whole (publish.publish: a folder holding files crashval did not
     write is refused unless `force`, and a user's file is never deleted); NotFinished if a
     run did not finish."""
     out = output_folder(out, default_out(model.name, under=REPORTS / "baselines"))

@@ -17,7 +17,8 @@ from crashval import engines
 from crashval.reference import Model, ModelError, stable_step
 from crashval.reference.scenario import to_dict
 
-from ..files import check_out, default_out, publish
+from ..files import check_out, default_out
+from ..publish import publish
 from ..render import methods_page
 from ..render.numbers import number
 from ..render.summary import table
@@ -53,7 +54,7 @@ class StabilityResult:
 
 def stability_study(model: Model, out: str | Path | None = None, force: bool = False) -> StabilityResult:
     """Predicted and observed stability limits of the reference's methods on `model`; with
-    `out`, written to OUT/stability.json (files.publish; `force` as there)."""
+    `out`, written to OUT/stability.json (publish.publish; `force` as there)."""
     stability.check_size(model)
     if out is not None:
         check_out(Path(out), force)

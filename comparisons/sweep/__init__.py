@@ -15,7 +15,8 @@ from crashval import engines
 from crashval.reference import Model, ModelError
 from crashval.reference.scenario import to_toml
 
-from ..files import check_out, claim, default_out, output_file, output_folder, publish
+from ..files import check_out, default_out, output_file, output_folder
+from ..publish import claim, publish
 from . import chunk, cluster, page
 from .spec import Vary, parse_vary, sample
 from .store import Store, check_file
@@ -86,7 +87,7 @@ def sweep(model: Model, vary: list[str], how: str = "grid", out: str | Path | No
     (grid or lhs:N) give, `chunk_size` variants a batch call and a transaction, into the SQLite file
     `db` (default OUT/sweep.sqlite; resumed where it holds some); with `count`, verify that
     many finished variants spread over the space on `runs` (default: every default engine
-    run but the reference); write OUT/index.html (files.publish: `force` for a folder
+    run but the reference); write OUT/index.html (publish.publish: `force` for a folder
     holding files crashval did not write). ModelError for a request it cannot run."""
     requested = runs or engines.default_runs()
     out = output_folder(out, default_out(model.name, suffix="-sweep"))

@@ -24,7 +24,7 @@ from typing import Any
 
 from crashval.reference import DEFINITIONS
 
-from ..files import write_text
+from ..publish import write_text
 
 
 def variant_key(params: dict[str, float]) -> str:

@@ -27,7 +27,7 @@ from crashval.reference.trajectory import load as load_trajectories
 from crashval.reference.trajectory import save as save_trajectories
 
 from .. import extensions
-from ..files import publish
+from ..publish import publish
 from ..render import report, summary
 from ..status import Status
 
@@ -240,7 +240,7 @@ class Results:
     def write(self, folder: str | Path, summary_text: str | None = None, lead_html: str = "",
               baseline: dict[str, Any] | None = None, force: bool = False) -> Path:
         """Write results.json, summary.md, trajectories.npz and the report (index.html and
-        its figures) into `folder`, all or none (files.publish: a folder holding files
+        its figures) into `folder`, all or none (publish.publish: a folder holding files
         crashval did not write only with `force`); return the index's path.
         summary_text replaces summary.md's (a check writes its own); lead_html leads the
         report and `baseline`'s histories are overlaid in its figures."""
