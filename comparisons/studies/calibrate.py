@@ -16,7 +16,6 @@ from typing import Any
 
 import numpy as np
 import scipy.optimize
-import scipy.stats
 
 from crashval.reference import DEFINITIONS, Model, ModelError, compute, compute_with_notes, solve
 from crashval.reference.crush import scaled
@@ -161,9 +160,11 @@ def calibrate(model: Model, targets: dict[str, float], keys: list[str]) -> Calib
     # turn, then scrambled-Sobol points (seeded: the search is deterministic) over the
     # bounds; the metrics are peaks over samples, so a local search can stall. The first
     # start that meets every target, or else the best, wins.
+    from scipy.stats import qmc  # on use: otherwise about 0.4 s of every command's start-up (-X importtime)
+
     n = len(keys)
     starts = [np.zeros(n)] + [np.log(3.0) * sign * np.eye(n)[i] for i in range(n) for sign in (1, -1)]
-    sobol = scipy.stats.qmc.Sobol(n, seed=0).random(SOBOL_STARTS)
+    sobol = qmc.Sobol(n, seed=0).random(SOBOL_STARTS)
     starts += list(np.log(BOUNDS[0]) + sobol * (np.log(BOUNDS[1]) - np.log(BOUNDS[0])))
     best = None
     for start in starts:

@@ -18,7 +18,6 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-import scipy.stats
 
 from crashval.reference import Model, ModelError
 from crashval.reference.scenario import from_dict, to_dict
@@ -101,7 +100,9 @@ def sample(varies: list[Vary], how: str) -> list[dict[str, float]]:
     if how == "grid":
         axes = [np.linspace(v.start, v.stop, v.count) for v in varies]
         return [{v.name: float(x) for v, x in zip(varies, point)} for point in itertools.product(*axes)]
-    unit = scipy.stats.qmc.LatinHypercube(len(varies), seed=LHS_SEED).random(n)
+    from scipy.stats import qmc  # on use (see studies.calibrate)
+
+    unit = qmc.LatinHypercube(len(varies), seed=LHS_SEED).random(n)
     return [{v.name: float(v.start + u * (v.stop - v.start)) for v, u in zip(varies, point)} for point in unit]
 
 
