@@ -351,3 +351,14 @@ def test_degenerate_but_valid_models_in_run_converge_and_stability(tmp_path, wri
     page = tmp_path / "o" / ("index.html" if command == "run" else "methods.html" if command == "converge"
                              else "stability.json")
     assert page.is_file()
+
+
+def test_report_rebuilds_a_run_folder_an_older_crashval_wrote(tmp_path):
+    # No manifest there: report must not refuse the folder it was pointed at, nor touch its data.
+    folder = tmp_path / "old"
+    assert main(RUN_ARGS + ["--out", str(folder)]) == 0
+    (folder / MANIFEST).unlink()
+    (folder / "index.html").unlink()
+    data = {name: (folder / name).read_bytes() for name in ("results.json", "trajectories.npz", "summary.md")}
+    assert main(["report", str(folder)]) == 0
+    assert (folder / "index.html").is_file() and all((folder / n).read_bytes() == b for n, b in data.items())

@@ -255,7 +255,9 @@ class Results:
     def report(self, folder: str | Path, lead_html: str = "", baseline: dict[str, Any] | None = None) -> Path:
         """Write index.html and its figures into `folder` (no engine runs), replacing the
         report there whole; return its path."""
-        publish(folder, {"report": lambda staging: self._report(staging, lead_html, baseline)})
+        # Asked of this very run folder: one an older crashval wrote has no manifest, and its
+        # files are then left as they are while the report's are renamed in (publish's force).
+        publish(folder, {"report": lambda staging: self._report(staging, lead_html, baseline)}, force=True)
         return Path(folder) / "index.html"
 
     def _report(self, folder: Path, lead_html: str, baseline: dict[str, Any] | None) -> None:
