@@ -210,6 +210,7 @@ def cmd_sweep(args: argparse.Namespace, command: str) -> int:
 
 
 def cmd_report(args: argparse.Namespace, command: str) -> int:
+    _progress(f"rebuilding the report of {args.results_dir} ...")
     print(f"Wrote {crashval.Results.read(args.results_dir).report(args.results_dir)}")
     return 0
 
@@ -221,9 +222,8 @@ def cmd_presets(args: argparse.Namespace, command: str) -> int:
     return 0
 
 
-COMMANDS = {"run": cmd_run, "report": cmd_report, "presets": cmd_presets, "converge": cmd_converge,
-            "stability": cmd_stability, "baseline": cmd_baseline, "check": cmd_check, "calibrate": cmd_calibrate,
-            "sweep": cmd_sweep}
+COMMANDS = {"run": cmd_run, "report": cmd_report, "presets": cmd_presets, "converge": cmd_converge, "sweep": cmd_sweep,
+            "stability": cmd_stability, "baseline": cmd_baseline, "check": cmd_check, "calibrate": cmd_calibrate}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -90,7 +90,7 @@ def _kills(kind: str, folder: Path, seed: int) -> list[str]:
         target = out if i < KILLS else folder / f"first{i}"  # the run's last three: a first write
         argv = again if i < KILLS else RUN + ["--out", str(target)]
         previous = _state(target)
-        code = _kill_at(argv, rng.uniform(0.9 * last, 1.05 * whole), folder)
+        code = _kill_at(argv, rng.uniform(0.9 * last, whole), folder)
         now = _state(target)
         assert now == previous or _complete(target, done), (kind, i)
         outcomes.append("previous" if now == previous else "finished" if code == 0 else "killed, new")
@@ -109,4 +109,5 @@ def test_kill_9_leaves_the_previous_result_or_the_new_one(tmp_path):
         (tmp_path / kind).mkdir()
     with ThreadPoolExecutor(2) as pool:
         outcomes = dict(zip(kinds, pool.map(lambda k: _kills(k, tmp_path / k, kinds.index(k)), kinds)))
-    assert all(o.count("finished") < KILLS for o in outcomes.values()), outcomes  # each was killed at least once
+    # Not vacuous: each command was killed at least once (its last three runs are first writes).
+    assert all(o[:KILLS].count("finished") < KILLS for o in outcomes.values()), outcomes
