@@ -1,7 +1,8 @@
-"""Time-history ratings: ISO/TS 18571 (objective_rating_metrics, TU Graz's implementation)
-and normalised errors, on the histories a crash test compares: the wall force, the front
-mass's displacement and the rear mass's velocity, resampled at 10 kHz (the rate the
-standard's implementation expects, dt = 1e-4 s).
+"""Time-history ratings: ISO/TS 18571 (objective_rating_metrics, TU Graz's implementation,
+with its time shift and DTW compiled: iso18571.Rating) and normalised errors, on the
+histories a crash test compares: the wall force, the front mass's displacement and the
+rear mass's velocity, resampled at 10 kHz (the rate the standard's implementation
+expects, dt = 1e-4 s).
 
 Grades, as the standard gives them: excellent > 0.94, good > 0.8, fair > 0.58, else poor.
 """
@@ -45,7 +46,7 @@ def iso18571(t: np.ndarray, reference: np.ndarray, comparison: np.ndarray) -> di
     history rated against itself is 1.0 throughout, flat or not. A rating the histories do
     not define (the slope rating of a flat one is 0/0) is None, and the overall rating
     with it: never a NaN that would read as a failure."""
-    from objective_rating_metrics.rating import ISO18571
+    from .iso18571 import Rating as ISO18571
 
     names = ("corridor", "phase", "magnitude", "slope", "overall")
     if np.array_equal(reference, comparison):
