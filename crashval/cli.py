@@ -210,15 +210,15 @@ def cmd_sweep(args: argparse.Namespace, command: str) -> int:
 
 
 def cmd_report(args: argparse.Namespace, command: str) -> int:
-    _progress(f"rebuilding the report of {args.results_dir} ...")
-    print(f"Wrote {crashval.Results.read(args.results_dir).report(args.results_dir)}")
+    results = crashval.Results.read(args.results_dir)
+    _progress(f"rendering the report of {args.results_dir} ...")  # after the read: a bad folder is one line
+    print(f"Wrote {results.report(args.results_dir)}")
     return 0
 
 
 def cmd_presets(args: argparse.Namespace, command: str) -> int:
     width = max(map(len, preset_names()))
-    for name in preset_names():
-        print(f"{name:{width}s}  {load_preset(name).description}")
+    print("\n".join(f"{name:{width}s}  {load_preset(name).description}" for name in preset_names()))
     return 0
 
 
