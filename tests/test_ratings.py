@@ -36,6 +36,8 @@ SYNTHETIC = {
     "square-ish": (np.clip(3 * pulse(T), 0, 1), pulse(T)),
     "decaying oscillation": (np.exp(-20 * T) * np.sin(200 * T), np.exp(-22 * T) * np.sin(205 * T)),
     "short, 300 samples": (pulse(T[:300], 0.005, 0.02), pulse(T[:300], 0.006, 0.02)),
+    "flat reference": (np.zeros(T.size), pulse(T)),  # a ZeroDivisionError once, where np.corrcoef gives NaN
+    "flat comparison": (pulse(T), np.zeros(T.size)),
 }
 ENGINE_PAIRS = [("seed", "pybullet", "wall_force"), ("seed", "pybullet", "rear_velocity"),
                 ("seed", "exudyn:expliciteuler", "wall_force"), ("seed-plastic", "pybullet", "wall_force"),
@@ -65,7 +67,18 @@ def test_every_sub_rating_equals_the_library_to_1e6(name, reference, comparison)
     args = (np.column_stack([t, reference]), np.column_stack([t, comparison]))
     with np.errstate(invalid="ignore", divide="ignore"):
         oracle, ours = ISO18571(*args, dt=DT), Rating(*args, dt=DT)
-        assert ours._n_eps == oracle._n_eps and ours._rho_e == pytest.approx(oracle._rho_e, abs=1e-12)
+        assert ours._n_eps == oracle._n_eps
+        assert ours._rho_e == pytest.approx(oracle._rho_e, abs=1e-12, nan_ok=True)
         for sub in SUB_RATINGS:
             a, b = getattr(oracle, sub)(ndigits=-1), getattr(ours, sub)(ndigits=-1)
             assert (np.isnan(a) and np.isnan(b)) or abs(a - b) <= 1e-6, (sub, a, b)
+
+
+def test_a_constant_other_than_zero_has_no_correlation_where_the_library_finds_one_in_rounding():
+    # np.corrcoef of 0.3 everywhere against a pulse: the mean of 0.3 is not exact, so the
+    # "correlation" is rounding, and the library shifts the curve by it (208 samples here).
+    # The standard's correlation of a constant is undefined: crashval's is NaN, no shift.
+    reference, comparison = np.column_stack([T, pulse(T)]), np.column_stack([T, np.full(T.size, 0.3)])
+    with np.errstate(invalid="ignore", divide="ignore"):
+        oracle, ours = ISO18571(reference, comparison, dt=DT), Rating(reference, comparison, dt=DT)
+    assert oracle._n_eps == 208 and ours._n_eps == 0 and np.isnan(ours._rho_e)

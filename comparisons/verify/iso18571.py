@@ -23,10 +23,14 @@ from numba import njit
 from objective_rating_metrics.rating import ISO18571
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")  # 0/0 is NaN, as np.corrcoef gives, not an exception
 def _pearson(a: np.ndarray, b: np.ndarray) -> float:
-    """np.corrcoef(a, b)[0, 1]: centred sums, each variance's root taken apart, clipped."""
+    """np.corrcoef(a, b)[0, 1]: centred sums, each variance's root taken apart, clipped;
+    NaN where either is constant. (np.corrcoef gives a constant other than 0 a correlation
+    made of rounding: its mean is not exact. The standard's correlation is undefined there.)"""
     n = a.shape[0]
+    if a.min() == a.max() or b.min() == b.max():
+        return np.nan
     ma, mb = a.mean(), b.mean()
     sab = saa = sbb = 0.0
     for k in range(n):
@@ -35,7 +39,11 @@ def _pearson(a: np.ndarray, b: np.ndarray) -> float:
         saa += da * da
         sbb += db * db
     r = (sab / (n - 1)) / np.sqrt(saa / (n - 1)) / np.sqrt(sbb / (n - 1))
-    return min(max(r, -1.0), 1.0)
+    if r > 1.0:
+        return 1.0
+    if r < -1.0:
+        return -1.0
+    return r
 
 
 @njit(cache=True)
