@@ -160,7 +160,7 @@ def calibrate(model: Model, targets: dict[str, float], keys: list[str]) -> Calib
     # turn, then scrambled-Sobol points (seeded: the search is deterministic) over the
     # bounds; the metrics are peaks over samples, so a local search can stall. The first
     # start that meets every target, or else the best, wins.
-    from scipy.stats import qmc  # on use: otherwise about 0.4 s of every command's start-up (-X importtime)
+    from scipy.stats import qmc  # on use: every other command would pay for its import at start-up
 
     n = len(keys)
     starts = [np.zeros(n)] + [np.log(3.0) * sign * np.eye(n)[i] for i in range(n) for sign in (1, -1)]

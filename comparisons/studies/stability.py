@@ -48,8 +48,8 @@ GROWING = [m for m, s in STABILITY.items() if s == stability.NONE]
 UNCONDITIONAL = [m for m, s in STABILITY.items() if s == stability.UNCONDITIONAL]
 PREDICTED_AS = {m: module.STABILITY_AS for m, module in METHODS.items() if hasattr(module, "STABILITY_AS")}
 IMPLICIT_TEST_STEP = 1e-3  # s: the implicit methods must run at it without diverging
-# G is 2n x 2n, built from 2n + 1 one-step runs and bisected on for every method: the study's
-# time grows as about n^2.3 (benchmarks/bench_converge.py); at this size it takes half a minute.
+# G is 2n x 2n, built from 2n + 1 one-step runs and bisected on for every method, so the
+# study's time grows faster than n^2 (benchmarks/bench_converge.py prints it up to this size).
 MAX_MASSES = 100
 
 

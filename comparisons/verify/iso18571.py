@@ -10,10 +10,11 @@ everything but these two steps:
   |i - j| <= ceil(0.1 N) - 1. The path is backtracked from the end, taking the first
   smallest of D(i-1, j), D(i, j-1), D(i-1, j-1).
 
-The library does these with np.corrcoef per shift and with dtwalign. dtwalign's numba code
-is compiled anew in every process (8.7 s), and its full N x N cost matrix takes 0.14 s a
-history. Here both are compiled once, into numba's cache. tests/test_ratings.py holds
-them equal to the library on every sub-rating.
+The library does these with np.corrcoef per shift and with dtwalign, whose numba code is
+compiled anew in every process and whose cost matrix is the full N x N. Here both are
+compiled once, into numba's cache, and the DTW fills only the band
+(benchmarks/bench_ratings.py times the two). tests/test_ratings.py holds them equal to
+the library on every sub-rating.
 """
 
 from __future__ import annotations
