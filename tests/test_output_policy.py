@@ -362,3 +362,28 @@ def test_report_rebuilds_a_run_folder_an_older_crashval_wrote(tmp_path):
     data = {name: (folder / name).read_bytes() for name in ("results.json", "trajectories.npz", "summary.md")}
     assert main(["report", str(folder)]) == 0
     assert (folder / "index.html").is_file() and all((folder / n).read_bytes() == b for n, b in data.items())
+
+
+@pytest.mark.parametrize("argv, field", [
+    (["sweep", "--preset", "seed", "--vary", "impact.speed=1:2:1000000000"], "--vary: 1,000,000,000 variants"),
+    (["sweep", "--preset", "seed", "--vary", "impact.speed=1:2:2", "--sample", "lhs:1000000000"], "--sample:"),
+    (["run", "{masses}"], "vehicle.masses: must be a count from 1 to 1000"),
+    (["run", "{steps}"], "time.step: must be >="),
+])
+def test_sizes_past_their_limits_are_refused_in_under_a_second_without_their_memory(tmp_path, write_scenario,
+                                                                                   refused, argv, field):
+    # The acceptance line, timed and traced: 1e9 variants once grew past 8.6 GB.
+    import time
+    import tracemalloc
+
+    files = {"{masses}": str(write_scenario({"masses = 15": "masses = 1001"}, name="m.toml")),
+             "{steps}": str(write_scenario({"step = 1.0e-5": "step = 1.0e-9"}, name="s.toml"))}
+    argv = [files.get(a, a) for a in argv]
+    tracemalloc.start()
+    start = time.perf_counter()
+    try:
+        refused([*argv, "--out", str(tmp_path / "o")], field, tmp_path / "o")
+        seconds, (_, peak) = time.perf_counter() - start, tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    assert seconds < 1.0 and peak < 50e6, (seconds, peak)  # 50 MB: far below one variant list of 1e9
