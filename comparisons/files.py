@@ -89,11 +89,13 @@ def foreign(out: Path) -> str | None:
                  and not any(STAGING.match(part) for part in f.split("/"))), None)
 
 
-def check_out(out: Path, force: bool = False, option: str = "--out") -> None:
-    """ModelError naming `option` if `out` holds a file crashval did not write, unless `force`."""
+def check_out(out: Path, force: bool = False, option: str = "--out") -> str | None:
+    """ModelError naming `option` if `out` holds a file crashval did not write, unless
+    `force`; else that file (None if there is none)."""
     theirs = foreign(out)
     if theirs and not force:
         raise ModelError(option, f"{out} holds files crashval did not write ({theirs}, ...); give a new or empty "
                          "folder, or --force to replace only crashval's own files there")
+    return theirs
 
 

@@ -12,7 +12,7 @@ import tempfile
 from collections.abc import Callable
 from pathlib import Path
 
-from .files import MANIFEST, STAGING, check_out, files_in, foreign, manifest
+from .files import MANIFEST, STAGING, check_out, files_in, manifest
 
 
 def umask() -> int:
@@ -85,9 +85,8 @@ def publish(out: str | Path, parts: dict[str, Callable[[Path], object]], force: 
     command stands in and when not `whole` (a folder with a database in use), the new
     files are renamed in one by one and nothing else is touched. Returns `out`."""
     out = Path(out)
-    check_out(out, force)
-    in_place = out.is_dir() and (not whole or foreign(out) is not None
-                                 or Path.cwd().resolve().is_relative_to(out.resolve()))
+    theirs = check_out(out, force)  # one walk of the folder: the check and the mode both use it
+    in_place = out.is_dir() and (not whole or theirs is not None or Path.cwd().resolve().is_relative_to(out.resolve()))
     old = manifest(out)
     parent = out.absolute().parent
     parent.mkdir(parents=True, exist_ok=True)
