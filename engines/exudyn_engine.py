@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from crashval.reference import Model, Trajectory, compute, solve, staggered_start
-from crashval.reference.crush import commit, pack
+from crashval.reference.crush import commit, pack, sets
 from crashval.reference.metrics import wall_force
 
 from .base import ANOTHER_METHOD, MECHANISM, Basis, Engine, Variant, another_method, minus, said
@@ -264,7 +264,7 @@ class _Plastic:
     def commit(self, mbs, t) -> bool:
         x = self.x0 + mbs.systemData.GetODE2Coordinates()[:self.model.n]
         self.commit_sets(x, self.k, self.rest, self.crush)
-        p = self.crush[6]
+        p = sets(self.crush)
         for i, variable in self.sets.items():
             variable.SetValue(float(p[i]))
         return True

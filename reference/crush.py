@@ -65,72 +65,113 @@ class CrushLaw:
         return CrushLaw(compression=((d_y, yield_force), (d_y + 1.0, yield_force + hardening)))
 
 
-def pack(laws: tuple[CrushLaw | None, ...], n_springs: int) -> tuple:
-    """The arrays the compiled force code takes: (cd, cf, cn, td, tf, tn, p): curves padded
-    to a common length, point counts (0: a linear spring) and the permanent sets (zero)."""
+# Columns of the packed crush state, one row per spring (see pack).
+COUNT_C, COUNT_T, SET, POINTS = 0, 1, 2, 3
+
+
+def pack(laws: tuple[CrushLaw | None, ...], n_springs: int) -> np.ndarray:
+    """The one array the compiled force code takes, a row per spring: the compression and
+    tension point counts (0: a linear spring / no tension curve), the permanent set (m,
+    zero), then each curve padded to a common length s, point j as the triple (deflection
+    m, force N, slope N/m of the segment ending there) at columns offset + 3 j + (0, 1, 2):
+    compression at offset POINTS, tension at POINTS + 3 s (tension_column). One 2-D
+    array, not seven: each array a compiled function takes costs reference counting per
+    call. The stored slope makes F = f_{j-1} + slope_j (d - d_{j-1}) the very expression
+    Exudyn's symbolic law evaluates."""
     size = max([1] + [len(law.compression) for law in laws if law] + [len(law.tension) for law in laws if law])
-    cd, cf, td, tf = (np.zeros((max(n_springs, 1), size)) for _ in range(4))
-    cn, tn = np.zeros(max(n_springs, 1), dtype=np.int64), np.zeros(max(n_springs, 1), dtype=np.int64)
+    crush = np.zeros((max(n_springs, 1), POINTS + 6 * size))
     for i, law in enumerate(laws):
         if law is None:
             continue
-        for curve, d, f, count in ((law.compression, cd, cf, cn), (law.tension, td, tf, tn)):
-            count[i] = len(curve)
-            for j, (x, y) in enumerate(curve):
-                d[i, j], f[i, j] = x, y
-    return cd, cf, cn, td, tf, tn, np.zeros(max(n_springs, 1))
+        crush[i, COUNT_C], crush[i, COUNT_T] = len(law.compression), len(law.tension)
+        for offset, curve in ((POINTS, law.compression), (POINTS + 3 * size, law.tension)):
+            d0, f0 = 0.0, 0.0
+            for j, (d, f) in enumerate(curve):
+                crush[i, offset + 3 * j:offset + 3 * j + 3] = d, f, (f - f0) / (d - d0)
+                d0, f0 = d, f
+    return crush
 
 
-@njit(cache=True)
-def curve_force(d_pts, f_pts, count, d):
-    """F(d), N, of a curve through (0, 0) and its points, extrapolated along its last segment."""
-    d0, f0 = 0.0, 0.0
-    for j in range(count):
-        if d <= d_pts[j] or j == count - 1:
-            return f0 + (f_pts[j] - f0) * (d - d0) / (d_pts[j] - d0)
-        d0, f0 = d_pts[j], f_pts[j]
+def sets(crush: np.ndarray) -> np.ndarray:
+    """The permanent sets (m) in the packed state, a view."""
+    return crush[:, SET]
+
+
+@njit(cache=True, inline="always")
+def curve_force(crush, i, offset, count, d):
+    """F(d), N, of spring i's curve at column `offset` (through (0, 0) and its points,
+    extrapolated along its last segment)."""
+    if d <= crush[i, offset] or count == 1:  # the first segment, from (0, 0): most evaluations
+        return crush[i, offset + 2] * d
+    last = offset + 3 * (count - 1)
+    for j in range(offset + 3, last + 3, 3):
+        if d <= crush[i, j] or j == last:
+            return crush[i, j - 2] + crush[i, j + 2] * (d - crush[i, j - 3])
     return 0.0
 
 
-@njit(cache=True)
-def curve_slope(d_pts, f_pts, count, d):
-    """dF/dd of the curve at d, N/m."""
-    d0, f0 = 0.0, 0.0
-    for j in range(count):
-        if d <= d_pts[j] or j == count - 1:
-            return (f_pts[j] - f0) / (d_pts[j] - d0)
-        d0, f0 = d_pts[j], f_pts[j]
+@njit(cache=True, inline="always")
+def curve_slope(crush, i, offset, count, d):
+    """dF/dd of spring i's curve at column `offset`, at d, N/m."""
+    for j in range(offset, offset + 3 * count, 3):
+        if d <= crush[i, j] or j == offset + 3 * (count - 1):
+            return crush[i, j + 2]
     return 0.0
 
 
 @njit(cache=True)
 def held_force(i, d, ke, crush):
     """(F N, held: 0 elastic, 1 on the compression curve, -1 on the tension curve) of
-    spring i at deflection d m with its committed set crush[6][i]."""
-    cd, cf, cn, td, tf, tn, p = crush[0], crush[1], crush[2], crush[3], crush[4], crush[5], crush[6]
-    force = ke * (d - p[i])
-    if cn[i] > 0 and d > 0.0:
-        limit = curve_force(cd[i], cf[i], cn[i], d)
+    spring i at deflection d m with its committed set crush[i, SET]. For the code outside
+    the step loop; inside it, `accelerations` and `commit` write the same hold in their
+    own loops (see commit)."""
+    p = crush[i, SET]
+    force = ke * (d - p)
+    cn, tn = int(crush[i, COUNT_C]), int(crush[i, COUNT_T])
+    if cn > 0 and d > 0.0:
+        limit = curve_force(crush, i, POINTS, cn, d)
         if force > limit:
             return limit, 1
-    if tn[i] > 0 and force < 0.0:
-        limit = curve_force(td[i], tf[i], tn[i], p[i] - d)
+    if tn > 0 and force < 0.0:
+        limit = curve_force(crush, i, tension_column(crush), tn, p - d)
         if -force > limit:
             return -limit, -1
     return force, 0
 
 
+@njit(cache=True, inline="always")
+def tension_column(crush):
+    """The column where the tension curves start."""
+    return POINTS + 3 * ((crush.shape[1] - POINTS) // 6)
+
+
 @njit(cache=True)
 def commit(x, k, rest, crush):
-    """Commit each plastic spring's permanent set from the state x (m): p = d - F / k_e."""
+    """Commit each plastic spring's permanent set from the state x (m): p = d - F / k_e.
+
+    The hold is held_force's, written out here and in forces.accelerations rather than
+    called: a call per force evaluation, even one numba inlines, cost 3x the hold itself
+    (a seed-plastic run 6.6 -> 1.9 ms in the measurement that chose this; the benchmark is
+    benchmarks/bench_engines.py). held > 0 in the compression test changes nothing: a
+    curve's force is positive, so only a positive trial can exceed it, and it makes the
+    two tests exclusive."""
     if crush is None:  # a linear model
         return
-    cn, p = crush[2], crush[6]
+    tension = tension_column(crush)
     for i in range(k.shape[0]):
-        if cn[i] > 0:
+        if crush[i, COUNT_C] > 0:
             d = -(x[i + 1] - x[i] - rest[i])
-            force, _ = held_force(i, d, k[i], crush)
-            p[i] = d - force / k[i]
+            p = crush[i, SET]
+            held = k[i] * (d - p)
+            if held > 0.0 and d > 0.0:
+                limit = curve_force(crush, i, POINTS, int(crush[i, COUNT_C]), d)
+                if held > limit:
+                    held = limit
+            elif held < 0.0 and crush[i, COUNT_T] > 0:
+                limit = curve_force(crush, i, tension, int(crush[i, COUNT_T]), p - d)
+                if -held > limit:
+                    held = -limit
+            crush[i, SET] = d - held / k[i]
 
 
 @njit(cache=True)
@@ -141,15 +182,15 @@ def tangent(x, k, rest, crush, kt):
         kt[i] = k[i]
     if crush is None:  # a linear model
         return
-    cd, cf, cn, td, tf, tn = crush[0], crush[1], crush[2], crush[3], crush[4], crush[5]
+    tension = tension_column(crush)
     for i in range(k.shape[0]):
-        if cn[i] > 0:
+        if crush[i, COUNT_C] > 0:
             d = -(x[i + 1] - x[i] - rest[i])
             _, held = held_force(i, d, k[i], crush)
             if held == 1:
-                kt[i] = curve_slope(cd[i], cf[i], cn[i], d)
+                kt[i] = curve_slope(crush, i, POINTS, int(crush[i, COUNT_C]), d)
             elif held == -1:
-                kt[i] = curve_slope(td[i], tf[i], tn[i], crush[6][i] - d)
+                kt[i] = curve_slope(crush, i, tension, int(crush[i, COUNT_T]), crush[i, SET] - d)
 
 
 @njit(cache=True)
@@ -157,17 +198,17 @@ def replay(X, k, rest, crush, P, F):
     """The permanent sets P (m) and held forces F (N, compression > 0) of every spring at
     every sample of the positions X (N+1, n), committing at each sample in turn as the
     integrators do at each step's start: engine-agnostic, from positions alone."""
-    cn, p = crush[2], crush[6]
     for j in range(X.shape[0]):
         x = X[j]
         for i in range(k.shape[0]):
             d = -(x[i + 1] - x[i] - rest[i])
-            if cn[i] > 0:
+            plastic = crush[i, COUNT_C] > 0
+            if plastic:
                 force, _ = held_force(i, d, k[i], crush)
-                p[i] = d - force / k[i]
+                crush[i, SET] = d - force / k[i]
             else:
                 force = k[i] * d
-            P[j, i] = p[i] if cn[i] > 0 else 0.0
+            P[j, i] = crush[i, SET] if plastic else 0.0
             F[j, i] = force
 
 
@@ -193,11 +234,10 @@ def step_forces(s, k, crush, out):
     """For an engine that applies the springs itself once a step: commit each plastic
     spring's set from its stretch s (m) at the step's start, and write every spring's
     stretch-convention force k s, held to its curves (N, > 0 pulling), into `out`."""
-    cn, p = crush[2], crush[6]
     for i in range(k.shape[0]):
-        if cn[i] > 0:
+        if crush[i, COUNT_C] > 0:
             force, _ = held_force(i, -s[i], k[i], crush)
-            p[i] = -s[i] - force / k[i]
+            crush[i, SET] = -s[i] - force / k[i]
             out[i] = -force
         else:
             out[i] = k[i] * s[i]

@@ -1,5 +1,6 @@
 """The exact solution, the family of integrators, their orders, their stability limits."""
 
+import dataclasses
 import json
 
 import numpy as np
@@ -150,3 +151,57 @@ def test_run_with_another_reference_method(tmp_path, capsys, method, expected):
     assert results["runs"]["reference"]["settings"]["method"] == method
     # The continuous model's peak force, to the method's error at dt 1e-5.
     expected("seed-front.exact.peak_contact_force_kN", results["runs"]["reference"]["metrics"]["peak_contact_force_kN"])
+
+
+def _commit_then_accelerations(m):
+    """The seed's method stepped in Python from the shared force code: crush.commit, then
+    forces.accelerations, once a step (the definition semi_implicit_euler writes out)."""
+    from crashval.reference.crush import commit
+    from crashval.reference.integrators.forces import accelerations, initial_state, parameters
+
+    x, v = (a.copy() for a in initial_state(m))
+    p = parameters(m)
+    X, V, A = (np.empty((m.n_steps + 1, x.shape[0])) for _ in range(3))
+    W = np.empty(m.n_steps + 1)
+    for j in range(m.n_steps + 1):
+        if j < m.n_steps:
+            commit(x, p[1], p[3], p[7])
+        X[j], V[j] = x, v
+        W[j] = accelerations(x, v, *p, A[j])
+        v = v + A[j] * m.step
+        x = x + v * m.step
+    return X, V, A, W
+
+
+def _tension_plastic():
+    law = reference.crush.CrushLaw(compression=((0.01, 8000.0), (0.05, 12000.0), (0.4, 14000.0)),
+                                   tension=((0.01, 8000.0), (1.0, 8000.0)))
+    m = model("seed")
+    return dataclasses.replace(m, stiffness=(8e5,) * (m.n - 1), crush=(law,) * (m.n - 1), name="tension-plastic")
+
+
+@pytest.mark.parametrize("case", ["seed", "damped-wall", "bonded", "seed-occupant", "seed-plastic", "kamal-like",
+                                  "tension-plastic"])
+def test_seed_method_writes_out_the_shared_forces(case):
+    # semi_implicit_euler has the force code written out in its loop; it must be the
+    # shared code's step: to the bit on a linear model, and on a plastic one to rounding
+    # (its force at a step's start is the held force the set was committed from, not
+    # k_e (d - p) evaluated again with it): 1e-12 of each history's range.
+    seed = model("seed")
+    m = {"damped-wall": dataclasses.replace(seed, wall_damping=2e4), "bonded": dataclasses.replace(seed, wall_bonded=True),
+         "tension-plastic": _tension_plastic()}.get(case) or model(case)
+    traj = reference.solve(m)
+    n = m.n
+    X, V, A, W = _commit_then_accelerations(m)
+    got = {"x": traj.x, "v": traj.v, "a": traj.a, "wall": traj.wall_force}
+    want = {"x": X[:, :n], "v": V[:, :n], "a": A[:, :n], "wall": W}
+    if m.occupant is not None:
+        got["occupant_x"], want["occupant_x"] = traj.occupant_x, X[:, n]
+    for name in got:
+        if m.has_crush:
+            scale = np.ptp(want[name]) or 1.0
+            assert np.abs(got[name] - want[name]).max() <= 1e-12 * scale, name
+        else:
+            assert np.array_equal(got[name], want[name]), name
+    if m.has_crush:  # the sets moved: the comparison is not of two elastic runs
+        assert reference.metrics.permanent_sets(m, traj)[0].max() > 1e-3

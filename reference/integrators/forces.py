@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from ..crush import held_force, pack
+from ..crush import COUNT_C, COUNT_T, POINTS, SET, curve_force, pack, tension_column
 from ..model import Model
 
 
@@ -22,7 +22,7 @@ def accelerations(x, v, m, k, c, rest, kw, cw, bonded, crush, belt, a):
     Spring i joins masses i and i+1: f = k_i (x_{i+1} - x_i - rest_i) + c_i (v_{i+1} - v_i),
     +f on mass i, -f on mass i+1. Wall on mass 0: F = k_w p - c_w v_0 for p = -x_0 > 0,
     clamped at >= 0 (a wall only pushes); a bonded wall acts for any p, unclamped. An
-    elastic-plastic spring (crush[2][i] > 0 points) gives k_i s held to its curves with its
+    elastic-plastic spring (crush[i, COUNT_C] > 0 points) gives k_i s held to its curves with its
     committed set (reference.crush) in place of k_i s. With an occupant (belt =
     (anchor, slack, k_b, c_b), the occupant the last entry of x, after the chain's masses):
     e = x_anchor - x_occupant - slack, T = k_b e + c_b e' when e > 0, held at >= 0, +T on the
@@ -33,11 +33,21 @@ def accelerations(x, v, m, k, c, rest, kw, cw, bonded, crush, belt, a):
         a[i] = 0.0
     springs = rest.shape[0]  # the chain's; an occupant, if any, comes after it
     if crush is not None:  # some spring is elastic-plastic
-        cn = crush[2]
+        tension = tension_column(crush)
         for i in range(springs):
             s = x[i + 1] - x[i] - rest[i]
-            if cn[i] > 0:
-                held, _ = held_force(i, -s, k[i], crush)
+            if crush[i, COUNT_C] > 0:  # crush.held_force, written out as crush.commit says why
+                d = -s
+                p = crush[i, SET]
+                held = k[i] * (d - p)
+                if held > 0.0 and d > 0.0:
+                    limit = curve_force(crush, i, POINTS, int(crush[i, COUNT_C]), d)
+                    if held > limit:
+                        held = limit
+                elif held < 0.0 and crush[i, COUNT_T] > 0:
+                    limit = curve_force(crush, i, tension, int(crush[i, COUNT_T]), p - d)
+                    if -held > limit:
+                        held = -limit
                 f = -held + c[i] * (v[i + 1] - v[i])
             else:
                 f = k[i] * s + c[i] * (v[i + 1] - v[i])

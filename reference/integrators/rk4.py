@@ -23,6 +23,7 @@ def integrate(x, v, dt, n_steps, m, k, c, rest, kw, cw, bonded, crush, belt, X, 
     n = x.shape[0]
     xs, vs = np.empty(n), np.empty(n)
     a2, a3, a4 = np.empty(n), np.empty(n), np.empty(n)
+    v2, v3 = np.empty(n), np.empty(n)
     h2 = dt / 2
     for j in range(n_steps):
         commit(x, k, rest, crush)  # the permanent sets, once a step, from its start
@@ -35,12 +36,12 @@ def integrate(x, v, dt, n_steps, m, k, c, rest, kw, cw, bonded, crush, belt, X, 
             xs[i] = x[i] + h2 * v[i]
             vs[i] = v[i] + h2 * a1[i]
         accelerations(xs, vs, m, k, c, rest, kw, cw, bonded, crush, belt, a2)
-        v2 = vs.copy()
+        v2[:] = vs
         for i in range(n):
             xs[i] = x[i] + h2 * v2[i]
             vs[i] = v[i] + h2 * a2[i]
         accelerations(xs, vs, m, k, c, rest, kw, cw, bonded, crush, belt, a3)
-        v3 = vs.copy()
+        v3[:] = vs
         for i in range(n):
             xs[i] = x[i] + dt * v3[i]
             vs[i] = v[i] + dt * a3[i]

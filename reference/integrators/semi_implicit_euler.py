@@ -9,9 +9,8 @@ from __future__ import annotations
 
 from numba import njit
 
-from ..crush import commit
+from ..crush import COUNT_C, COUNT_T, POINTS, SET, curve_force, tension_column
 from . import stability
-from .forces import accelerations, record
 
 ORDER = 1  # nominal, on smooth damped models
 STABILITY = stability.CONDITIONAL
@@ -19,16 +18,77 @@ STABILITY = stability.CONDITIONAL
 
 @njit(cache=True)
 def integrate(x, v, dt, n_steps, m, k, c, rest, kw, cw, bonded, crush, belt, X, V, A, W):
-    """Advance (x m, v m/s) n_steps of dt s in place, filling X, V, A (N+1, n) and W (N+1,)."""
+    """Advance (x m, v m/s) n_steps of dt s in place, filling X, V, A (N+1, n) and W (N+1,).
+
+    The forces are forces.accelerations written out in the step loop, operation for
+    operation, with crush.commit in the same pass: the seed's method is the one every run,
+    sweep and study spends its time in, and a call per step that passes the model's arrays
+    costs their reference counting, as much as the step itself (benchmarks/bench_engines.py
+    prints the ratio to a minimal loop). One difference, by design: a plastic spring's
+    force at the step's start is the held force its set was just committed from, where
+    commit-then-accelerations evaluates k_e (d - p) again with the new set, the same value
+    to rounding (p = d - F / k_e), at the cost of a second hold per spring and step.
+    tests/test_methods.py holds the two equal: to the bit on linear models, to rounding on
+    plastic ones."""
     n = x.shape[0]
-    for j in range(n_steps):
-        commit(x, k, rest, crush)  # the permanent sets, once a step, from its start
-        # The sample is stored inline, not through `record`: the call costs 2x (1.4 -> 3.0 ms).
+    springs = rest.shape[0]  # the chain's; an occupant, if any, comes after it
+    tension = 0
+    if crush is not None:
+        tension = tension_column(crush)
+    for j in range(n_steps + 1):
         X[j] = x
         V[j] = v
         a = A[j]
-        W[j] = accelerations(x, v, m, k, c, rest, kw, cw, bonded, crush, belt, a)
+        for i in range(n):
+            a[i] = 0.0
+        if crush is not None:
+            for i in range(springs):
+                s = x[i + 1] - x[i] - rest[i]
+                if crush[i, COUNT_C] > 0:
+                    d = -s
+                    p = crush[i, SET]
+                    held = k[i] * (d - p)
+                    if held > 0.0 and d > 0.0:
+                        limit = curve_force(crush, i, POINTS, int(crush[i, COUNT_C]), d)
+                        if held > limit:
+                            held = limit
+                    elif held < 0.0 and crush[i, COUNT_T] > 0:
+                        limit = curve_force(crush, i, tension, int(crush[i, COUNT_T]), p - d)
+                        if -held > limit:
+                            held = -limit
+                    if j < n_steps:  # crush.commit: the set, once a step, from its start
+                        crush[i, SET] = d - held / k[i]
+                    f = -held + c[i] * (v[i + 1] - v[i])
+                else:
+                    f = k[i] * s + c[i] * (v[i + 1] - v[i])
+                a[i] += f
+                a[i + 1] -= f
+        else:
+            for i in range(springs):
+                f = k[i] * (x[i + 1] - x[i] - rest[i]) + c[i] * (v[i + 1] - v[i])
+                a[i] += f
+                a[i + 1] -= f
+        wall = 0.0
+        if bonded:
+            wall = -kw * x[0] - cw * v[0]
+        elif x[0] < 0.0:
+            wall = -kw * x[0] - cw * v[0]
+            if wall < 0.0:
+                wall = 0.0
+        a[0] += wall
+        if belt is not None:
+            b, o = int(belt[0]), n - 1
+            e = x[b] - x[o] - belt[1]
+            if e > 0.0:
+                pull = belt[2] * e + belt[3] * (v[b] - v[o])
+                if pull > 0.0:
+                    a[o] += pull
+                    a[b] -= pull
+        for i in range(n):
+            a[i] /= m[i]
+        W[j] = wall
+        if j == n_steps:
+            break
         for i in range(n):
             v[i] += a[i] * dt
             x[i] += v[i] * dt
-    record(n_steps, x, v, m, k, c, rest, kw, cw, bonded, crush, belt, X, V, A, W)
