@@ -1,68 +1,118 @@
-"""Time each run on the seed preset, in one process, and print the ratios to the reference.
+"""Time each run of a preset in one process, as ratios to the floor (benchmarks/floor.py,
+a minimal compiled loop of the seed's method) and, for the engines, to their own bare API.
 
-    python benchmarks/bench_engines.py [--preset NAME] [--repeat N]
+    python benchmarks/bench_engines.py [--preset NAME] [--rounds N]
 
-With a preset that has crush laws (seed-plastic, kamal-like) it also times Exudyn on the
-same chain with linear springs: the ratio is what the symbolic crush law and the
-once-a-step commit cost.
-
-Each time is the best of N runs after three warm-up runs: the first pays numba's
-compilation or cache load and the engines' imports, and the next ones let the allocator
-settle (the seed's histories are 5 MB a run; the first few dozen runs take up to 2x longer
-while glibc still maps fresh pages for them). The first run after compilation is printed
-too. Every run records the full histories: every mass, every step. The issue's target: the reference's seed run under 5 ms.
+Printed, each as a median over N interleaved rounds after three warm-up rounds (the first
+pays numba's compilation or cache load and the engines' imports, the next ones let the
+allocator settle: the seed's histories are 5 MB a run):
+- the floor, and the reference on the seed and on seed-plastic: the targets are the
+  reference on the seed at most 1.3 x the floor, on seed-plastic at most 1.5 x the seed;
+- the batch kernel per variant (100 variants of the preset in one call, every metric
+  accumulated, both cores);
+- the Exudyn adapter against a bare Exudyn solve of the same chain (the same items and
+  settings, no sensors, no read-out), and the PyBullet adapter against bare stepSimulation
+  calls on the same loaded chain (no joint states read, no torques set, no contacts read):
+  how far each adapter is from its engine's own limit.
+Every reference run records the full histories: every mass, every step.
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
-import time
+
+from floor import floor_run, interleaved
 
 from crashval import engines, reference
+from crashval.reference import batch
 
-TARGET_S = 5e-3
+TARGETS = {"reference on seed / floor": 1.3, "reference on seed-plastic / reference on seed": 1.5}
 
 
-def best_time(fn, repeat: int, warmup: int = 3) -> float:
-    for _ in range(warmup):
-        fn()
-    times = []
-    for _ in range(repeat):
-        start = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - start)
-    return min(times)
+def bare_exudyn(model):
+    """A function solving the adapter's own Exudyn system of `model` (exudyn_engine.build,
+    its simulation settings) with nothing around SolveDynamic: no sensors, no read-out.
+    It returns the front mass's final displacement, to check that every step ran."""
+    from crashval.engines import exudyn_engine as ex
+
+    config = ex.settings("")
+
+    def run():
+        system = ex.build(model, config)
+        system.mbs.Assemble()
+        s, solver = ex.simulation_settings(model, config)
+        system.mbs.SolveDynamic(s, solverType=solver)
+        return float(system.mbs.systemData.GetODE2Coordinates()[0])
+    return run
+
+
+def bare_pybullet(model):
+    """A function stepping the adapter's own loaded chain (pybullet_engine.load, exact
+    contact) with bare stepSimulation calls: no joint state read, no spring torque set, no
+    contact read between them, so the chain is rigid here; what it times is Bullet's step."""
+    import pybullet as p
+
+    from crashval.engines import pybullet_engine as pb
+
+    config = pb.settings("exact")
+
+    def run():
+        cid = p.connect(p.DIRECT)
+        try:
+            pb.load(model, config, cid)
+            for _ in range(model.n_steps):
+                p.stepSimulation(physicsClientId=cid)
+        finally:
+            p.disconnect(physicsClientId=cid)
+    return run
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--preset", default="seed")
-    parser.add_argument("--repeat", type=int, default=5)
+    parser.add_argument("--rounds", type=int, default=20)
     args = parser.parse_args()
     model = reference.load_preset(args.preset)
-    runs = ["reference", "reference:velocity-verlet", "exudyn", "pybullet", "pybullet:exact"]
-    print(f"{args.preset}: {model.n} masses, {model.n_steps} steps, full histories; "
-          f"best of {args.repeat} after 3 warm-up runs")
-    reference.solve(model)  # compile or load the numba cache
-    start = time.perf_counter()
-    reference.solve(model)
-    first = time.perf_counter() - start
-    times = {name: best_time(lambda name=name: engines.run(model, name), args.repeat) for name in runs}
-    metrics_time = best_time(lambda: reference.compute(model, engines.run(model, "reference")), args.repeat) \
-        - times["reference"]
+    seed, plastic = reference.load_preset("seed"), reference.load_preset("seed-plastic")
+    variants = [dataclasses.replace(model, speed=model.speed * (0.9 + 0.002 * i)) for i in range(100)]
+    fast = interleaved({
+        "floor": floor_run(),
+        "reference on seed": lambda: reference.solve(seed),
+        "reference on seed-plastic": lambda: reference.solve(plastic),
+        f"reference on {args.preset}": lambda: reference.solve(model),
+        "batch kernel, 100 variants": lambda: batch.run(variants),
+    }, args.rounds)
+    floor = fast["floor"]
+    print(f"{args.preset}: {model.n} masses, {model.n_steps} steps; medians of {args.rounds} interleaved rounds")
+    print(f"  {'floor (minimal loop, seed)':40s} {floor * 1e3:9.3f} ms")
+    shown = ["reference on seed", "reference on seed-plastic"]
+    shown += [] if args.preset in ("seed", "seed-plastic") else [f"reference on {args.preset}"]
+    for name in shown:
+        print(f"  {name:40s} {fast[name] * 1e3:9.3f} ms  {fast[name] / floor:6.2f} x floor")
+    per_variant = fast["batch kernel, 100 variants"] / len(variants)
+    print(f"  {'batch kernel, per variant (2 cores)':40s} {per_variant * 1e3:9.3f} ms  {per_variant / floor:6.2f} x floor"
+          f"  (every metric accumulated, {args.preset})")
+    ratios = {"reference on seed / floor": fast["reference on seed"] / floor,
+              "reference on seed-plastic / reference on seed": fast["reference on seed-plastic"] / fast["reference on seed"]}
+    slow = {"exudyn adapter": lambda: engines.run(model, "exudyn"),
+            "pybullet adapter (exact)": lambda: engines.run(model, "pybullet:exact")}
+    if model.is_linear:
+        exudyn_bare = bare_exudyn(model)
+        final = exudyn_bare()
+        want = engines.run(model, "exudyn").x[-1, 0] - model.x0[0]
+        assert abs(final - want) <= 1e-9 * abs(want), f"the bare Exudyn solve ended at {final}, the adapter at {want}"
+        slow |= {"exudyn, bare SolveDynamic": exudyn_bare, "pybullet, bare stepSimulation": bare_pybullet(model)}
+    times = interleaved(slow, max(3, args.rounds // 5), warmup=1)
     for name, t in times.items():
-        print(f"  {name:28s} {t * 1e3:9.2f} ms  {t / times['reference']:8.1f} x reference")
-    if model.has_crush:
-        linear = dataclasses.replace(model, crush=())
-        t = best_time(lambda: engines.run(linear, "exudyn"), args.repeat)
-        print(f"  {'exudyn, linear springs':28s} {t * 1e3:9.2f} ms: the crush laws cost "
-              f"{times['exudyn'] / t:.2f} x in Exudyn")
-    print(f"  {'metrics (one trajectory)':28s} {metrics_time * 1e3:9.2f} ms")
-    print(f"  {'reference, first after compile':28s} {first * 1e3:9.2f} ms")
-    if args.preset == "seed":  # the target is the seed's
-        verdict = "met" if times["reference"] < TARGET_S else "NOT met"
-        print(f"target: reference seed run under {TARGET_S * 1e3:g} ms: {verdict} ({times['reference'] * 1e3:.2f} ms)")
+        print(f"  {name:40s} {t * 1e3:9.3f} ms  {t / floor:6.1f} x floor")
+    if model.is_linear:
+        print(f"  exudyn adapter / its bare solve: {times['exudyn adapter'] / times['exudyn, bare SolveDynamic']:.2f} x; "
+              f"pybullet adapter / bare stepSimulation: "
+              f"{times['pybullet adapter (exact)'] / times['pybullet, bare stepSimulation']:.2f} x")
+    for name, target in TARGETS.items():
+        verdict = "met" if ratios[name] <= target else "NOT met"
+        print(f"target: {name} at most {target:g}: {ratios[name]:.2f} ({verdict}; floor {floor * 1e3:.3f} ms)")
 
 
 if __name__ == "__main__":

@@ -13,6 +13,7 @@ import dataclasses
 import io
 import sys
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -60,8 +61,23 @@ def settings(variant: str) -> ExudynSettings:
     return ExudynSettings(solver=solver)
 
 
-def run(model: Model, config: ExudynSettings) -> Trajectory:
-    """Simulate `model` with fixed steps of model.step s, every step recorded."""
+@dataclass
+class _System:
+    """The items of one run's system: what the sensors and the read-out refer to. `keep`
+    holds what must stay referenced while the system lives (the container, the symbolic
+    user functions)."""
+
+    mbs: Any
+    nodes: list
+    wall: int
+    occupant_node: int | None
+    plastic: Any
+    x0: np.ndarray
+    keep: list
+
+
+def build(model: Model, config: ExudynSettings) -> _System:
+    """The run's Exudyn system (nodes, masses, springs, wall, belt, crush laws), no sensors."""
     import exudyn as exu
     from exudyn import itemInterface as ii
 
@@ -118,6 +134,38 @@ def run(model: Model, config: ExudynSettings) -> Trajectory:
                 markerNumbers=[markers[j], occ_marker], nodeNumber=belt_data, stiffness=0.0, damping=0.0,
                 useLimitStops=True, limitStopsLower=-occupant.slack, limitStopsUpper=1e10,
                 limitStopsStiffness=occupant.stiffness, limitStopsDamping=0.0))
+    return _System(mbs, nodes, wall, occ_node if occupant is not None else None, plastic, x0, [sc, handles])
+
+
+def simulation_settings(model: Model, config: ExudynSettings):
+    """(SimulationSettings, solver type) of the run: fixed steps of model.step, no files."""
+    import exudyn as exu
+
+    s = exu.SimulationSettings()
+    ti = s.timeIntegration
+    ti.numberOfSteps = model.n_steps
+    ti.endTime = model.end_time
+    ti.verboseMode = 0
+    ti.adaptiveStep = False
+    ti.automaticStepSize = False
+    ti.discontinuous.useRecommendedStepSize = False
+    ti.discontinuous.maxIterations = config.iterations
+    s.solution.file.write = False  # else solution/coordinatesSolution.txt lands in the cwd
+    s.solution.sensors.writePeriod = model.step  # the default, 0.01 s, misses the peak
+    s.show.statistics = False
+    s.show.computationTime = False
+    return s, getattr(exu.DynamicSolverType, SOLVERS[config.solver])
+
+
+def run(model: Model, config: ExudynSettings) -> Trajectory:
+    """Simulate `model` with fixed steps of model.step s, every step recorded."""
+    import exudyn as exu
+    from exudyn import itemInterface as ii
+
+    system = build(model, config)
+    mbs, nodes, wall, occ_node, plastic, x0 = (system.mbs, system.nodes, system.wall, system.occupant_node,
+                                               system.plastic, system.x0)
+    occupant = model.occupant
 
     def sensor(**kw):
         return mbs.AddSensor(ii.SensorNode(storeInternal=True, writeToFile=False, **kw))
@@ -133,20 +181,7 @@ def run(model: Model, config: ExudynSettings) -> Trajectory:
     mbs.Assemble()
 
     steps = model.n_steps
-    s = exu.SimulationSettings()
-    ti = s.timeIntegration
-    ti.numberOfSteps = steps
-    ti.endTime = model.end_time
-    ti.verboseMode = 0
-    ti.adaptiveStep = False
-    ti.automaticStepSize = False
-    ti.discontinuous.useRecommendedStepSize = False
-    ti.discontinuous.maxIterations = config.iterations
-    s.solution.file.write = False  # else solution/coordinatesSolution.txt lands in the cwd
-    s.solution.sensors.writePeriod = model.step  # the default, 0.01 s, misses the peak
-    s.show.statistics = False
-    s.show.computationTime = False
-    solver_type = getattr(exu.DynamicSolverType, SOLVERS[config.solver])
+    s, solver_type = simulation_settings(model, config)
     # Exudyn prints its warnings on stdout; keep them off the caller's output, and with the run.
     printed = io.StringIO()
     with contextlib.redirect_stdout(printed):

@@ -115,6 +115,40 @@ def _urdf(model: Model, contact_damping: float) -> str:
 MAX_JOINTS = 127
 
 
+def load(model: Model, config: PyBulletSettings, cid: int) -> tuple[int, int, list[int]]:
+    """(car, wall, joints): the chain loaded into client `cid` with the run's settings, its
+    joints' motors off and its initial joint velocities set."""
+    import pybullet as p
+
+    n = model.n
+    p.setGravity(0, 0, 0, physicsClientId=cid)
+    p.setPhysicsEngineParameter(fixedTimeStep=model.step, numSubSteps=0, contactSlop=0, physicsClientId=cid)
+    half = 2.0 * sphere_radius(model)  # thicker than the sphere: it never passes through
+    wall_shape = p.createCollisionShape(p.GEOM_BOX, halfExtents=[half, half, half], physicsClientId=cid)
+    wall = p.createMultiBody(baseMass=0, baseCollisionShapeIndex=wall_shape,
+                             basePosition=[-half, 0, 0], physicsClientId=cid)
+    contact_damping = exact_contact_damping(model) if config.contact == "exact" else 0.0
+    with tempfile.TemporaryDirectory() as tmp:
+        path = os.path.join(tmp, "chain.urdf")
+        with open(path, "w") as f:
+            f.write(_urdf(model, contact_damping))
+        car = p.loadURDF(path, useFixedBase=True, physicsClientId=cid)
+    joints = list(range(n + (model.occupant is not None)))
+    # Body-level settings go in their own call, or Bullet applies them to the base only.
+    p.changeDynamics(car, -1, linearDamping=0, angularDamping=0, physicsClientId=cid)
+    for j in joints:
+        p.changeDynamics(car, j, linearDamping=0, angularDamping=0, jointDamping=0,
+                         maxJointVelocity=1e9, physicsClientId=cid)
+    if config.contact == "native":
+        p.changeDynamics(car, 0, contactStiffness=model.wall_stiffness, contactDamping=0.0,
+                         lateralFriction=0, restitution=0, physicsClientId=cid)
+    p.setJointMotorControlArray(car, joints, p.VELOCITY_CONTROL, forces=[0.0] * len(joints), physicsClientId=cid)
+    qd0 = np.append(np.diff(model.v0, prepend=0.0), 0.0)  # relative joint velocities; the occupant at its anchor's
+    for j in joints:
+        p.resetJointState(car, j, 0.0, float(qd0[j]), physicsClientId=cid)
+    return car, wall, joints
+
+
 def run(model: Model, config: PyBulletSettings) -> Trajectory:
     """Simulate `model` with fixed steps of model.step s, every step recorded."""
     import pybullet as p
@@ -124,34 +158,11 @@ def run(model: Model, config: PyBulletSettings) -> Trajectory:
     if links > MAX_JOINTS:
         raise NotImplementedError(f"a chain of {links} links (masses and occupant): PyBullet reports the state of at "
                                   f"most {MAX_JOINTS} joints of one body (its API's MAX_DEGREE_OF_FREEDOM is 128)")
+    contact_damping = exact_contact_damping(model) if config.contact == "exact" else 0.0
     cid = p.connect(p.DIRECT)
     try:
-        p.setGravity(0, 0, 0, physicsClientId=cid)
-        p.setPhysicsEngineParameter(fixedTimeStep=dt, numSubSteps=0, contactSlop=0, physicsClientId=cid)
-        half = 2.0 * sphere_radius(model)  # thicker than the sphere: it never passes through
-        wall_shape = p.createCollisionShape(p.GEOM_BOX, halfExtents=[half, half, half], physicsClientId=cid)
-        wall = p.createMultiBody(baseMass=0, baseCollisionShapeIndex=wall_shape,
-                                 basePosition=[-half, 0, 0], physicsClientId=cid)
-        contact_damping = exact_contact_damping(model) if config.contact == "exact" else 0.0
-        with tempfile.TemporaryDirectory() as tmp:
-            path = os.path.join(tmp, "chain.urdf")
-            with open(path, "w") as f:
-                f.write(_urdf(model, contact_damping))
-            car = p.loadURDF(path, useFixedBase=True, physicsClientId=cid)
+        car, wall, joints = load(model, config, cid)
         occupant = model.occupant
-        joints = list(range(n + (occupant is not None)))
-        # Body-level settings go in their own call, or Bullet applies them to the base only.
-        p.changeDynamics(car, -1, linearDamping=0, angularDamping=0, physicsClientId=cid)
-        for j in joints:
-            p.changeDynamics(car, j, linearDamping=0, angularDamping=0, jointDamping=0,
-                             maxJointVelocity=1e9, physicsClientId=cid)
-        if config.contact == "native":
-            p.changeDynamics(car, 0, contactStiffness=model.wall_stiffness, contactDamping=0.0,
-                             lateralFriction=0, restitution=0, physicsClientId=cid)
-        p.setJointMotorControlArray(car, joints, p.VELOCITY_CONTROL, forces=[0.0] * len(joints), physicsClientId=cid)
-        qd0 = np.append(np.diff(model.v0, prepend=0.0), 0.0)  # relative joint velocities; the occupant at its anchor's
-        for j in joints:
-            p.resetJointState(car, j, 0.0, float(qd0[j]), physicsClientId=cid)
 
         k = np.concatenate(([0.0], model.stiffness, [0.0] * (occupant is not None)))
         c = np.concatenate(([0.0], model.damping, [0.0] * (occupant is not None)))

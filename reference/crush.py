@@ -69,7 +69,7 @@ class CrushLaw:
 COUNT_C, COUNT_T, SET, POINTS = 0, 1, 2, 3
 
 
-def pack(laws: tuple[CrushLaw | None, ...], n_springs: int) -> np.ndarray:
+def pack(laws: tuple[CrushLaw | None, ...], n_springs: int, size: int = 0) -> np.ndarray:
     """The one array the compiled force code takes, a row per spring: the compression and
     tension point counts (0: a linear spring / no tension curve), the permanent set (m,
     zero), then each curve padded to a common length s, point j as the triple (deflection
@@ -78,7 +78,7 @@ def pack(laws: tuple[CrushLaw | None, ...], n_springs: int) -> np.ndarray:
     array, not seven: each array a compiled function takes costs reference counting per
     call. The stored slope makes F = f_{j-1} + slope_j (d - d_{j-1}) the very expression
     Exudyn's symbolic law evaluates."""
-    size = max([1] + [len(law.compression) for law in laws if law] + [len(law.tension) for law in laws if law])
+    size = max(size, points(laws))
     crush = np.zeros((max(n_springs, 1), POINTS + 6 * size))
     for i, law in enumerate(laws):
         if law is None:
@@ -90,6 +90,12 @@ def pack(laws: tuple[CrushLaw | None, ...], n_springs: int) -> np.ndarray:
                 crush[i, offset + 3 * j:offset + 3 * j + 3] = d, f, (f - f0) / (d - d0)
                 d0, f0 = d, f
     return crush
+
+
+def points(laws: tuple[CrushLaw | None, ...]) -> int:
+    """The padded curve length `pack` gives these laws (a larger `size` packs several
+    models into one shape)."""
+    return max([1] + [len(law.compression) for law in laws if law] + [len(law.tension) for law in laws if law])
 
 
 def sets(crush: np.ndarray) -> np.ndarray:

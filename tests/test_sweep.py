@@ -15,7 +15,7 @@ import pytest
 from crashval import reference
 from crashval.cli import main
 from crashval.comparisons.sweep import chunk, spec
-from crashval.reference import batch
+from crashval.reference import DEFINITIONS, batch
 from crashval.reference.scenario import to_dict
 
 SEED = reference.load_preset("seed")
@@ -41,8 +41,15 @@ def test_batch_kernel_equals_single_runs_to_1e9():
     for model, (got, diverged) in zip(models, batch.run(models)):
         assert diverged is None
         ref = reference.compute(model, reference.solve(model))
-        for key in batch.METRICS:
-            assert got[key] == pytest.approx(ref[key], rel=1e-9, abs=1e-12), key
+        _equal_to_1e9(got, ref, batch.METRICS, model.name)
+
+
+def _equal_to_1e9(got, ref, keys, name):
+    for key in keys:
+        if ref[key] is None:
+            assert got[key] is None, (name, key)
+        else:
+            assert got[key] == pytest.approx(ref[key], rel=1e-9, abs=1e-12), (name, key)
 
 
 def test_a_diverging_variant_is_a_row_with_its_limit_not_a_result():
@@ -61,11 +68,39 @@ def test_an_invalid_variant_is_a_row_with_its_reason():
     assert rows[1]["status"] == "ok"
 
 
-def test_plastic_variants_take_the_single_run_path_with_every_metric():
+def _every_kind(rng):
+    """Variants of every kind of model the batch kernel runs: seed-plastic over stiffness,
+    yield force and speed (the sweep a real study makes), a crushed member pulled back
+    (tension curves), an occupant, kamal-like's curves, a damped and a bonded wall."""
+    from crashval.comparisons.studies.calibrate import apply
+
+    plastic = reference.load_preset("seed-plastic")
+    out = [dataclasses.replace(apply(plastic, {"vehicle.stiffness": f[0], "vehicle.crush.yield_force": f[1]}),
+                               speed=8.0 + 12.0 * f[2]) for f in rng.uniform(0.5, 2.0, (6, 3))]
+    law = reference.crush.CrushLaw(compression=((0.01, 8000.0), (0.05, 12000.0)), tension=((0.01, 8000.0), (1.0, 8000.0)))
+    out.append(dataclasses.replace(SEED, crush=(law,) * (SEED.n - 1), stiffness=(8e5,) * (SEED.n - 1)))
+    out += [reference.load_preset(name) for name in ("seed-occupant", "kamal-like", "seed-claims")]
+    out += [dataclasses.replace(SEED, wall_damping=2e4), dataclasses.replace(SEED, wall_bonded=True)]
+    return out
+
+
+def test_batch_kernel_equals_single_runs_on_every_kind_of_model():
+    # Plastic, occupant, damped and bonded walls through one call (several shapes), every
+    # accumulated metric against compute() on a single run, the kept histories' CFC peaks
+    # and OLC too.
+    models = _every_kind(np.random.default_rng(3))
+    for model, (got, diverged) in zip(models, batch.run(models, histories=True)):
+        assert diverged is None
+        _equal_to_1e9(got, reference.compute(model, reference.solve(model)), DEFINITIONS, model.name)
+    assert sum(m.has_crush for m in models) >= 8 and any(m.occupant for m in models)
+
+
+def test_plastic_variants_go_through_the_batch_kernel_with_every_metric():
     base = to_dict(reference.load_preset("seed-plastic"))
     varies = [spec.Vary("impact.speed", 10.0, 12.0, 2)]
-    rows = chunk.run_chunk(base, varies, list(enumerate(spec.sample(varies, "grid"))))
+    rows = chunk.run_chunk(base, varies, list(enumerate(spec.sample(varies, "grid"))), histories=True)
     assert all(r["status"] == "ok" and r["metrics"]["peak_rear_deceleration_cfc60_g"] is not None for r in rows)
+    assert rows[1]["metrics"]["permanent_crush_mm"] > rows[0]["metrics"]["permanent_crush_mm"] > 0
 
 
 def test_latin_hypercube_is_reproducible_and_spans_each_range():

@@ -14,7 +14,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from crashval.reference import Model, Trajectory, energies  # noqa: E402
-from crashval.reference.crush import curve_force  # noqa: E402
+from crashval.reference.crush import POINTS, curve_force, pack  # noqa: E402
 from crashval.reference.metrics import permanent_sets  # noqa: E402
 
 STYLES = [("black", "-", 2.2), ("tab:blue", "--", 1.6), ("tab:orange", "-.", 1.6), ("tab:green", ":", 2.0),
@@ -225,9 +225,8 @@ def crush_curves(model: Model, trajs: dict[str, Trajectory]):
         law = model.crush[j]
         if law is not None:
             d_grid = np.linspace(0.0, max(1e-3, ax.get_xlim()[1] / 1e3), 200)
-            f_grid = [curve_force.py_func(np.array([p[0] for p in law.compression]),
-                                          np.array([p[1] for p in law.compression]), len(law.compression), x)
-                      for x in d_grid]
+            packed = pack((law,), 1)
+            f_grid = [curve_force.py_func(packed, 0, POINTS, len(law.compression), x) for x in d_grid]
             ax.plot(d_grid * 1e3, np.asarray(f_grid) / 1e3, color="grey", linewidth=1, linestyle=(0, (4, 2)),
                     label="crush curve", zorder=0)
         ax.set_xlabel("deflection (mm, > 0 compression)")

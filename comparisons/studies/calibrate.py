@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 import scipy.optimize
 
-from crashval.reference import DEFINITIONS, Model, ModelError, compute, compute_with_notes, solve
+from crashval.reference import DEFINITIONS, Model, ModelError, batch, compute, compute_with_notes, solve
 from crashval.reference.crush import scaled
 
 KEYS = ("vehicle.stiffness", "vehicle.damping", "wall.stiffness", "wall.damping", "impact.speed",
@@ -25,6 +25,7 @@ KEYS = ("vehicle.stiffness", "vehicle.damping", "wall.stiffness", "wall.damping"
 TOLERANCE = 0.01  # each target within 1 %
 BOUNDS = (1e-3, 1e3)  # the factors searched
 SOBOL_STARTS = 16
+DIFF_STEP = 1e-4  # the finite differences' relative step on the log factors
 
 
 def wall_damping_scale(model: Model) -> float:
@@ -146,15 +147,41 @@ def calibrate(model: Model, targets: dict[str, float], keys: list[str]) -> Calib
     """The factors on `keys` that give the `targets` (metric -> value), found on the reference."""
     check_request(model, targets, keys)
     evaluations = []
+    histories = not set(targets) <= set(batch.METRICS)  # only a CFC or OLC target needs them kept
+    lower, upper = np.log(BOUNDS)
+
+    def evaluate(points: list[np.ndarray]) -> list[np.ndarray]:
+        """Residuals metric / target - 1 at each point (log factors), in one call of the
+        batch kernel (a single run's metrics to 1e-9, the variants in parallel)."""
+        evaluations.extend(points)
+        rows, candidates = [], []
+        for point in points:
+            try:
+                candidates.append(apply(model, dict(zip(keys, np.exp(point)))))
+                rows.append(len(candidates) - 1)
+            except ModelError:  # outside what the model allows (a hardening above the elastic slope)
+                rows.append(None)
+        got = [metrics for metrics, _ in batch.run(candidates, histories)]
+        return [np.full(len(targets), 1e3) if row is None else
+                np.array([(got[row][m] if got[row][m] is not None else np.nan) / t - 1 for m, t in targets.items()])
+                for row in rows]
+
+    last: dict = {}
 
     def residuals(log_factors: np.ndarray) -> np.ndarray:
-        evaluations.append(1)
-        try:
-            candidate = apply(model, dict(zip(keys, np.exp(log_factors))))
-        except ModelError:  # outside what the model allows (a hardening above the elastic slope)
-            return np.full(len(targets), 1e3)
-        got = compute(candidate, solve(candidate), names=list(targets))
-        return np.array([(got[m] if got[m] is not None else np.nan) / t - 1 for m, t in targets.items()])
+        last["x"], last["f"] = log_factors.copy(), evaluate([log_factors])[0]
+        return last["f"]
+
+    def jacobian(log_factors: np.ndarray) -> np.ndarray:
+        """Forward differences, as least_squares' own 2-point scheme steps (diff_step
+        relative, turned back where a step would leave the bounds), but every column in
+        one batch call."""
+        f0 = last["f"] if np.array_equal(last.get("x"), log_factors) else evaluate([log_factors])[0]
+        h = DIFF_STEP * np.where(log_factors >= 0, 1.0, -1.0) * np.maximum(1.0, np.abs(log_factors))
+        h = np.where((log_factors + h < lower) | (log_factors + h > upper), -h, h)
+        points = [log_factors + h[i] * np.eye(len(keys))[i] for i in range(len(keys))]
+        columns = evaluate(points)
+        return np.column_stack([(f - f0) / (p[i] - log_factors[i]) for i, (f, p) in enumerate(zip(columns, points))])
 
     # Starts: the scenario's own values, then each key three times larger or smaller in
     # turn, then scrambled-Sobol points (seeded: the search is deterministic) over the
@@ -168,8 +195,8 @@ def calibrate(model: Model, targets: dict[str, float], keys: list[str]) -> Calib
     starts += list(np.log(BOUNDS[0]) + sobol * (np.log(BOUNDS[1]) - np.log(BOUNDS[0])))
     best = None
     for start in starts:
-        solution = scipy.optimize.least_squares(residuals, start, bounds=np.log(BOUNDS),
-                                                diff_step=1e-4, xtol=1e-10, ftol=1e-10, max_nfev=100)
+        solution = scipy.optimize.least_squares(residuals, start, jac=jacobian, bounds=(lower, upper),
+                                                xtol=1e-10, ftol=1e-10, max_nfev=100)
         if best is None or solution.cost < best.cost:
             best = solution
         if np.max(np.abs(best.fun)) <= TOLERANCE / 2:

@@ -9,7 +9,7 @@ import time
 from collections.abc import Callable
 from typing import Any
 
-from crashval.reference import DIVERGENCE_ENERGY_FACTOR, Model, ModelError, batch, compute, divergence, solve
+from crashval.reference import DIVERGENCE_ENERGY_FACTOR, Model, ModelError, batch
 from crashval.reference.model import stable_step
 from crashval.reference.scenario import to_dict
 
@@ -23,10 +23,9 @@ CHUNK = 500  # variants per batch call and per transaction
 
 def run_chunk(base: dict[str, Any], varies: list[Vary], chunk: list[tuple[int, dict[str, float]]],
               histories: bool = False) -> list[dict]:
-    """Rows of a chunk of (index, parameters): the batch kernel for the variants it covers
-    (with `histories`, the CFC-filtered peaks and the OLC too), the single-run path for the
-    others; an invalid or diverging variant is a row with its reason. Pure: the same chunk
-    gives the same rows (workers call it too)."""
+    """Rows of a chunk of (index, parameters), through the batch kernel (with `histories`,
+    the CFC-filtered peaks and the OLC too); an invalid or diverging variant is a row with
+    its reason. Pure: the same chunk gives the same rows (workers call it too)."""
     rows, batched = [], []
     for idx, params in chunk:
         row = {"key": variant_key(params), "idx": idx, "params": params, "metrics": {}, "status": Status.OK.value,
@@ -38,21 +37,14 @@ def run_chunk(base: dict[str, Any], varies: list[Vary], chunk: list[tuple[int, d
             rows.append(row)
             continue
         rows.append(row)
-        if batch.covers(model):
-            batched.append((row, model))
+        batched.append((row, model))
+    for (row, model), (metrics, diverged) in zip(batched, batch.run([m for _, m in batched], histories)):
+        if diverged is None:
+            row["metrics"] = metrics
+            if not histories:
+                row["reason"] = f"batch kernel: the CFC-filtered peaks and the OLC {batch.NOT_ACCUMULATED}"
         else:
-            row["metrics"] = _single(model, row)
-    shapes: dict[int, list] = {}
-    for row, model in batched:
-        shapes.setdefault(model.n, []).append((row, model))
-    for group in shapes.values():
-        for (row, model), (metrics, diverged) in zip(group, batch.run([m for _, m in group], histories)):
-            if diverged is None:
-                row["metrics"] = metrics
-                if not histories:
-                    row["reason"] = f"batch kernel: the CFC-filtered peaks and the OLC {batch.NOT_ACCUMULATED}"
-            else:
-                row.update(status=Status.DIVERGED.value, reason=_diverged(model, diverged))
+            row.update(status=Status.DIVERGED.value, reason=_diverged(model, diverged))
     return rows
 
 
@@ -60,15 +52,6 @@ def _diverged(model: Model, t: float) -> str:
     """Why a variant that diverged at t (s) is no result, with its stability limit."""
     return (f"energy left {DIVERGENCE_ENERGY_FACTOR:g} x KE_0 at t = {t:.6g} s; semi-implicit Euler is stable "
             f"below dt = {stable_step(model):.4g} s (dt = {model.step:g} s)")
-
-
-def _single(model: Model, row: dict) -> dict:
-    traj = solve(model)
-    diverged, _ = divergence(model, traj)
-    if diverged is not None:
-        row.update(status=Status.DIVERGED.value, reason=_diverged(model, diverged))
-        return {}
-    return compute(model, traj)
 
 
 class Progress:
