@@ -25,17 +25,20 @@ import crashval  # as in the command: numba and the reference's kernels are load
 t = np.arange(1500) * 1e-4
 a = np.sin(np.pi * np.clip((t - 0.01) / 0.06, 0, 1)) ** 2
 b = 0.9 * np.sin(np.pi * np.clip((t - 0.012) / 0.06, 0, 1)) ** 2
-from {module} import {name} as R
 start = time.perf_counter()
+from {module} import {name} as R
+imported = time.perf_counter()
 R(np.column_stack([t, a]), np.column_stack([t, b])).overall_rating()
-print(time.perf_counter() - start)
+print(imported - start, time.perf_counter() - imported)
 """
 
 
-def first_rating(module: str, name: str) -> float:
+def first_rating(module: str, name: str) -> tuple[float, float]:
+    """(the import of the rating's module, the first rating), s, in a new process."""
     out = subprocess.run([sys.executable, "-c", FIRST.format(module=module, name=name)], check=True,
                          capture_output=True, text=True).stdout
-    return float(out.split()[-1])
+    imported, first = out.split()[-2:]
+    return float(imported), float(first)
 
 
 def median_ms(cls, a: np.ndarray, b: np.ndarray, t: np.ndarray, repeats: int = 20) -> float:
@@ -48,14 +51,18 @@ def median_ms(cls, a: np.ndarray, b: np.ndarray, t: np.ndarray, repeats: int = 2
 
 
 def main() -> None:
+    from floor import floor_run, interleaved
     from objective_rating_metrics.rating import ISO18571
 
     from crashval.comparisons.verify.iso18571 import Rating
 
+    floor = interleaved({"floor": floor_run()}, 20)["floor"]
+
     for label, module, name in (("crashval", "crashval.comparisons.verify.iso18571", "Rating"),
                                 ("objective_rating_metrics", "objective_rating_metrics.rating", "ISO18571")):
-        firsts = [first_rating(module, name) for _ in range(2)]
-        print(f"first rating in a new process, {label}: {firsts[0]:.3f} s, then {firsts[1]:.3f} s")
+        for attempt in ("first", "second"):
+            imported, first = first_rating(module, name)
+            print(f"{attempt} new process, {label}: import {imported:.3f} s, first rating {first:.3f} s")
     t = np.arange(1500) * 1e-4
     rng = np.random.default_rng(0)
     a = np.sin(np.pi * np.clip((t - 0.01) / 0.06, 0, 1)) ** 2
@@ -63,7 +70,9 @@ def main() -> None:
     ours, theirs = median_ms(Rating, a, b, t), median_ms(ISO18571, a, b, t)
     print(f"one rating of 1500 samples: crashval {ours:.2f} ms, objective_rating_metrics {theirs:.2f} ms "
           f"({ours / theirs:.3f} x the library's)")
-    print(f"target: at most {TARGET_MS:g} ms: {'met' if ours <= TARGET_MS else 'NOT met'}")
+    scaled = TARGET_MS * floor / 2.5e-3
+    print(f"target: at most {TARGET_MS:g} ms on a 2.5 ms floor; the floor here is {floor * 1e3:.3f} ms, so at most "
+          f"{scaled:.2f} ms: {'met' if ours <= scaled else 'NOT met'} ({ours:.2f} ms)")
 
 
 if __name__ == "__main__":

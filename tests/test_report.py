@@ -5,6 +5,7 @@ import json
 import re
 import sys
 
+import numpy as np
 import pytest
 from conftest import ROOT
 
@@ -173,3 +174,25 @@ def test_plastic_report_plots_the_hysteresis_loops(tmp_path):
     page = (tmp_path / "index.html").read_text()
     assert len(_images(page)) == len(FIGURES) + 2 and "fig8_crush_curves.png" in page
     assert (tmp_path / "fig8_crush_curves.png").stat().st_size > 10_000
+
+
+def test_decimated_lines_keep_every_extremum_a_pixel_can_show():
+    # figures.keep thins a 15001-sample history to a few thousand points: each of BINS runs
+    # of samples keeps its minimum and maximum, so the peaks (a 1-sample spike included)
+    # stay exactly where they were.
+    from crashval.comparisons.render.figures import BINS, keep
+
+    rng = np.random.default_rng(5)
+    y = np.cumsum(rng.normal(size=15001))
+    y[7777] = 1e3  # a one-sample spike
+    idx = keep(y)
+    assert len(idx) <= 2 * BINS + 2 + 15001 % BINS and np.all(np.diff(idx) > 0)
+    assert idx[0] == 0 and idx[-1] == 15000 and 7777 in idx
+    width = 15001 // BINS
+    bins = y[:BINS * width].reshape(BINS, width)
+    kept = np.zeros(15001, bool)
+    kept[idx] = True
+    for b in range(BINS):  # every bin's extremes are kept
+        assert kept[b * width + np.argmax(bins[b])] and kept[b * width + np.argmin(bins[b])]
+    short = np.arange(100.0)
+    assert np.array_equal(keep(short), np.arange(100))

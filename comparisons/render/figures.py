@@ -21,6 +21,37 @@ STYLES = [("black", "-", 2.2), ("tab:blue", "--", 1.6), ("tab:orange", "-.", 1.6
           ("tab:red", (0, (5, 1, 1, 1)), 1.4), ("tab:purple", (0, (1, 1)), 1.4), ("tab:brown", "--", 1.2)]
 MASS_COLOURS = {"front": "tab:red", "middle": "tab:green", "rear": "tab:blue"}  # as the seed's figures
 DPI = 100
+# A figure is at most 15 in = 1500 px wide at DPI 100: per line, each of this many bins of
+# samples keeps its minimum and maximum, so no peak a pixel could show is lost.
+BINS = 2000
+
+
+def keep(*series: np.ndarray, bins: int = BINS) -> np.ndarray:
+    """Sample indices, in order, that keep each series' minimum and maximum in each of
+    `bins` equal runs of samples, and the first and last sample (all indices when there
+    are fewer than 4 bins' worth)."""
+    n = len(series[0])
+    if n <= 4 * bins:
+        return np.arange(n)
+    width = n // bins
+    start = np.arange(bins) * width
+    parts = [np.array([0, n - 1]), np.arange(bins * width, n)]
+    for y in series:
+        body = np.asarray(y)[:bins * width].reshape(bins, width)
+        parts += [start + np.argmin(body, axis=1), start + np.argmax(body, axis=1)]
+    return np.unique(np.concatenate(parts))
+
+
+def _plot(ax, x, *ys, **kw):
+    """ax.plot of the samples `keep` keeps of (x, *ys), x monotonic or not."""
+    x = np.asarray(x)
+    ys = [np.asarray(y) for y in ys]
+    idx = keep(*(ys if _monotonic(x) else [x, *ys]))
+    return ax.plot(x[idx], *(y[idx] for y in ys), **kw)
+
+
+def _monotonic(x: np.ndarray) -> bool:
+    return len(x) < 2 or bool(np.all(np.diff(x) >= 0))
 
 
 def label(traj: Trajectory) -> str:
@@ -56,7 +87,7 @@ BASELINE_STYLE = {"color": "grey", "linestyle": (0, (1, 1.5)), "linewidth": 2.6,
 def _baseline(ax, overlay, history: str) -> None:
     """Draw each baseline run's `history` (10 kHz) behind the runs, grey dotted."""
     for name, h in (overlay or {}).items():
-        ax.plot(h["t"], h[history], label=f"baseline: {name}", zorder=0, **BASELINE_STYLE)
+        _plot(ax, h["t"], h[history], label=f"baseline: {name}", zorder=0, **BASELINE_STYLE)
 
 
 def _per_mass(model, trajs, quantity: str, ylabel: str, title: str, overlay=None):
@@ -68,7 +99,7 @@ def _per_mass(model, trajs, quantity: str, ylabel: str, title: str, overlay=None
             _baseline(ax, overlay, "rear_velocity")
         for i, traj in enumerate(trajs.values()):
             y = traj.x[:, j] - traj.x[0, j] if quantity == "x" else traj.v[:, j]
-            ax.plot(traj.t, y, label=label(traj), **style(i))
+            _plot(ax, traj.t, y, label=label(traj), **style(i))
         ax.set_ylabel(ylabel)
         ax.set_title(f"{where} mass (index {j})", fontsize=10, color=MASS_COLOURS[where])
     for ax in axes:
@@ -101,10 +132,10 @@ def energy(model: Model, trajs: dict[str, Trajectory]):
         e = energies(model, traj)
         for ax, (ylabel, f) in zip(axes.flat, panels):
             if f is None:
-                ax.plot(traj.t, (e.kinetic + e.spring + e.wall) / 1e3, label=label(traj), **style(i))
-                ax.plot(traj.t, e.damper_work / 1e3, **{**style(i), "linewidth": 1.0})
+                _plot(ax, traj.t, (e.kinetic + e.spring + e.wall) / 1e3, label=label(traj), **style(i))
+                _plot(ax, traj.t, e.damper_work / 1e3, **{**style(i), "linewidth": 1.0})
             else:
-                ax.plot(traj.t, f(e), label=label(traj), **style(i))
+                _plot(ax, traj.t, f(e), label=label(traj), **style(i))
             ax.set_ylabel(ylabel, fontsize=9)
     axes[0, 0].legend(fontsize=8)
     for ax in axes[1]:
@@ -118,10 +149,10 @@ def wall_and_crush(model: Model, trajs: dict[str, Trajectory], overlay=None):
     fig, axes = plt.subplots(4, 1, figsize=(10, 10), sharex=True, dpi=DPI)
     _baseline(axes[0], overlay, "wall_force")
     for i, traj in enumerate(trajs.values()):
-        axes[0].plot(traj.t, traj.wall_force / 1e3, label=label(traj), **style(i))
-        axes[1].plot(traj.t, np.clip(-traj.x[:, 0], 0, None) * 1e3, **style(i))
-        axes[2].plot(traj.t, (model.length - traj.x[:, -1]) * 1e3, **style(i))
-        axes[3].plot(traj.t, (model.length - (traj.x[:, -1] - traj.x[:, 0])) * 1e3, **style(i))
+        _plot(axes[0], traj.t, traj.wall_force / 1e3, label=label(traj), **style(i))
+        _plot(axes[1], traj.t, np.clip(-traj.x[:, 0], 0, None) * 1e3, **style(i))
+        _plot(axes[2], traj.t, (model.length - traj.x[:, -1]) * 1e3, **style(i))
+        _plot(axes[3], traj.t, (model.length - (traj.x[:, -1] - traj.x[:, 0])) * 1e3, **style(i))
     for ax, text in zip(axes, ["wall force (kN)", "front penetration\n(mm)", "crush: wall to rear\nmass (mm)",
                                "shortening: front\nto rear (mm)"]):
         ax.set_ylabel(text, fontsize=9)
@@ -174,7 +205,9 @@ def phase_space(model: Model, trajs: dict[str, Trajectory]):
     for p, (where, j) in enumerate(masses(model).items()):
         ax = fig.add_subplot(1, 3, p + 1, projection="3d")
         for i, traj in enumerate(trajs.values()):
-            ax.plot(traj.x[:, j] - traj.x[0, j], traj.v[:, j], traj.t, label=label(traj), **style(i))
+            u, v = traj.x[:, j] - traj.x[0, j], traj.v[:, j]
+            idx = keep(u, v)
+            ax.plot(u[idx], v[idx], traj.t[idx], label=label(traj), **style(i))
         ax.set_xlabel("displacement (m)", fontsize=8)
         ax.set_ylabel("velocity (m/s)", fontsize=8)
         ax.set_zlabel("time (s)", fontsize=8)
@@ -200,7 +233,7 @@ def differences(model: Model, trajs: dict[str, Trajectory]):
         df = traj.wall_force - ref.wall_force
         dx = traj.x[:, 0] - ref.x[:, 0]
         for ax, d, unit in ((axes[k, 0], df, "N"), (axes[k, 1], dx, "m")):
-            ax.plot(traj.t, d, **style(names.index(name)))
+            _plot(ax, traj.t, d, **style(names.index(name)))
             ax.set_ylabel(f"{name}\n({unit})", fontsize=9)
             ax.set_title(f"max |diff| {np.max(np.abs(d)):.2e} {unit}", fontsize=9)
             ax.ticklabel_format(axis="y", style="sci", scilimits=(-2, 3))
@@ -221,7 +254,7 @@ def crush_curves(model: Model, trajs: dict[str, Trajectory]):
         for i, traj in enumerate(trajs.values()):
             _, held = permanent_sets(model, traj)
             d = -(np.diff(traj.x, axis=1)[:, j] - model.rest_lengths[j])
-            ax.plot(d * 1e3, held[:, j] / 1e3, label=label(traj), **style(i))
+            _plot(ax, d * 1e3, held[:, j] / 1e3, label=label(traj), **style(i))
         law = model.crush[j]
         if law is not None:
             d_grid = np.linspace(0.0, max(1e-3, ax.get_xlim()[1] / 1e3), 200)

@@ -90,8 +90,9 @@ def _comparison(results: Any) -> str:
     out = [legend, html_table(["metric"] + others, rows), _bases(results)]
     if results.ratings:
         out += ["<h3>Time-history ratings</h3>",
-                "<p>ISO/TS 18571 (TU Graz's objective_rating_metrics) of each run's wall force, front "
-                "displacement and rear velocity against the reference's, resampled at 10 kHz; grades: excellent "
+                "<p>ISO/TS 18571 (crashval's implementation, tested equal to TU Graz's objective_rating_metrics) "
+                "of each run's wall force, front displacement and rear velocity against the reference's, "
+                "resampled at 10 kHz; grades: excellent "
                 "&gt; 0.94, good &gt; 0.8, fair &gt; 0.58, else poor. Errors are normalised by the reference's "
                 "largest value.</p>", html_table(RATING_HEADER, rating_rows(results.ratings), numeric_from=2)]
     fragile = comparison_notes(results)

@@ -1,38 +1,53 @@
-"""ISO/TS 18571 with its two slow steps compiled (numba, cache=True), the rest TU Graz's.
+"""ISO/TS 18571 objective rating of a comparison curve against a reference curve, compiled
+where it is slow (numba, cache=True).
 
-objective_rating_metrics (TU Graz's implementation) is the oracle, and its class does
-everything but these two steps:
-- the time shift: the comparison is shifted left and right by up to (1 - 0.8) N samples,
-  and the shift with the largest Pearson correlation wins. A shift must be strictly larger
-  to win, and left is tried before right at each shift;
-- the magnitude's warping: a DTW of the shifted curves with squared differences as the
-  cost, steps (1, 0), (0, 1) and (1, 1) of weight 1, and a Sakoe-Chiba band
-  |i - j| <= ceil(0.1 N) - 1. The path is backtracked from the end, taking the first
-  smallest of D(i-1, j), D(i, j-1), D(i-1, j-1).
+The four sub-ratings and their weights, with the standard's parameters (the defaults of
+TU Graz's objective_rating_metrics, the oracle tests/test_ratings.py holds this to 1e-6
+on every sub-rating):
+- corridor Z: the share of samples inside a corridor around the reference, 1 within
+  a_0 max|ref| (a_0 = 0.05), 0 beyond b_0 max|ref| (b_0 = 0.5), ((b - d) / (b - a))^k_z
+  between (k_z = 2); weight 0.4;
+- phase E_P: the comparison is shifted left and right by up to (1 - 0.8) N samples, and
+  the shift with the largest Pearson correlation wins (a shift must be strictly larger to
+  win, left is tried before right at each shift); E_P = ((eps N - |shift|) / (eps N))^k_p
+  (eps = 0.2, k_p = 1); weight 0.2;
+- magnitude E_M: a DTW of the shifted curves (squared differences as the cost, steps
+  (1, 0), (0, 1) and (1, 1) of weight 1, a Sakoe-Chiba band |i - j| <= ceil(0.1 N) - 1,
+  the path backtracked from the end taking the first smallest of D(i-1, j), D(i, j-1),
+  D(i-1, j-1)); e = |warped cae - warped ref|_1 / |warped ref|_1,
+  E_M = ((eps_m - e) / eps_m)^k_m (eps_m = 0.5, k_m = 1), 0 beyond eps_m; weight 0.2;
+- slope E_S: central differences of the shifted curves, smoothed by a 9-sample moving
+  average (1, 3, 5, 7 samples at the ends); e = |d cae - d ref|_1 / |d ref|_1,
+  E_S = (e_s - e) / e_s (e_s = 2), 0 beyond; weight 0.2.
+Each sub-rating and the overall one are rounded to 3 digits, as the library gives them.
 
-The library does these with np.corrcoef per shift and with dtwalign, whose numba code is
-compiled anew in every process and whose cost matrix is the full N x N. Here both are
-compiled once, into numba's cache, and the DTW fills only the band
-(benchmarks/bench_ratings.py times the two). tests/test_ratings.py holds them equal to
-the library on every sub-rating.
+Written here rather than called: the library's import alone takes over a second (dtwalign
+brings seaborn and pandas), and its DTW is compiled anew in every process over the full
+N x N cost matrix. Here the shift and the DTW are compiled once, into numba's cache, and
+the DTW fills only the band (benchmarks/bench_ratings.py times the two).
 """
 
 from __future__ import annotations
 
 import numpy as np
 from numba import njit
-from objective_rating_metrics.rating import ISO18571
 
 
 @njit(cache=True, error_model="numpy")  # 0/0 is NaN, as np.corrcoef gives, not an exception
-def _pearson(a: np.ndarray, b: np.ndarray) -> float:
+def _pearson(a: np.ndarray, b: np.ndarray, constant: bool) -> float:
     """np.corrcoef(a, b)[0, 1]: centred sums, each variance's root taken apart, clipped;
-    NaN where either is constant. (np.corrcoef gives a constant other than 0 a correlation
-    made of rounding: its mean is not exact. The standard's correlation is undefined there.)"""
+    NaN where either is constant (`constant`, found by the caller). (np.corrcoef gives a
+    constant other than 0 a correlation made of rounding: its mean is not exact. The
+    standard's correlation is undefined there.) The means are sequential sums, as numba's
+    mean is, in one pass for both."""
     n = a.shape[0]
-    if a.min() == a.max() or b.min() == b.max():
+    if constant:
         return np.nan
-    ma, mb = a.mean(), b.mean()
+    sa = sb = 0.0
+    for k in range(n):
+        sa += a[k]
+        sb += b[k]
+    ma, mb = sa / n, sb / n
     sab = saa = sbb = 0.0
     for k in range(n):
         da, db = a[k] - ma, b[k] - mb
@@ -48,14 +63,31 @@ def _pearson(a: np.ndarray, b: np.ndarray) -> float:
 
 
 @njit(cache=True)
+def _flat_ends(a: np.ndarray) -> tuple[int, int]:
+    """(length of the longest constant prefix, of the longest constant suffix) of a."""
+    n, head, tail = a.shape[0], 1, 1
+    while head < n and a[head] == a[0]:
+        head += 1
+    while tail < n and a[n - 1 - tail] == a[n - 1]:
+        tail += 1
+    return head, tail
+
+
+@njit(cache=True)
 def best_shift(reference: np.ndarray, comparison: np.ndarray, window: int) -> tuple[int, int, float]:
-    """(shift in samples, side: 0 none, 1 comparison shifted left, -1 right, the correlation)."""
-    best, shift, side = _pearson(reference, comparison), 0, 0
+    """(shift in samples, side: 0 none, 1 comparison shifted left, -1 right, the correlation).
+    Every window is a prefix or a suffix of its curve, so which are constant follows from
+    the curves' constant ends, found once."""
+    n = reference.shape[0]
+    ref_head, ref_tail = _flat_ends(reference)
+    cmp_head, cmp_tail = _flat_ends(comparison)
+    best, shift, side = _pearson(reference, comparison, ref_head >= n or cmp_head >= n), 0, 0
     for idx in range(1, window):
-        left = _pearson(reference[:-idx], comparison[idx:])
+        length = n - idx
+        left = _pearson(reference[:-idx], comparison[idx:], ref_head >= length or cmp_tail >= length)
         if left > best:
             best, shift, side = left, idx, 1
-        right = _pearson(reference[idx:], comparison[:-idx])
+        right = _pearson(reference[idx:], comparison[:-idx], ref_tail >= length or cmp_head >= length)
         if right > best:
             best, shift, side = right, idx, -1
     return shift, side, best
@@ -101,10 +133,23 @@ def dtw_path(x: np.ndarray, y: np.ndarray, band: int) -> np.ndarray:
     return path[: k + 1][::-1]
 
 
-class Rating(ISO18571):
-    """ISO18571 with the time shift and the DTW compiled; the same arguments and methods."""
+class Rating:
+    """The ISO/TS 18571 rating of `comparison` against `reference`, both (N, 2) arrays of
+    (time s, value) sampled at 1 / dt (10 kHz); the methods of objective_rating_metrics'
+    ISO18571, with its parameters fixed at the standard's values."""
 
-    def _get_shifted_curve_and_pr(self):
+    A_0, B_0, K_Z, K_P, K_M, EPS_M, E_S, INIT_MIN = 0.05, 0.5, 2, 1, 1, 0.5, 2.0, 0.8
+    WEIGHTS = (0.4, 0.2, 0.2, 0.2)  # corridor, phase, magnitude, slope
+
+    def __init__(self, reference_curve: np.ndarray, comparison_curve: np.ndarray, dt: float = 1e-4):
+        if reference_curve.shape != comparison_curve.shape:
+            raise ValueError(f"ISO 18571: the curves' shapes differ: {reference_curve.shape}, {comparison_curve.shape}")
+        self.reference_curve, self.comparison_curve, self.dt = reference_curve, comparison_curve, dt
+        self._max_shift = round(1.0 - self.INIT_MIN, 2)
+        self._cae_ts, self._t_ts, self._n_eps, self._rho_e = self._shifted()
+
+    def _shifted(self):
+        """(shifted comparison, shifted reference, |shift| in samples, its correlation)."""
         reference, comparison = self.reference_curve, self.comparison_curve
         window = int(np.floor(len(comparison[:, 1]) * self._max_shift) + 1)
         shift, side, rho = best_shift(np.ascontiguousarray(reference[:, 1], dtype=np.float64),
@@ -115,20 +160,57 @@ class Rating(ISO18571):
             return comparison[:-shift].copy(), reference[shift:].copy(), shift, rho
         return comparison.copy(), reference.copy(), 0, rho
 
-    @staticmethod
-    def _compute_magnitude(x, y, window_size):
-        band = int(np.ceil(window_size * x.shape[0])) - 1
-        path = dtw_path(np.ascontiguousarray(x, dtype=np.float64), np.ascontiguousarray(y, dtype=np.float64), band)
-        return x[path[:, 0]], y[path[:, 1]]
+    def corridor_rating(self, ndigits: int = 3) -> float:
+        t_norm = np.max(np.abs(self.reference_curve[:, 1]))
+        inner, outer = self.A_0 * t_norm, self.B_0 * t_norm
+        diff = np.abs(self.reference_curve[:, 1] - self.comparison_curve[:, 1])
+        c = ((outer - diff) / (outer - inner)) ** self.K_Z
+        c[diff < inner] = 1
+        c[diff > outer] = 0
+        return _rounded(sum(c) / len(diff), ndigits)
 
-    def magnitude_rating(self, ndigits: int = 3):
-        # The library's own lines, but for the call: it names ISO18571._compute_magnitude.
-        cae_ts_w, t_ts_w = self._compute_magnitude(self._cae_ts[:, 1], self._t_ts[:, 1], window_size=0.1)
-        e_mag = np.linalg.norm(cae_ts_w - t_ts_w, ord=1) / np.linalg.norm(t_ts_w, ord=1)
-        if e_mag == 0:
+    def phase_rating(self, ndigits: int = 3) -> float:
+        threshold = self.reference_curve.shape[0] * self._max_shift
+        if self._n_eps == 0:
             score = 1
-        elif e_mag > self._eps_m:
+        elif abs(self._n_eps) >= threshold:
             score = 0
         else:
-            score = ((self._eps_m - e_mag) / self._eps_m) ** self._k_m
-        return score if ndigits < 0 else round(score, ndigits=ndigits)
+            score = ((threshold - abs(self._n_eps)) / threshold) ** self.K_P
+        return _rounded(score, ndigits)
+
+    def magnitude_rating(self, ndigits: int = 3) -> float:
+        x, y = self._cae_ts[:, 1], self._t_ts[:, 1]
+        band = int(np.ceil(0.1 * x.shape[0])) - 1
+        path = dtw_path(np.ascontiguousarray(x, dtype=np.float64), np.ascontiguousarray(y, dtype=np.float64), band)
+        cae, ref = x[path[:, 0]], y[path[:, 1]]
+        e = np.linalg.norm(cae - ref, ord=1) / np.linalg.norm(ref, ord=1)
+        score = 1 if e == 0 else 0 if e > self.EPS_M else ((self.EPS_M - e) / self.EPS_M) ** self.K_M
+        return _rounded(score, ndigits)
+
+    def slope_rating(self, ndigits: int = 3) -> float:
+        cae, ref = (_smoothed_slope(curve[:, 1], self.dt) for curve in (self._cae_ts, self._t_ts))
+        e = np.linalg.norm(cae - ref, ord=1) / np.linalg.norm(ref, ord=1)
+        score = 1 if e <= 0 else 0 if e >= self.E_S else (self.E_S - e) / self.E_S
+        return _rounded(score, ndigits)
+
+    def overall_rating(self, ndigits: int = 3) -> float:
+        parts = (self.corridor_rating(-1), self.phase_rating(-1), self.magnitude_rating(-1), self.slope_rating(-1))
+        w = self.WEIGHTS
+        return _rounded(w[0] * parts[0] + w[1] * parts[1] + w[2] * parts[2] + w[3] * parts[3], ndigits)
+
+
+def _smoothed_slope(y: np.ndarray, dt: float) -> np.ndarray:
+    """Central differences of y (per s), averaged over 9 samples, over 1, 3, 5 and 7 at
+    the first and last four."""
+    d = np.gradient(y, dt)
+    out = np.zeros(len(d))
+    for i, count in enumerate((1, 3, 5, 7)):
+        out[i] = 1 / count * np.sum(d[0:count])
+        out[-i - 1] = 1 / count * np.sum(d[-count:])
+    out[4:-4] = np.convolve(d, np.ones(9) / 9, mode="valid")
+    return out
+
+
+def _rounded(value: float, ndigits: int) -> float:
+    return value if ndigits < 0 else round(value, ndigits=ndigits)

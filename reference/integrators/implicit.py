@@ -33,7 +33,7 @@ def integrate_family(x, v, dt, n_steps, m, k, c, rest, kw, cw, bonded, crush, be
     anchor = 0  # the occupant's belt's anchor, if there is one
     if belt is not None:
         anchor = int(belt[0])
-    kt = np.empty(max(k.shape[0], 1))
+    kt = np.empty(k.shape[0])  # one per spring: chain_matrix takes its length as the spring count
     record(0, x, v, m, k, c, rest, kw, cw, bonded, crush, belt, X, V, A, W)
     for j in range(n_steps):
         commit(x, k, rest, crush)  # the permanent sets, once a step, from its start
