@@ -21,9 +21,6 @@ from __future__ import annotations
 
 import numba
 import numpy as np
-import scipy
-import scipy.linalg
-import scipy.optimize
 
 from .integrators.forces import accelerations, parameters
 from .model import Model, damping_matrix, natural_frequencies, stiffness_matrix
@@ -62,6 +59,8 @@ def detection_step(model: Model) -> float:
 
 def propagate(model: Model, times: np.ndarray) -> np.ndarray:
     """States z = (u, v, 1) at `times` (s, ascending, times[0] = 0), shape (len, 2n + 1)."""
+    import scipy.linalg  # on use: the commands that never ask for an exact solution need not import it
+
     n = model.n
     h_max = detection_step(model)
     G = {s: augmented(model, s) for s in (False, True)}
@@ -88,6 +87,9 @@ def propagate(model: Model, times: np.ndarray) -> np.ndarray:
 
 def _advance(model: Model, G, flow, z: np.ndarray, state: bool, t: float, t_end: float):
     """z from t to t_end (s), switching contact state where p crosses 0; returns (z, state)."""
+    import scipy.linalg
+    import scipy.optimize
+
     while True:
         h = t_end - t
         nxt = flow(state, h) @ z
@@ -106,6 +108,8 @@ def _advance(model: Model, G, flow, z: np.ndarray, state: bool, t: float, t_end:
 
 def solve_exact(model: Model, times: np.ndarray | None = None) -> Trajectory:
     """The exact solution of `model`, sampled at `times` (s; default the model's step grid)."""
+    import scipy
+
     if not model.is_linear:
         raise ValueError("the exact solution covers linear models only; this one has "
                          + ("elastic-plastic springs" if model.has_crush else "an occupant on a belt"))

@@ -18,7 +18,6 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-import scipy.linalg
 
 STANDARD_GRAVITY = 9.80665  # m/s^2, the g of "deceleration in g"
 
@@ -215,7 +214,8 @@ def damping_matrix(model: Model, wall: bool) -> np.ndarray:
 
 def natural_frequencies(model: Model, wall: bool = True) -> np.ndarray:
     """Undamped natural frequencies omega (rad/s, ascending) from K phi = omega^2 M phi."""
-    w2 = scipy.linalg.eigh(stiffness_matrix(model, wall), np.diag(model.mass), eigvals_only=True)
+    scale = 1.0 / np.sqrt(model.mass)  # K phi = w^2 M phi with M diagonal: M^-1/2 K M^-1/2, symmetric
+    w2 = np.linalg.eigvalsh(stiffness_matrix(model, wall) * np.outer(scale, scale))
     return np.sqrt(np.clip(w2, 0.0, None))
 
 

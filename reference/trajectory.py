@@ -60,15 +60,16 @@ _OCCUPANT = ("occupant_x", "occupant_v", "occupant_a")
 
 
 def save(path, trajectories: dict[str, Trajectory]) -> None:
-    """Write named trajectories to one compressed .npz file (float64, every sample), with
-    their engine, variant, versions and settings as JSON."""
+    """Write named trajectories to one .npz file (float64, every sample), with their engine,
+    variant, versions and settings as JSON. Not compressed: zlib takes a float history by
+    under a fifth, for more time than the runs themselves (0.8 s for the seed's four)."""
     import json
 
     arrays = {f"run{i}_{key}": getattr(traj, key) for i, traj in enumerate(trajectories.values())
               for key in _ARRAYS + _OCCUPANT if getattr(traj, key) is not None}
     meta = [{"name": name, "engine": t.engine, "variant": t.variant, "versions": t.versions, "settings": t.settings}
             for name, t in trajectories.items()]
-    np.savez_compressed(path, meta=np.array(json.dumps(meta)), **arrays)
+    np.savez(path, meta=np.array(json.dumps(meta)), **arrays)
 
 
 def load(path) -> dict[str, Trajectory]:

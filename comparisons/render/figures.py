@@ -6,6 +6,8 @@ first) and returns a Figure. Units: s, m, m/s, kN, mm, kJ, N as each axis says.
 
 from __future__ import annotations
 
+from typing import Any
+
 import matplotlib
 import matplotlib.ticker
 
@@ -279,15 +281,70 @@ FIGURES = [
 OVERLAID = (displacements, velocities, wall_and_crush)
 
 
-def render(model: Model, trajs: dict[str, Trajectory], folder, overlay=None) -> list[str]:
-    """Write every figure as PNG into `folder`; return the file names in order. `overlay`
-    (run -> baseline histories at 10 kHz) is drawn in the time-history figures."""
+def render(model: Model, trajs: dict[str, Trajectory], folder, overlay=None, meanwhile=None) -> tuple[list[str], Any]:
+    """Write every figure as PNG into `folder`; return the file names in order, and what
+    `meanwhile()` returned (None without it: the caller's other work, done while a child
+    draws). `overlay` (run -> baseline histories at 10 kHz) is drawn in the time-history
+    figures.
+
+    The figures are independent and each costs matplotlib's fixed work (layout, ticks,
+    text, PNG encoding) far more than its lines, so on a machine with two cores or more
+    a forked child draws half of them (see _split)."""
     from pathlib import Path
 
-    names = []
-    for filename, make in FIGURES + ([("fig8_crush_curves.png", crush_curves)] if model.has_crush else []):
-        fig = make(model, trajs, overlay) if make in OVERLAID and overlay else make(model, trajs)
-        fig.savefig(Path(folder) / filename)
-        plt.close(fig)
-        names.append(filename)
-    return names
+    jobs = FIGURES + ([("fig8_crush_curves.png", crush_curves)] if model.has_crush else [])
+
+    def draw(some) -> None:
+        for filename, make in some:
+            fig = make(model, trajs, overlay) if make in OVERLAID and overlay else make(model, trajs)
+            fig.savefig(Path(folder) / filename)
+            plt.close(fig)
+
+    extra = _split(jobs, draw, meanwhile or (lambda: None))
+    return [filename for filename, _ in jobs], extra
+
+
+def _split(jobs: list, draw, meanwhile):
+    """draw(jobs) and meanwhile() (returned), half the jobs in a forked child when there
+    are two cores and the parent's half then meanwhile(): the child ignores Ctrl-C (the
+    parent handles it, and kills the child), dies with the parent (PR_SET_PDEATHSIG: a
+    kill -9 leaves no orphan writing), and if it fails the parent draws its half itself,
+    so the figures never depend on the fork."""
+    import os
+    import signal
+
+    if len(jobs) < 2 or (os.cpu_count() or 1) < 2 or not hasattr(os, "fork"):
+        draw(jobs)
+        return meanwhile()
+    theirs, mine = jobs[0::2], jobs[1::2]  # the child the larger half: the parent has meanwhile()
+    pid = os.fork()
+    if pid == 0:  # the child: draw, then leave without running the parent's exit handlers
+        code = 1
+        try:
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
+            _die_with_parent()
+            draw(theirs)
+            code = 0
+        finally:
+            os._exit(code)
+    try:
+        draw(mine)
+        extra = meanwhile()
+        _, status = os.waitpid(pid, 0)
+    except BaseException:
+        os.kill(pid, signal.SIGKILL)
+        os.waitpid(pid, 0)
+        raise
+    if not (os.WIFEXITED(status) and os.WEXITSTATUS(status) == 0):
+        draw(theirs)
+    return extra
+
+
+def _die_with_parent() -> None:
+    """Ask Linux to SIGKILL this process when its parent dies (a no-op elsewhere)."""
+    try:
+        import ctypes
+
+        ctypes.CDLL(None, use_errno=True).prctl(1, 9)  # PR_SET_PDEATHSIG, SIGKILL
+    except (OSError, AttributeError):
+        pass

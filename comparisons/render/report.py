@@ -9,7 +9,6 @@ from typing import Any
 from crashval.reference import DEFINITIONS
 from crashval.reference.scenario import to_toml
 
-from . import figures
 from .causes import causes
 from .html import bullets, escape, figure_html, html_table, page
 from .numbers import number
@@ -116,12 +115,17 @@ def _causes(results: Any) -> str:
     return bullets(items) if items else "<p>No other runs.</p>"
 
 
-def _figures(results: Any, folder: Path, baseline: dict[str, Any] | None) -> str:
+def _figures(results: Any, folder: Path, baseline: dict[str, Any] | None, meanwhile) -> tuple[str, Any]:
+    """(the figures' HTML, what meanwhile() returned: work done while a child draws)."""
     model = results.model
     shown = {n: r.trajectory for n, r in results.runs.items() if r.ok and r.trajectory is not None}
     overlay = {n: r["histories"] for n, r in baseline["runs"].items()} if baseline else None
-    images = figures.render(model, shown, folder, overlay) if shown else []
-    return "".join(figure_html(folder / name, CAPTIONS[name]) for name in images) or "<p>No run finished: nothing to plot.</p>"
+    if not shown:
+        return "<p>No run finished: nothing to plot.</p>", meanwhile()
+    from . import figures  # matplotlib on use: the commands that draw nothing need not import it
+
+    images, extra = figures.render(model, shown, folder, overlay, meanwhile)
+    return "".join(figure_html(folder / name, CAPTIONS[name]) for name in images), extra
 
 
 def _facts(results: Any) -> str:
@@ -146,10 +150,11 @@ def build(results: Any, folder: Path, sections: list[Callable[[Any, Path], tuple
     lead = [f"<p>{escape(model.description[0].upper() + model.description[1:])}.</p>" if model.description else "",
             f"<p>{escape(scenario_line(results))}</p>", lead_html,
             f"<p class='verdict {'pass' if results.ok else 'fail'}'>{escape(verdict(results))}</p>"]
+    figures_html, extensions = _figures(results, folder, baseline, lambda: [make(results, folder) for make in sections])
     body = {"summary": _seed_terms(results), "metrics": _all_metrics(results), "comparison": _comparison(results),
-            "causes": _causes(results), "figures": _figures(results, folder, baseline)}
+            "causes": _causes(results), "figures": figures_html}
     parts = [(key, SECTIONS[key], body[key]) for key in body]
-    parts += [make(results, folder) for make in sections]
+    parts += extensions
     parts.append(("facts", SECTIONS["facts"], _facts(results)))
     index = folder / "index.html"
     index.write_text(page(f"crashval: {model.name}", parts, lead="".join(lead), nav=True))

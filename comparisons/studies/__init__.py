@@ -19,7 +19,6 @@ from crashval.reference.scenario import to_dict
 
 from ..files import check_out, default_out
 from ..publish import publish
-from ..render import methods_page
 from ..render.numbers import number
 from ..render.summary import table
 from ..verify.runs import crashval_version
@@ -82,6 +81,8 @@ class ConvergenceResult:
 
     def order_table(self) -> str:
         smooth = self.document["contact_free"]["runs"]
+
+        from ..render import methods_page  # matplotlib on use
 
         def f(x: float | None) -> str:
             return number(x, 3, "-")
@@ -161,6 +162,8 @@ def converge(model: Model, runs: list[str] | None = None, steps: list[float] | s
                                  "truth": convergence.truth_of(free_model), "runs": smooth}}
 
     def fill(folder: Path) -> None:
+        from ..render import methods_page  # matplotlib on use: the study alone needs no figure
+
         (folder / "convergence.json").write_text(json.dumps(document, indent=2) + "\n")
         (folder / "stability.json").write_text(json.dumps(stab, indent=2) + "\n")
         methods_page.build(model, seed, smooth, stab, finest, folder, unsupported)

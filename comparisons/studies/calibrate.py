@@ -15,7 +15,6 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-import scipy.optimize
 
 from crashval.reference import DEFINITIONS, Model, ModelError, batch, compute, compute_with_notes, solve
 from crashval.reference.crush import scaled
@@ -187,7 +186,8 @@ def calibrate(model: Model, targets: dict[str, float], keys: list[str]) -> Calib
     # turn, then scrambled-Sobol points (seeded: the search is deterministic) over the
     # bounds; the metrics are peaks over samples, so a local search can stall. The first
     # start that meets every target, or else the best, wins.
-    from scipy.stats import qmc  # on use: every other command would pay for its import at start-up
+    import scipy.optimize  # on use, as qmc: every other command would pay for their import at start-up
+    from scipy.stats import qmc
 
     n = len(keys)
     starts = [np.zeros(n)] + [np.log(3.0) * sign * np.eye(n)[i] for i in range(n) for sign in (1, -1)]
