@@ -1,23 +1,30 @@
 """Variants per second of a seed sweep (stiffness x speed x damping), measured in one run:
 the batch kernel on 1 core and on every core, the same through a Dask LocalCluster, and
 the single-run path (solve + compute) in a loop, with every metric (CFC filters and OLC
-included) and with only the metrics the kernel accumulates.
+included) and with only the metrics the kernel accumulates; then a seed-plastic sweep
+(stiffness x yield force x speed) through the same kernel, and the whole README sweep
+command (10,000 seed variants, its report included) in a new process.
 
     python benchmarks/bench_sweep.py [--variants N]
 
-The issue's target: 10,000 variants in under 10 s on this 2-core machine. Each timing
-after a warm-up that compiles or loads the numba cache; the Dask figure includes the
-cluster's start, as a user pays it.
+Each time per variant is also a ratio to the floor (benchmarks/floor.py). The targets
+(issue 13), for a machine whose floor is 2.5 ms and scaled by this one's floor / 2.5 ms:
+a 10,000-variant seed-plastic sweep in at most 30 s, the 10,000-variant seed sweep command
+in at most 6 s. Each timing after a warm-up that compiles or loads the numba cache; the
+Dask figure includes the cluster's start, as a user pays it.
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import subprocess
+import sys
 import tempfile
 import time
 
 import numba
+from floor import floor_run, interleaved
 
 from crashval import reference
 from crashval.comparisons.sweep import chunk, spec
@@ -25,13 +32,17 @@ from crashval.comparisons.sweep.store import Store
 from crashval.reference import batch
 
 TARGET = (10_000, 10.0)  # variants, s
+PLASTIC_TARGET_S = 30.0  # 10,000 seed-plastic variants, on a 2.5 ms floor
+COMMAND_TARGET_S = 6.0  # the README's 10,000-variant seed sweep command, on a 2.5 ms floor
+COMMAND = ["sweep", "--preset", "seed", "--vary", "vehicle.stiffness=4e5:1.6e6:25", "--vary", "impact.speed=8:20:20",
+           "--vary", "vehicle.damping=100:2000:20"]
 
 
-def sweep_time(varies, how, dask=None) -> float:
+def sweep_time(varies, how, dask=None, preset="seed") -> float:
     with tempfile.TemporaryDirectory() as tmp:
         store = Store(os.path.join(tmp, "s.sqlite"), [v.name for v in varies], {"bench": how})
         start = time.perf_counter()
-        chunk.run(reference.load_preset("seed"), varies, how, store, dask=dask, progress=_Quiet)
+        chunk.run(reference.load_preset(preset), varies, how, store, dask=dask, progress=_Quiet)
         elapsed = time.perf_counter() - start
         store.close()
     return elapsed
@@ -80,6 +91,30 @@ def main() -> None:
     seconds = TARGET[0] / best
     print(f"target: {TARGET[0]} variants under {TARGET[1]:g} s: {'met' if seconds < TARGET[1] else 'NOT met'} "
           f"({seconds:.2f} s at {best:.0f} variants/s)")
+
+    floor = interleaved({"floor": floor_run()}, 20)["floor"]
+    scale = floor / 2.5e-3
+    plastic = reference.load_preset("seed-plastic")
+    side = max(1, round(args.variants ** (1 / 3)))
+    varies = [spec.parse_vary(f"vehicle.stiffness*=0.5:2:{side}", plastic),
+              spec.parse_vary(f"vehicle.crush.yield_force*=0.5:2:{side}", plastic),
+              spec.parse_vary(f"impact.speed=8:20:{side}", plastic)]
+    chunk.run_chunk(reference.scenario.to_dict(plastic), varies, list(enumerate(spec.sample(varies, "grid")))[:8])
+    elapsed = sweep_time(varies, "grid", preset="seed-plastic")
+    per = elapsed / side ** 3
+    print(f"seed-plastic sweep, {side ** 3} variants (stiffness x yield force x speed): {elapsed:.2f} s, "
+          f"{per * 1e3:.3f} ms a variant = {per / floor:.2f} x the floor ({floor * 1e3:.3f} ms)")
+    goal = PLASTIC_TARGET_S * scale * side ** 3 / 10_000
+    print(f"target: at most {PLASTIC_TARGET_S:g} s for 10,000 on a 2.5 ms floor, so {goal:.2f} s here: "
+          f"{'met' if elapsed <= goal else 'NOT met'}")
+    with tempfile.TemporaryDirectory() as tmp:
+        start = time.perf_counter()
+        subprocess.run([sys.executable, "-m", "crashval", *COMMAND, "--out", tmp, "--force"], check=True,
+                       capture_output=True)
+        whole = time.perf_counter() - start
+    goal = COMMAND_TARGET_S * scale
+    print(f"the README's sweep command (10,000 seed variants, report included, a new process): {whole:.2f} s; "
+          f"target {COMMAND_TARGET_S:g} s on a 2.5 ms floor, so {goal:.2f} s here: {'met' if whole <= goal else 'NOT met'}")
 
 
 if __name__ == "__main__":

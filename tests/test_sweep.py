@@ -127,7 +127,7 @@ def test_progress_prints_plain_lines_off_a_terminal():
     (["--vary", "impact.speed=8:20:3", "--sample", "random"], "--sample"),
     (["--vary", "impact.speed=8:20:3", "--chunk", "0"], "--chunk"),
     (["--vary", "impact.speed=8:20:3", "--csv", "/nonexistent/a.csv"], "--csv"),
-    # An unreachable scheduler: refused after its 10 s connection timeout.
+    # An unreachable scheduler: a port nobody listens on is refused at once (a socket, not 10 s of Dask retries).
     (["--vary", "impact.speed=8:20:3", "--dask", "tcp://127.0.0.1:1"], "--dask: cannot reach"),
     ([], "--vary: give at least one"),
     # Sizes that grew past 8.6 GB before they were killed (issue 12): refused before any variant is made.

@@ -33,9 +33,20 @@ def run_chunks(run_chunk: Callable[..., list[dict]], address: str, base: dict[st
 
 
 def reachable(address: str, timeout: float = 10.0) -> str | None:
-    """None if a Dask scheduler answers at `address` within `timeout` s, else why not."""
+    """None if a Dask scheduler answers at `address` within `timeout` s, else why not. A
+    TCP address is tried with a plain socket first: a port nobody listens on is refused at
+    once, where Dask's client retries until its timeout."""
+    import socket
+    from urllib.parse import urlsplit
+
     from distributed import Client
 
+    parts = urlsplit(address)
+    if parts.scheme == "tcp" and parts.hostname:
+        try:
+            socket.create_connection((parts.hostname, parts.port or 8786), timeout=timeout).close()
+        except (OSError, ValueError) as exc:
+            return f"{type(exc).__name__}: {exc}".splitlines()[0]
     try:
         Client(address, timeout=timeout).close()
     except (OSError, TimeoutError, ValueError) as exc:
