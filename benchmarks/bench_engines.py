@@ -7,7 +7,9 @@ Printed, each as a median over N interleaved rounds after three warm-up rounds (
 pays numba's compilation or cache load and the engines' imports, the next ones let the
 allocator settle: the seed's histories are 5 MB a run):
 - the floor, and the reference on the seed and on seed-plastic: the targets are the
-  reference on the seed at most 1.3 x the floor, on seed-plastic at most 1.5 x the seed;
+  reference on the seed at most 1.3 x the floor, on seed-plastic at most 1.5 x the seed.
+  Beside them the floor's loop also storing the accelerations and the wall force, as the
+  reference does: the part of the distance that keeping those histories explains;
 - the batch kernel per variant (100 variants of the preset in one call, every metric
   accumulated, both cores);
 - the Exudyn adapter against a bare Exudyn solve of the same chain (the same items and
@@ -78,6 +80,7 @@ def main() -> None:
     variants = [dataclasses.replace(model, speed=model.speed * (0.9 + 0.002 * i)) for i in range(100)]
     fast = interleaved({
         "floor": floor_run(),
+        "floor + a and F histories": floor_run(every_history=True),
         "reference on seed": lambda: reference.solve(seed),
         "reference on seed-plastic": lambda: reference.solve(plastic),
         f"reference on {args.preset}": lambda: reference.solve(model),
@@ -86,7 +89,7 @@ def main() -> None:
     floor = fast["floor"]
     print(f"{args.preset}: {model.n} masses, {model.n_steps} steps; medians of {args.rounds} interleaved rounds")
     print(f"  {'floor (minimal loop, seed)':40s} {floor * 1e3:9.3f} ms")
-    shown = ["reference on seed", "reference on seed-plastic"]
+    shown = ["floor + a and F histories", "reference on seed", "reference on seed-plastic"]
     shown += [] if args.preset in ("seed", "seed-plastic") else [f"reference on {args.preset}"]
     for name in shown:
         print(f"  {name:40s} {fast[name] * 1e3:9.3f} ms  {fast[name] / floor:6.2f} x floor")
