@@ -289,7 +289,7 @@ def render(model: Model, trajs: dict[str, Trajectory], folder, overlay=None, mea
 
     The figures are independent and each costs matplotlib's fixed work (layout, ticks,
     text, PNG encoding) far more than its lines, so on a machine with two cores or more
-    a forked child draws half of them (see _split)."""
+    a forked child draws half of them (see split_draw)."""
     from pathlib import Path
 
     jobs = FIGURES + ([("fig8_crush_curves.png", crush_curves)] if model.has_crush else [])
@@ -300,11 +300,11 @@ def render(model: Model, trajs: dict[str, Trajectory], folder, overlay=None, mea
             fig.savefig(Path(folder) / filename)
             plt.close(fig)
 
-    extra = _split(jobs, draw, meanwhile or (lambda: None))
+    extra = split_draw(jobs, draw, meanwhile or (lambda: None))
     return [filename for filename, _ in jobs], extra
 
 
-def _split(jobs: list, draw, meanwhile):
+def split_draw(jobs: list, draw, meanwhile):
     """draw(jobs) and meanwhile() (returned), half the jobs in a forked child when there
     are two cores and the parent's half then meanwhile(): the child ignores Ctrl-C (the
     parent handles it, and kills the child), dies with the parent (PR_SET_PDEATHSIG: a

@@ -90,23 +90,27 @@ def build(rows: list[dict], params: list[str], meta: dict[str, str], folder: Pat
     the engines' verification across the space (sweep.verify.html), if it ran."""
     import matplotlib.pyplot as plt
 
+    from ..render.figures import split_draw
+
     folder.mkdir(parents=True, exist_ok=True)
     shown = _shown(rows)
-    images = []
-    for i, param in enumerate(params if shown else []):  # nothing finished, or nothing varies: no plot
-        fig = metric_figure(rows, param, shown)
-        name = f"sweep_metrics_{i}.png"
-        fig.savefig(folder / name)
-        plt.close(fig)
-        images.append((name, f"Every metric that varies, against {param}."))
+    jobs = [(f"sweep_metrics_{i}.png", lambda param=param: metric_figure(rows, param, shown),
+             f"Every metric that varies, against {param}.")
+            for i, param in enumerate(params if shown else [])]  # nothing finished, or nothing varies: no plot
     finished = [r for r in rows if r["status"] == Status.OK]
     spread = len(params) == 2 and all(len({r[p] for r in finished}) > 1 for p in params)
     if spread and len(finished) >= 3:  # a map needs two values of each, a triangulation three points
-        fig = map_figure(rows, params, meta.get("sample") == "grid")
-        fig.savefig(folder / "sweep_map.png")
-        plt.close(fig)
-        images.append(("sweep_map.png", f"Maps over {params[0]} and {params[1]}; blank where a variant did not "
-                                        "finish."))
+        jobs.append(("sweep_map.png", lambda: map_figure(rows, params, meta.get("sample") == "grid"),
+                     f"Maps over {params[0]} and {params[1]}; blank where a variant did not finish."))
+
+    def draw(some) -> None:
+        for name, make, _ in some:
+            fig = make()
+            fig.savefig(folder / name)
+            plt.close(fig)
+
+    split_draw(jobs, draw, lambda: None)
+    images = [(name, caption) for name, _, caption in jobs]
     statuses: dict[str, int] = {}
     for r in rows:
         statuses[r["status"]] = statuses.get(r["status"], 0) + 1
@@ -116,8 +120,7 @@ def build(rows: list[dict], params: list[str], meta: dict[str, str], folder: Pat
             + escape(meta.get("sample", "")) + "; varied: " + escape(meta.get("vary", "")) + ".</p>"
             "<p class='small'>The reference's batch kernel accumulates every metric but the CFC-filtered peaks "
             "and the OLC, which need whole histories: they are empty unless the sweep ran with "
-            "<code>--all-metrics</code>. Models the kernel does not cover (plastic springs, an occupant) take the "
-            "single-run path with every metric.</p>")
+            "<code>--all-metrics</code>.</p>")
     sections = [("engines", "Engines across the space", verify_html)] if verify_html else []
     sections.append(("metrics", "", "".join(figure_html(folder / name, caption) for name, caption in images)
                      or "<p>No metric varies over the finished variants: nothing to plot.</p>"))
