@@ -29,7 +29,7 @@ def test_calibrates_a_plastic_car_to_its_permanent_crush():
 
 @pytest.mark.slow
 def test_the_seed_claims_calibration_meets_both_and_verifies_on_every_engine(tmp_path, capsys):
-    # The acceptance line (about 2 minutes: some 2700 runs of the plastic chain).
+    # The acceptance line (some 3000 runs of the plastic chain, through the batch kernel).
     # The answer it gives is degenerate, and the shipped preset seed-claims says
     # why: the wall's penalty spring does the crushing.
     out = tmp_path / "claims.toml"
