@@ -12,6 +12,7 @@ import tempfile
 from collections.abc import Callable
 from pathlib import Path
 
+from . import interrupts
 from .files import MANIFEST, STAGING, check_out, files_in, manifest
 
 
@@ -104,6 +105,7 @@ def publish(out: str | Path, parts: dict[str, Callable[[Path], object]], force: 
         files = {**{f: o for f, o in old.items() if o not in parts and f not in written and (out / f).is_file()},
                  **written}
         (staging / MANIFEST).write_text(json.dumps({"files": dict(sorted(files.items()))}, indent=1) + "\n")
+        interrupts.check()  # a Ctrl-C a finalizer swallowed still ends the command here, before any rename
         for path in [staging, *staging.rglob("*")]:
             os.chmod(path, (0o777 if path.is_dir() else 0o666) & ~umask())  # mkdtemp's 0700 is for no one else
         if in_place:

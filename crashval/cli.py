@@ -2,7 +2,7 @@
 
     crashval run [SCENARIO.toml | --preset NAME] [--engines NAME,...] [--method NAME] [--out DIR]
                  [--allow-unstable]
-    crashval report RESULTS_DIR
+    crashval report RESULTS_DIR            crashval presets
     crashval converge [SCENARIO.toml | --preset NAME] [--runs NAME,...] [--steps DT,...] [--out DIR]
     crashval stability [SCENARIO.toml | --preset NAME] [--out DIR]
     crashval baseline [SCENARIO.toml | --preset NAME] [--engines NAME,...] [--out DIR]
@@ -11,7 +11,6 @@
     crashval sweep [SCENARIO.toml | --preset NAME] --vary KEY=START:STOP:COUNT [...] [--sample grid|lhs:N]
                    [--all-metrics] [--verify N] [--engines NAME,...] [--out DIR] [--db FILE] [--csv FILE]
                    [--dask ADDRESS|local] [--chunk N]
-    crashval presets
 Each command that writes a folder takes --force (README: what is never touched). Exit codes:
 0 every run within tolerance, 1 a difference outside tolerance (or a run that diverged or
 failed), 2 bad input (one line on stderr naming the field, nothing written), 130 Ctrl-C.
@@ -26,6 +25,7 @@ import sys
 from pathlib import Path
 
 import crashval
+from crashval.comparisons import interrupts
 from crashval.comparisons.files import REPORTS, check_out, default_out, output_file, output_folder
 from crashval.comparisons.regression import BaselineError, NotFinished
 from crashval.comparisons.render.summary import scenario_line, table, tables, verdict
@@ -126,8 +126,7 @@ def _model(args: argparse.Namespace) -> crashval.Model:
 
 
 def _out(args: argparse.Namespace, default: Path) -> Path:
-    out = output_folder(args.out, default)
-    check_out(out, args.force)
+    check_out(out := output_folder(args.out, default), args.force)
     return out
 
 
@@ -229,8 +228,9 @@ COMMANDS = {"run": cmd_run, "report": cmd_report, "presets": cmd_presets, "conve
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     try:
-        args = _parser().parse_args(argv)
-        return COMMANDS[args.command](args, "crashval " + shlex.join(argv))
+        with interrupts.guard():  # a Ctrl-C ends the command even if a finalizer swallowed it
+            args = _parser().parse_args(argv)
+            return COMMANDS[args.command](args, "crashval " + shlex.join(argv))
     except (BadInput, ModelError, BaselineError) as exc:
         print(f"crashval: error: {exc}", file=sys.stderr)
         return 2

@@ -188,8 +188,40 @@ def test_ctrl_c_ends_quietly_with_exit_130_and_nothing_half_written(tmp_path):
             proc.send_signal(signal.SIGINT)
             break
     err = proc.stderr.read()
-    assert proc.wait() == 130 and "Traceback" not in err and err.strip().endswith("crashval: interrupted")
+    code = proc.wait()
+    assert code == 130 and "Traceback" not in err and err.strip().endswith("crashval: interrupted"), (code, err[-2000:])
     assert not out.exists() or not any(out.iterdir())  # interrupted before anything was written
+
+
+def test_a_ctrl_c_a_finalizer_swallows_still_ends_the_command(tmp_path, monkeypatch, capsys):
+    # A KeyboardInterrupt raised inside a __del__ is printed as "Exception ignored" and
+    # lost: the command went on and wrote its results (the Ctrl-C test above failed so,
+    # now and then, on fresh clones). The interrupt is recorded, and publish refuses to
+    # write after it.
+    import signal
+    import sys
+
+    from crashval.comparisons.verify import runs
+
+    class Finalizer:
+        def __del__(self):
+            signal.raise_signal(signal.SIGINT)  # the handler runs here, inside __del__
+
+    real = runs.run_one
+
+    def run_one(*args, **kwargs):
+        Finalizer()
+        return real(*args, **kwargs)
+
+    swallowed = []
+    monkeypatch.setattr(runs, "run_one", run_one)
+    monkeypatch.setattr(sys, "unraisablehook", lambda u: swallowed.append(u.exc_type))
+    out = tmp_path / "o"
+    assert main(["run", "--preset", "seed-front", "--engines", "reference", "--out", str(out)]) == 130
+    assert swallowed == [KeyboardInterrupt]  # the interrupt was lost in the finalizer, as in the field
+    assert capsys.readouterr().err.strip().endswith("crashval: interrupted")
+    assert not out.exists() or not any(out.iterdir())
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # the handler is restored
 
 
 @pytest.mark.parametrize("command", [["run", "--engines", "reference"], ["stability"], ["baseline", "--engines", "reference"],

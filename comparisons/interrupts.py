@@ -1,0 +1,44 @@
+"""Ctrl-C for a command: it must end the command, whatever Python was doing when it came.
+
+CPython raises KeyboardInterrupt wherever the main thread next runs bytecode. When that is
+inside a finalizer (a __del__, a weakref callback, run by the garbage collector at any
+allocation), the exception is printed as "Exception ignored" and the command goes on: a
+Ctrl-C seen only by a finalizer would let the command finish and write its results. So
+the command's handler also records the interrupt, and `check` raises it again at the
+points where the command would write (publish, before anything is renamed into place).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import signal
+import threading
+
+_INTERRUPTED = threading.Event()
+
+
+def _handler(signum, frame):
+    _INTERRUPTED.set()
+    raise KeyboardInterrupt
+
+
+@contextlib.contextmanager
+def guard():
+    """Within: SIGINT is recorded as well as raised (main thread only; restored after);
+    leaving normally after a swallowed Ctrl-C raises it (check)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    _INTERRUPTED.clear()
+    previous = signal.signal(signal.SIGINT, _handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    check()
+
+
+def check() -> None:
+    """Raise KeyboardInterrupt if a Ctrl-C came during the guarded command, swallowed or not."""
+    if _INTERRUPTED.is_set():
+        raise KeyboardInterrupt
