@@ -25,8 +25,9 @@ def _handler(signum, frame):
 @contextlib.contextmanager
 def guard():
     """Within: SIGINT is recorded as well as raised (main thread only; restored after);
-    leaving normally after a swallowed Ctrl-C raises it (check)."""
-    if threading.current_thread() is not threading.main_thread():
+    leaving normally after a swallowed Ctrl-C raises it (check). A SIGINT the command was
+    started ignoring (a shell's background job: `crashval run &`) stays ignored."""
+    if threading.current_thread() is not threading.main_thread() or signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
         yield
         return
     _INTERRUPTED.clear()

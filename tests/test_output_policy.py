@@ -181,8 +181,11 @@ def test_ctrl_c_ends_quietly_with_exit_130_and_nothing_half_written(tmp_path):
     import sys
 
     out = tmp_path / "o"
+    # As from a terminal: a test runner started as a shell's background job (`make test &`)
+    # ignores SIGINT, and so would the command it starts (a shell's rule for background jobs).
     proc = subprocess.Popen([sys.executable, "-m", "crashval", "run", "--preset", "seed", "--out", str(out)],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     for line in proc.stderr:  # interrupt it while an engine runs
         if line.startswith("running pybullet"):
             proc.send_signal(signal.SIGINT)
@@ -195,13 +198,26 @@ def test_ctrl_c_ends_quietly_with_exit_130_and_nothing_half_written(tmp_path):
 
 def test_a_ctrl_c_a_finalizer_swallows_still_ends_the_command(tmp_path, monkeypatch, capsys):
     # A KeyboardInterrupt raised inside a __del__ is printed as "Exception ignored" and
-    # lost: the command went on and wrote its results (the Ctrl-C test above failed so,
-    # now and then, on fresh clones). The interrupt is recorded, and publish refuses to
-    # write after it.
+    # lost: the command went on and wrote its results. The interrupt is recorded, and
+    # publish refuses to write after it. A SIGINT the command started ignoring stays so.
+    import signal
+
+    from crashval.comparisons import interrupts
+    from crashval.comparisons.verify import runs
+
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        with interrupts.guard():  # a background job's ignored Ctrl-C is left ignored
+            assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN
+        signal.signal(signal.SIGINT, signal.default_int_handler)  # as from a terminal
+        _swallowed_interrupt(tmp_path, monkeypatch, capsys, runs)
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+def _swallowed_interrupt(tmp_path, monkeypatch, capsys, runs):
     import signal
     import sys
-
-    from crashval.comparisons.verify import runs
 
     class Finalizer:
         def __del__(self):
@@ -218,7 +234,7 @@ def test_a_ctrl_c_a_finalizer_swallows_still_ends_the_command(tmp_path, monkeypa
     monkeypatch.setattr(sys, "unraisablehook", lambda u: swallowed.append(u.exc_type))
     out = tmp_path / "o"
     assert main(["run", "--preset", "seed-front", "--engines", "reference", "--out", str(out)]) == 130
-    assert swallowed == [KeyboardInterrupt]  # the interrupt was lost in the finalizer, as in the field
+    assert swallowed == [KeyboardInterrupt]  # CPython lost it in the finalizer
     assert capsys.readouterr().err.strip().endswith("crashval: interrupted")
     assert not out.exists() or not any(out.iterdir())
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # the handler is restored
