@@ -25,8 +25,9 @@ def _handler(signum, frame):
 @contextlib.contextmanager
 def guard():
     """Within: SIGINT is recorded as well as raised (main thread only; restored after);
-    leaving normally after a swallowed Ctrl-C raises it (check). A SIGINT the command was
-    started ignoring (a shell's background job: `crashval run &`) stays ignored."""
+    leaving normally after a swallowed Ctrl-C raises it. A SIGINT the command was started
+    ignoring (a shell's background job: `crashval run &`) stays ignored. The record is
+    cleared on the way out, so nothing after the command sees it."""
     if threading.current_thread() is not threading.main_thread() or signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
         yield
         return
@@ -36,7 +37,10 @@ def guard():
         yield
     finally:
         signal.signal(signal.SIGINT, previous)
-    check()
+        interrupted = _INTERRUPTED.is_set()
+        _INTERRUPTED.clear()
+    if interrupted:
+        raise KeyboardInterrupt
 
 
 def check() -> None:

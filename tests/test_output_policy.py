@@ -210,12 +210,12 @@ def test_a_ctrl_c_a_finalizer_swallows_still_ends_the_command(tmp_path, monkeypa
         with interrupts.guard():  # a background job's ignored Ctrl-C is left ignored
             assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN
         signal.signal(signal.SIGINT, signal.default_int_handler)  # as from a terminal
-        _swallowed_interrupt(tmp_path, monkeypatch, capsys, runs)
+        _swallowed_interrupt(tmp_path, monkeypatch, capsys, runs, interrupts)
     finally:
         signal.signal(signal.SIGINT, previous)
 
 
-def _swallowed_interrupt(tmp_path, monkeypatch, capsys, runs):
+def _swallowed_interrupt(tmp_path, monkeypatch, capsys, runs, interrupts):
     import signal
     import sys
 
@@ -238,6 +238,7 @@ def _swallowed_interrupt(tmp_path, monkeypatch, capsys, runs):
     assert capsys.readouterr().err.strip().endswith("crashval: interrupted")
     assert not out.exists() or not any(out.iterdir())
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # the handler is restored
+    interrupts.check()  # and the record cleared: what runs after the command does not see it
 
 
 @pytest.mark.parametrize("command", [["run", "--engines", "reference"], ["stability"], ["baseline", "--engines", "reference"],
