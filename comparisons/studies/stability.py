@@ -57,7 +57,7 @@ def check_size(model: Model) -> None:
     """ModelError naming vehicle.masses for a chain too long for the stability study."""
     if model.n > MAX_MASSES:
         raise ModelError("vehicle.masses", f"{model.n} masses: the stability study bisects on the 2n x 2n one-step "
-                         f"matrix of every method, which grows as about n^2.3 in time; allowed: 1 to {MAX_MASSES} "
+                         f"matrix of every method, which grows as about n^2 in time; allowed: 1 to {MAX_MASSES} "
                          "masses (crashval run takes up to 1000)")
 
 
