@@ -84,11 +84,12 @@ def integrate(x, v, dt, n_steps, m, k, c, rest, kw, cw, bonded, crush, belt, X, 
                 if pull > 0.0:
                     a[o] += pull
                     a[b] -= pull
-        for i in range(n):
-            a[i] /= m[i]
         W[j] = wall
         if j == n_steps:
+            for i in range(n):
+                a[i] /= m[i]
             break
-        for i in range(n):
+        for i in range(n):  # one pass: the same operations as dividing first, then stepping
+            a[i] /= m[i]
             v[i] += a[i] * dt
             x[i] += v[i] * dt
