@@ -41,11 +41,6 @@ KEPT_BATCH = 64  # variants per kernel call when histories are kept (23 MB for t
 NOT_ACCUMULATED = "need whole histories: kept and computed only with --all-metrics (about 20 ms a variant)"
 
 
-def covers(model: Model) -> bool:
-    """Whether the batch kernel runs `model`: every model does (kept for callers that ask)."""
-    return model.n >= 1
-
-
 def _shape(model: Model) -> tuple:
     """What variants must share to go through one kernel call."""
     return model.n, model.occupant is not None, model.has_crush
