@@ -4,14 +4,14 @@ a minimal compiled loop of the seed's method) and, for the engines, to their own
     python benchmarks/bench_engines.py [--preset NAME] [--rounds N]
 
 Printed, each as a median over N interleaved rounds after three warm-up rounds (the first
-pays numba's compilation or cache load and the engines' imports, the next ones let the
-allocator settle: the seed's histories are 5 MB a run):
+pays numba's compilation or cache load and the engines' imports), freed memory kept in
+the process and parallel code timed apart (floor.py says why):
 - the floor, and the reference on the seed and on seed-plastic: the targets are the
   reference on the seed at most 1.3 x the floor, on seed-plastic at most 1.5 x the seed.
   Beside them the floor's loop also storing the accelerations and the wall force, as the
   reference does: the part of the distance that keeping those histories explains;
 - the batch kernel per variant (100 variants of the preset in one call, every metric
-  accumulated, both cores);
+  accumulated, both cores), in rounds of its own;
 - the Exudyn adapter against a bare Exudyn solve of the same chain (the same items and
   settings, no sensors, no read-out), and the PyBullet adapter against bare stepSimulation
   calls on the same loaded chain (no joint states read, no torques set, no contacts read):
@@ -84,8 +84,9 @@ def main() -> None:
         "reference on seed": lambda: reference.solve(seed),
         "reference on seed-plastic": lambda: reference.solve(plastic),
         f"reference on {args.preset}": lambda: reference.solve(model),
-        "batch kernel, 100 variants": lambda: batch.run(variants),
     }, args.rounds)
+    # Alone: after its parallel region the OpenMP workers spin, and would slow whatever ran next.
+    fast |= interleaved({"batch kernel, 100 variants": lambda: batch.run(variants)}, max(3, args.rounds // 4))
     floor = fast["floor"]
     print(f"{args.preset}: {model.n} masses, {model.n_steps} steps; medians of {args.rounds} interleaved rounds")
     print(f"  {'floor (minimal loop, seed)':40s} {floor * 1e3:9.3f} ms")

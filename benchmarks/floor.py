@@ -9,13 +9,25 @@ ratios from machines that differ by 2x in absolute speed can be compared.
 
 `interleaved` times several functions in turn, round after round, and gives each one's
 median: the machines here drift by tens of percent over seconds, and interleaving puts
-every function under the same drift. Between processes the floor itself moves by up to
-2x (measured 0.69 to 1.44 ms here, with glibc's allocator pinned or not), so a ratio is
-read within one run, and a target is checked over several runs.
+every function under the same drift.
+
+The floor once moved by 2x between runs of a benchmark (0.66 to 1.77 ms). Two causes,
+each measured here, and what the benchmarks do about them:
+- glibc's malloc gives a freed block of a run's size (the seed's histories are 1.8 MB an
+  array) back to the kernel or keeps it, depending on the process's earlier allocations;
+  a run whose histories are faulted in afresh took 1.75 ms, 0.73 ms with freed memory
+  kept. Importing this module keeps it (retain_freed_memory), so the ratios compare
+  compute, not page faults.
+- after a parallel region, numba's OpenMP workers spin-wait for more work; on 2 cores
+  they took the core from the single-threaded runs timed next to them (the floor 0.69 ->
+  0.96 to 1.33 ms when interleaved with the batch kernel). Parallel code is timed in
+  rounds of its own (bench_engines).
 """
 
 from __future__ import annotations
 
+import ctypes
+import ctypes.util
 import statistics
 import time
 
@@ -23,6 +35,23 @@ import numpy as np
 from numba import njit
 
 from crashval import reference
+
+# glibc's mallopt parameters (malloc.h), and the largest mmap threshold it accepts on 64-bit.
+M_TRIM_THRESHOLD, M_MMAP_THRESHOLD, MMAP_THRESHOLD_MAX = -1, -3, 32 * 2**20
+
+
+def retain_freed_memory() -> bool:
+    """Have glibc's malloc keep freed blocks up to 32 MB in the process for the next
+    allocation (no page faults on reuse); False where there is no glibc mallopt, and the
+    platform's own policy holds."""
+    try:
+        mallopt = ctypes.CDLL(ctypes.util.find_library("c") or None).mallopt
+    except (OSError, AttributeError):
+        return False
+    return bool(mallopt(M_MMAP_THRESHOLD, MMAP_THRESHOLD_MAX) and mallopt(M_TRIM_THRESHOLD, 2**31 - 1))
+
+
+RETAINED = retain_freed_memory()
 
 
 @njit(cache=True)
