@@ -29,6 +29,8 @@ the DTW fills only the band (benchmarks/bench_ratings.py times the two).
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from numba import njit
 
@@ -214,3 +216,39 @@ def _smoothed_slope(y: np.ndarray, dt: float) -> np.ndarray:
 
 def _rounded(value: float, ndigits: int) -> float:
     return value if ndigits < 0 else round(value, ndigits=ndigits)
+
+
+RATE_HZ = 10_000  # the standard's implementation expects dt = 1e-4 s
+GRADES = ((0.94, "excellent"), (0.8, "good"), (0.58, "fair"))
+MIN_SAMPLES = 10  # at RATE_HZ: 1 ms; fewer samples define no rating
+
+
+def grade(rating: float | None) -> str:
+    if rating is None:
+        return "not defined"
+    return next((name for limit, name in GRADES if rating > limit), "poor")
+
+
+def iso18571(t: np.ndarray, reference: np.ndarray, comparison: np.ndarray) -> dict[str, Any]:
+    """ISO/TS 18571 corridor, phase, magnitude, slope and overall ratings (0..1) of
+    `comparison` against `reference`, both sampled at RATE_HZ on `t`, with the grade. A
+    history rated against itself is 1.0 throughout, flat or not. A rating the histories do
+    not define (the slope rating of a flat one is 0/0) is None, and the overall rating
+    with it: never a NaN that would read as a failure."""
+    names = ("corridor", "phase", "magnitude", "slope", "overall")
+    if np.array_equal(reference, comparison):
+        ratings = dict.fromkeys(names, 1.0)
+    elif len(t) < MIN_SAMPLES:  # the slope rating's gradient needs three, its windows more
+        ratings = dict.fromkeys(names, np.nan)
+    else:
+        # The phase rating correlates shifted windows; where a pulse is over, a window is all
+        # zeros and numpy warns of 0/0, which the package then handles (a self-rating stays 1.0).
+        with np.errstate(invalid="ignore", divide="ignore"):
+            iso = Rating(np.column_stack([t, reference]), np.column_stack([t, comparison]), dt=1.0 / RATE_HZ)
+            ratings = {"corridor": iso.corridor_rating(), "phase": iso.phase_rating(),
+                       "magnitude": iso.magnitude_rating(), "slope": iso.slope_rating(),
+                       "overall": iso.overall_rating()}
+    ratings = {k: float(v) if np.isfinite(v) else None for k, v in ratings.items()}
+    if None in ratings.values():
+        ratings["overall"] = None
+    return {**ratings, "grade": grade(ratings["overall"])}
