@@ -150,3 +150,51 @@ def check(baseline_dir: str | Path, scenario: str | Path | None = None, toleranc
     """Run a baseline's scenario (or `scenario`) and runs again and compare
     (regression.check); `out` and `force`, the report's folder, are checked before."""
     return regression.check(baseline_dir, scenario, tolerances, progress, command, out, force)
+
+
+def read_test(source: str | Path, mass_kg: float | None = None, speed_kmh: float | None = None):
+    """A crash test (validation.testdata.CrashTest): a shipped test's name (nhtsa-10146), an
+    NHTSA folder or archive (EV5 + ASCII channels), or a CSV pulse with its mass and speed."""
+    from .validation.testdata import read
+
+    return read(source, mass_kg, speed_kmh)
+
+
+def validate(model_or_name: str | Path | Model, test, engine_mass: int | None = None, threshold: float | None = None,
+             out: str | Path | None = None, command: str = "", force: bool = False, progress: Progress = _quiet):
+    """Hold a model against a crash test (`test`: a CrashTest or what read_test takes), run
+    at the test's mass and speed (validation.validate); with `out`, write validation.json,
+    the figures and index.html there, whole. Returns the ValidationResult."""
+    from .publish import publish
+    from .validation import page
+    from .validation.validate import THRESHOLD
+    from .validation.validate import validate as hold
+
+    model = check_step(load(model_or_name))
+    test = read_test(test) if isinstance(test, (str, Path)) else test
+    result = hold(model, test, engine_mass, THRESHOLD if threshold is None else threshold, progress=progress)
+    if out is not None:
+        publish(out, {"validate": lambda folder: page.write(result, folder, command)}, force)
+    return result
+
+
+def fit(model_or_name: str | Path | Model, test, vary: list[str], engine_mass: int | None = None,
+        out: str | Path | None = None, starts: int | None = None, progress: Progress = _quiet):
+    """Fit a model's `vary` keys to a crash test's whole histories (validation.fit) and write
+    the fitted scenario to `out` (default reports/<model>-fitted.toml). Returns the FitResult."""
+    from .validation import fit as fitting
+
+    model = check_step(load(model_or_name))
+    test = read_test(test) if isinstance(test, (str, Path)) else test
+    keys = fitting.expand(model, vary)
+    if starts is not None and not 1 <= starts <= 100:
+        raise ModelError("--starts", f"{starts}: from 1 to 100")
+    out = Path(out) if out else default_out(model.name, suffix="-fitted.toml")
+    if out.is_dir():
+        raise ModelError("--out", f"{out} is a folder; give a file name")
+    output_folder(str(out.parent), out.parent)
+    result = fitting.fit(model, test, keys, engine_mass, starts or fitting.STARTS, progress=progress)
+    fitted = dataclasses.replace(result.model, name=f"{model.name}-fitted", duration=model.duration,
+                                 description=f"{model.name} fitted to {test.name} ({test.title})")
+    write_text(out, to_toml(fitted))
+    return dataclasses.replace(result, model=fitted)

@@ -7,6 +7,7 @@ tolerance derived from its stated cause. The API (crashval.comparisons.api):
     load(preset | path | TOML text) -> Model
     run(model_or_name, engines=..., method=..., step=...) -> Results
     converge, stability, calibrate, sweep, baseline, check: the studies, typed results
+    read_test, validate, fit: the model held against a physical crash test
 
 Subpackages: crashval.reference (the model, integrators, exact solution, metrics),
 crashval.engines (the engine registry and its contract), crashval.comparisons (runs,
@@ -14,7 +15,20 @@ tolerances, studies, sweeps, regression checks, rendering). `crashval` on the co
 line, or `python -m crashval`, is a thin layer over this API.
 """
 
-from .comparisons.api import baseline, calibrate, check, check_step, converge, load, run, stability, sweep
+from .comparisons.api import (
+    baseline,
+    calibrate,
+    check,
+    check_step,
+    converge,
+    fit,
+    load,
+    read_test,
+    run,
+    stability,
+    sweep,
+    validate,
+)
 from .comparisons.regression import CheckResult
 from .comparisons.studies import ConvergenceResult, StabilityResult
 from .comparisons.studies.calibrate import Calibration
@@ -26,4 +40,4 @@ from .reference import DEFINITIONS, Model, ModelError, Trajectory, preset_names
 __all__ = ["DEFINITIONS", "Basis", "Calibration", "CheckResult", "ConvergenceResult", "Engine", "MetricComparison",
            "Model", "ModelError", "Rating", "Results", "Run", "StabilityResult", "Status", "SweepResult",
            "ToleranceBasis", "Trajectory", "Variant", "baseline", "calibrate", "check", "check_step", "converge",
-           "load", "preset_names", "register", "run", "stability", "sweep", "unregister"]
+           "fit", "load", "preset_names", "read_test", "register", "run", "stability", "sweep", "unregister", "validate"]

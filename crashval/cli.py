@@ -25,6 +25,7 @@ import sys
 from pathlib import Path
 
 import crashval
+from crashval import cli_validation
 from crashval.comparisons import interrupts
 from crashval.comparisons.files import REPORTS, check_out, default_out, output_file, output_folder
 from crashval.comparisons.regression import BaselineError, NotFinished
@@ -113,8 +114,9 @@ def _parser() -> argparse.ArgumentParser:
     sw.add_argument("--chunk", type=int, default=500, help="variants per batch call and per transaction (default 500)")
     sw.add_argument("--all-metrics", action="store_true", help="also the CFC-filtered peaks and the OLC in the batch "
                     "kernel (keeps three histories; about 20 ms more a variant)")
-    report = sub.add_parser("report", help="rebuild index.html and its figures from a finished run")
-    report.add_argument("results_dir", help="a folder `crashval run` wrote")
+    cli_validation.add(command)
+    sub.add_parser("report", help="rebuild index.html and its figures from a finished run").add_argument(
+        "results_dir", help="a folder `crashval run` wrote")
     sub.add_parser("presets", help="list the shipped scenarios")
     return p
 
@@ -143,8 +145,7 @@ def cmd_run(args: argparse.Namespace, command: str) -> int:
 
 
 def cmd_converge(args: argparse.Namespace, command: str) -> int:
-    model = _model(args)
-    out = _out(args, default_out(model.name))
+    out = _out(args, default_out((model := _model(args)).name))
     result = crashval.converge(model, args.runs, args.steps, out, _progress, args.force)
     print(result.order_table())
     print(f"Wrote {out / 'convergence.json'}, {out / 'stability.json'} and {result.page} in {result.seconds:.1f} s")
@@ -152,8 +153,7 @@ def cmd_converge(args: argparse.Namespace, command: str) -> int:
 
 
 def cmd_stability(args: argparse.Namespace, command: str) -> int:
-    model = _model(args)
-    result = crashval.stability(model, _out(args, default_out(model.name)), args.force)
+    result = crashval.stability(model := _model(args), _out(args, default_out(model.name)), args.force)
     print(result.table())
     print(f"Wrote {result.path}")
     return 0
@@ -202,9 +202,7 @@ def cmd_sweep(args: argparse.Namespace, command: str) -> int:
     print(f"{c['variants']} variants ({c['computed']} computed now), "
           + ", ".join(f"{k}: {v}" for k, v in c.items() if k not in ("variants", "computed"))
           + f"; wrote {result.db}" + (f" and {result.csv}" if result.csv else ""))
-    if result.verification:
-        print(result.verification.text())
-    print(f"Wrote {result.index}")
+    print((result.verification.text() + "\n" if result.verification else "") + f"Wrote {result.index}")
     return 0 if result.ok else 1
 
 
@@ -222,7 +220,8 @@ def cmd_presets(args: argparse.Namespace, command: str) -> int:
 
 
 COMMANDS = {"run": cmd_run, "report": cmd_report, "presets": cmd_presets, "converge": cmd_converge, "sweep": cmd_sweep,
-            "stability": cmd_stability, "baseline": cmd_baseline, "check": cmd_check, "calibrate": cmd_calibrate}
+            "stability": cmd_stability, "baseline": cmd_baseline, "check": cmd_check, "calibrate": cmd_calibrate,
+            **cli_validation.commands(_model, _progress)}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -1,0 +1,216 @@
+"""Fitting a model to a crash test's whole histories, not to scalar targets.
+
+Each varied key is a positive factor on the model's value, as in crashval calibrate
+(studies.calibrate: per-segment lists scaled whole, or KEY@A:B a group alone), plus
+vehicle.masses (KEY@A:B: masses A to B-1; the whole chain is then rescaled to the test's
+mass, so only the distribution moves), vehicle.crush.deflection (every deflection of a crush
+law's curves times the factor at the same forces: a longer or shorter crush, every slope,
+the elastic one and so the segment's stiffness included, divided by it), and KEY@each,
+every segment (or mass) its own factor.
+
+The objective, in two stages over the factors' logarithms within FACTOR_BOUNDS:
+1. least squares on the CFC 60 curves of the held pairs (barrier force and compartment
+   pulse, 0 to 0.15 s at 10 kHz), each normalised by the test's peak, and on the
+   compartment's velocity (the pulse integrated, normalised by the closing speed: the
+   velocity change and the rebound a pulse's shape alone leaves loose), with a segment
+   shortened past STACK_UP of its length as a cost (masses may not pass), from the model's own
+   values and from STARTS - 1 seeded points around them (the histories of a plastic
+   chain are peaks and onsets: a local search stalls, so several starts);
+2. from the best, a Nelder-Mead polish of the ISO/TS 18571 rating itself: the smallest
+   overall rating of the held pairs, maximised, less a penalty where the velocity change
+   or the maximum dynamic crush leaves its tolerance (HELD_MEASURES).
+A factor that makes the model invalid (a crush slope above the elastic one) is a point of
+no value (the residuals' worst), never an error.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from crashval.reference import Model, ModelError, solve
+from crashval.reference.crush import CrushLaw
+
+from ..studies import calibrate
+from ..verify.iso18571 import iso18571
+from . import processing
+from .testdata import CrashTest
+from .validate import HELD, PAIRS, ValidationResult, at_test, model_histories, validate
+
+KEYS = (*calibrate.KEYS, "vehicle.masses", "vehicle.crush.deflection")
+FACTOR_BOUNDS = (0.01, 100.0)
+STARTS = 6
+START_SPREAD = 0.7  # the seeded starts: each log factor uniform in +- this around the model's values
+# Finite differences on the log factors: the curves move by samples where a segment starts
+# to yield, so a smaller step measures the rounding of those onsets, not the slope.
+DIFF_STEP = 0.03
+LEAST_SQUARES_EVALUATIONS = 300
+POLISH_EVALUATIONS = 1500
+SEED = 0
+# The polish keeps the two numbers a pulse is first judged by near the test's (relative
+# tolerances: the acceptance of issue 14), each point outside costing PENALTY x its excess.
+HELD_MEASURES = {"delta_v_kmh": 0.02, "max_dynamic_crush_mm": 0.05}
+PENALTY = 10.0
+# Neighbouring masses may not pass each other: a crushed segment keeps at least STACK_UP of
+# its length (the stacked-up material), and each fraction of a length past it costs as
+# OVERLAP_WEIGHT residuals (least squares) and PENALTY (the polish). Without it a fit can
+# crush a segment through its neighbour (measured: 2.8 cm past a 0.5 m segment).
+STACK_UP = 0.1
+OVERLAP_WEIGHT = 30.0
+
+
+@dataclass(frozen=True)
+class FitResult:
+    """The fitted model (at the test's mass and speed), its factors on the original's
+    values, its validation against the test, and how many reference runs it took."""
+
+    model: Model
+    factors: dict[str, float]
+    validation: ValidationResult
+    evaluations: int
+    stages: list[str]
+
+
+def expand(model: Model, vary: list[str]) -> list[str]:
+    """The keys with KEY@each turned into one key per segment (per mass for vehicle.masses);
+    ModelError naming --vary for a key fit does not know."""
+    out = []
+    for key in vary:
+        base, _, group = key.partition("@")
+        if base not in KEYS:
+            raise ModelError("--vary", f"{key!r}: fit varies {', '.join(KEYS)} (KEY@A:B a group, KEY@each each)")
+        count = len(model.masses) if base == "vehicle.masses" else len(model.masses) - 1
+        out += [f"{base}@{i}:{i + 1}" for i in range(count)] if group == "each" else [key]
+    if len(set(out)) != len(out):
+        raise ModelError("--vary", "a key is given twice")
+    for key in out:
+        calibrate.split(key)  # a malformed group names --vary
+    return out
+
+
+def apply(model: Model, factors: dict[str, float]) -> Model:
+    """`model` with the factors applied: the masses' and the crush deflections' here, the
+    rest as calibrate applies them."""
+    masses = np.array(model.masses, dtype=float)
+    stretch = np.ones(max(len(model.masses) - 1, 0))
+    rest = {}
+    for key, factor in factors.items():
+        base, group = calibrate.split(key)
+        where = group if group is not None else slice(None)
+        if base == "vehicle.masses":
+            masses[where] *= factor
+        elif base == "vehicle.crush.deflection":
+            stretch[where] *= factor
+        else:
+            rest[key] = factor
+    out = dataclasses.replace(calibrate.apply(model, rest), masses=tuple(float(m) for m in masses))
+    if not np.any(stretch != 1.0) or not out.crush:
+        return out
+    laws = tuple(None if law is None else _stretched(law, s) for law, s in zip(out.crush, stretch))
+    stiffness = tuple(k if law is None else law.elastic for k, law in zip(out.stiffness, laws))
+    return dataclasses.replace(out, crush=laws, stiffness=stiffness)
+
+
+def _stretched(law: CrushLaw, factor: float) -> CrushLaw:
+    return CrushLaw(compression=tuple((d * factor, f) for d, f in law.compression),
+                    tension=tuple((d * factor, f) for d, f in law.tension))
+
+
+def _largest(model: Model, key: str) -> float:
+    """The largest factor on `key`: FACTOR_BOUNDS' upper one, and for a crush law's
+    hardening the one at which a post-yield slope of a segment it covers would reach the
+    elastic slope (steeper is not a crush law)."""
+    base, group = calibrate.split(key)
+    if base != "vehicle.crush.hardening" or not model.crush:
+        return FACTOR_BOUNDS[1]
+    largest = FACTOR_BOUNDS[1]
+    for law in model.crush[group if group is not None else slice(None)]:
+        if law is None:
+            continue
+        for curve in (law.compression, law.tension):
+            slopes = [(f1 - f0) / (d1 - d0) for (d0, f0), (d1, f1) in zip(curve, curve[1:])]
+            if slopes and max(slopes) > 0:
+                largest = min(largest, law.elastic / max(slopes) * (1 - 1e-9))
+    return max(largest, 1.0)
+
+
+def fit(model: Model, test: CrashTest, vary: list[str], engine_mass: int | None = None, starts: int = STARTS,
+        held: tuple[str, ...] = HELD, progress: Callable[[str], None] = lambda text: None) -> FitResult:
+    """The factors on `vary` that bring `model`'s held pairs closest to `test`'s."""
+    import scipy.optimize  # on use: every other command would pay for the import
+
+    keys = expand(model, vary)
+    if not keys:
+        raise ModelError("--vary", "give at least one key to vary")
+    theirs = processing.test_histories(test)
+    if engine_mass is not None and not (0 <= engine_mass < len(model.masses)):
+        raise ModelError("--engine-mass", f"{engine_mass}: a mass index from 0 to {len(model.masses) - 1}")
+    held = tuple(name for name in held if theirs.cfc60(PAIRS[name][0]) is not None)  # a CSV pulse has no barrier
+    if not held:
+        raise ModelError("TEST", f"{test.name} has none of the channels a fit holds ({', '.join(HELD)})")
+    targets = {name: theirs.cfc60(PAIRS[name][0]) for name in held}
+    scale = {name: float(np.max(np.abs(curve))) for name, curve in targets.items()}
+    wanted = processing.measures(theirs)
+    velocity = processing.kinematics(theirs)[0]  # the pulse's integral: its velocity change, rebound included
+    worst = np.full((len(held) + 1) * len(theirs.t) + max(len(model.masses) - 1, 0), 10.0)
+    count = [0]
+
+    def histories(log_factors: np.ndarray):
+        """(Histories, overlap) of the model at these factors, or None: overlap, per segment,
+        how far it shortened past STACK_UP of its length, over that length."""
+        count[0] += 1
+        try:
+            run = at_test(apply(model, dict(zip(keys, np.exp(log_factors)))), test)
+            traj = solve(run)
+            h = model_histories(run, traj, None)  # the held pairs only: the engine is not fitted
+        except ValueError:  # an invalid model (ModelError), or a run the CFC filter refuses (not finite: diverged)
+            return None
+        rest = run.rest_lengths
+        shortest = np.min(np.diff(traj.x, axis=1), axis=0) if run.n > 1 else np.zeros(0)
+        return h, np.maximum(0.0, STACK_UP * rest - shortest) / rest
+
+    def residuals(log_factors: np.ndarray) -> np.ndarray:
+        got = histories(log_factors)
+        if got is None:
+            return worst
+        h, overlap = got
+        r = np.concatenate([(h.cfc60(PAIRS[name][0]) - targets[name]) / scale[name] for name in held]
+                           + [(processing.kinematics(h)[0] - velocity) / theirs.speed_mps, OVERLAP_WEIGHT * overlap])
+        return np.clip(r, -worst, worst) if np.all(np.isfinite(r)) else worst  # a run far off counts as the worst
+
+    def rating(log_factors: np.ndarray) -> float:
+        got = histories(np.clip(log_factors, lower, upper))
+        if got is None:
+            return 0.0
+        h, overlap = got
+        overall = [iso18571(theirs.t, targets[name], h.cfc60(PAIRS[name][0]))["overall"] for name in held]
+        ours = processing.measures(h)
+        missed = sum(max(0.0, abs(ours[m] / wanted[m] - 1) - tol) for m, tol in HELD_MEASURES.items())
+        return min(o if o is not None else 0.0 for o in overall) - PENALTY * (missed + float(np.sum(overlap)))
+
+    lower, upper = np.full(len(keys), np.log(FACTOR_BOUNDS[0])), np.array([np.log(_largest(model, k)) for k in keys])
+    progress(f"fitting {len(keys)} factors of {model.name} to {test.name} ...")
+    rng = np.random.default_rng(SEED)
+    points = [np.zeros(len(keys))] + [np.clip(rng.uniform(-START_SPREAD, START_SPREAD, len(keys)), lower, upper)
+                                      for _ in range(starts - 1)]
+    best, stages = None, []
+    for i, start in enumerate(points):
+        solution = scipy.optimize.least_squares(residuals, start, bounds=(lower, upper), diff_step=DIFF_STEP,
+                                                max_nfev=LEAST_SQUARES_EVALUATIONS)
+        score = rating(solution.x)
+        stages.append(f"start {i + 1}: curve cost {solution.cost:.4g}, score {score:.3f} (the smallest held rating, "
+                      "less the measures' penalty)")
+        progress(stages[-1])
+        if best is None or score > best[0]:
+            best = (score, solution.x)
+    polish = scipy.optimize.minimize(lambda x: -rating(x), best[1], method="Nelder-Mead",
+                                     options={"maxfev": POLISH_EVALUATIONS, "xatol": 1e-3, "fatol": 1e-4})
+    x = np.clip(polish.x, lower, upper) if -polish.fun > best[0] else best[1]
+    stages.append(f"polish (Nelder-Mead on the score): score {max(-polish.fun, best[0]):.3f}")
+    progress(stages[-1])
+    factors = {k: float(f) for k, f in zip(keys, np.exp(x))}
+    fitted = at_test(apply(model, factors), test)
+    return FitResult(fitted, factors, validate(fitted, test, engine_mass, held=held), count[0], stages)

@@ -1,0 +1,150 @@
+"""The validation report: overlays of test and model, the ratings, the measures table, and
+validation.json (the ValidationResult's serialisation), written into one folder."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..render.html import bullets, escape, figure_html, html_table, page
+from . import processing
+from .validate import ValidationResult, table_rows
+
+RESULTS = "validation.json"
+
+
+def to_dict(result: ValidationResult) -> dict[str, Any]:
+    """results.json-style document of a validation (pinned names: extend, never rename)."""
+    test = result.test
+    return {"test": {"name": test.name, "title": test.title, "mass_kg": test.mass_kg,
+                     "speed_kmh": test.speed_mps * 3.6, "provenance": test.provenance,
+                     "crush_profile_mm": list(test.crush_profile_mm)},
+            "model": {"name": result.model.name, "masses_kg": list(result.model.masses),
+                      "speed_mps": result.model.speed},
+            "ratings": {r.name: {"test_channel": r.test_channel, "model_history": r.model_history, **r.ratings,
+                                 "threshold": r.threshold, "met": r.met} for r in result.ratings},
+            "left_vs_right": result.left_vs_right,
+            "measures": {name: {"unit": unit, "test": result.test_measures.get(name),
+                                "model": result.model_measures.get(name), "difference": result.difference(name)}
+                         for name, (unit, _) in processing.MEASURES.items()},
+            "scatter": result.scatter, "ok": result.ok}
+
+
+def ratings_rows(result: ValidationResult) -> list[list[str]]:
+    rows = []
+    for r in result.ratings:
+        o = r.ratings.get("overall")
+        verdict = "reported" if r.threshold is None else ("met" if r.met else "NOT met") + f" (>= {r.threshold:g})"
+        rows.append([r.name, r.test_channel, r.model_history, "" if o is None else f"{o:.3f}", r.ratings["grade"],
+                     verdict])
+    if result.left_vs_right:
+        o = result.left_vs_right["overall"]
+        rows.append(["left vs right", "the test's left crossmember", "its right one", f"{o:.3f}",
+                     result.left_vs_right["grade"], "the test's own scatter: the ceiling"])
+    return rows
+
+
+def _figures(result: ValidationResult, folder: Path) -> list[tuple[str, str]]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    th, mh = result.test_histories, result.model_histories
+    ms = 1e3 * th.t
+    out = []
+    fig, axes = plt.subplots(1, 2, figsize=(14, 5), dpi=100)
+    if th.barrier_n is not None:
+        axes[0].plot(ms, -th.cfc60("barrier_n") / 1e3, "k-", lw=2, label=f"test {result.test.name}, load-cell sum")
+        axes[0].plot(ms, -mh.cfc60("barrier_n") / 1e3, "--", color="tab:blue", lw=1.8, label=f"model {result.model.name}")
+        axes[0].set_ylabel("barrier force, CFC 60 (kN)")
+    for side, style in (("left_g", ":"), ("right_g", "-.")):
+        if getattr(th, side) is not None:
+            axes[1].plot(ms, th.cfc60(side), style, color="grey", lw=1.2, label=f"test, {side[:-2]} crossmember")
+    axes[1].plot(ms, th.cfc60("pulse_g"), "k-", lw=2, label="test, compartment pulse")
+    axes[1].plot(ms, mh.cfc60("pulse_g"), "--", color="tab:blue", lw=1.8, label="model, rear mass")
+    axes[1].set_ylabel("X acceleration, CFC 60 (g)")
+    for ax in axes:
+        ax.set_xlabel("time from first contact (ms)")
+        ax.grid(alpha=0.3)
+        if ax.get_legend_handles_labels()[0]:  # a CSV pulse has no barrier force to draw
+            ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(folder / "validation_force_pulse.png")
+    plt.close(fig)
+    out.append(("validation_force_pulse.png", "Barrier force and compartment pulse, test against model (CFC 60)."))
+
+    fig, axes = plt.subplots(1, 3, figsize=(16, 5), dpi=100)
+    for h, label, style in ((th, "test", "k-"), (mh, "model", "--")):
+        v, x = processing.kinematics(h)
+        axes[0].plot(ms, 3.6 * v, style, label=label)
+        axes[1].plot(ms, 1e3 * x, style, label=label)
+        if h.barrier_n is not None:
+            d, f = processing.force_crush(h)
+            axes[2].plot(1e3 * d, f / 1e3, style, label=label)
+    axes[0].set_ylabel("compartment velocity (km/h)")
+    axes[1].set_ylabel("dynamic crush (mm)")
+    axes[2].set_xlabel("dynamic crush (mm)")
+    axes[2].set_ylabel("barrier force, CFC 60 (kN)")
+    for ax in axes[:2]:
+        ax.set_xlabel("time from first contact (ms)")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(folder / "validation_kinematics.png")
+    plt.close(fig)
+    out.append(("validation_kinematics.png", "Velocity and dynamic crush from first contact (the pulse integrated "
+                "once and twice), and the force-crush characteristic up to maximum crush."))
+
+    others = [(name, label) for name, label in (("engine_g", "engine X"), ("chest_g", "driver chest X"))
+              if th.cfc60(name) is not None and mh.cfc60(name) is not None]
+    if others:
+        fig, axes = plt.subplots(1, len(others), figsize=(7 * len(others), 4.5), dpi=100, squeeze=False)
+        for ax, (name, label) in zip(axes[0], others):
+            ax.plot(ms, th.cfc60(name), "k-", lw=2, label="test")
+            ax.plot(ms, mh.cfc60(name), "--", color="tab:blue", lw=1.8, label="model")
+            ax.set_title(f"{label} (not fitted)", fontsize=10)
+            ax.set_xlabel("time from first contact (ms)")
+            ax.set_ylabel("acceleration, CFC 60 (g)")
+            ax.grid(alpha=0.3)
+            ax.legend(fontsize=8)
+        fig.tight_layout()
+        fig.savefig(folder / "validation_other_channels.png")
+        plt.close(fig)
+        out.append(("validation_other_channels.png", "The channels not held to a threshold."))
+    return out
+
+
+def write(result: ValidationResult, folder: Path, command: str = "") -> None:
+    """validation.json, the figures and index.html into `folder`."""
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / RESULTS).write_text(json.dumps(to_dict(result), indent=1, default=_plain) + "\n")
+    images = _figures(result, folder)
+    test = result.test
+    lead = (f"<p><code>{escape(command)}</code></p>" if command else "") + (
+        f"<p>{escape(test.title)}: {test.mass_kg:g} kg at {test.speed_mps * 3.6:.2f} km/h. {escape(test.provenance)}."
+        f"</p><p>Model {escape(result.model.name)}, run on the reference at the test's mass and speed. ISO/TS 18571 "
+        "ratings on CFC 60 histories, 0 to 0.15 s from first contact.</p>")
+    sections = [
+        ("ratings", "Ratings", html_table(["pair", "test", "model", "ISO/TS 18571", "grade", "verdict"],
+                                          [[escape(c) for c in row] for row in ratings_rows(result)], numeric_from=3)),
+        ("measures", "Measures", html_table(["measure", "unit", "test", "model", "model - test", "test left/right spread"],
+                                            [[escape(c) for c in row] for row in table_rows(result)], numeric_from=2)
+         + bullets([f"<code>{escape(n)}</code>: {escape(d)}" for n, (_, d) in processing.MEASURES.items()])),
+        ("figures", "Test and model", "".join(figure_html(folder / name, caption) for name, caption in images)),
+    ]
+    verdict = "every held rating met" if result.ok else "a held rating NOT met"
+    (folder / "index.html").write_text(page(f"crashval validate: {test.name}", sections, lead=lead,
+                                            heading=f"crashval validate: {result.model.name} against {test.name} "
+                                                    f"({verdict})"))
+
+
+def _plain(value):
+    if isinstance(value, np.generic):
+        return value.item()
+    raise TypeError(f"{type(value).__name__} is not JSON")
