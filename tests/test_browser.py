@@ -41,9 +41,10 @@ def test_report_opens_with_every_image_loaded_and_no_console_errors(seed_report)
         width = page.evaluate("document.documentElement.scrollWidth")
         page.screenshot(path=str(ARTIFACTS / "report-seed.png"), full_page=True)
         browser.close()
-    # The seed's six figures, the difference plots and the parameter claims' panels.
-    assert len(images) == 8 and all(complete and w > 0 for _, complete, w in images), images
-    assert images[-1][0] == "fig9_parameter_claims.png"
+    # The seed's six figures, the difference plots, the parameter claims' panels and the seed's
+    # car beside NHTSA test 10146.
+    assert len(images) == 9 and all(complete and w > 0 for _, complete, w in images), images
+    assert [i[0] for i in images[-2:]] == ["fig9_parameter_claims.png", "fig10_seed_against_test.png"]
     assert problems == [] and outside == []
     assert width <= 1280  # nothing wider than the window: no sideways scrolling
     assert (ARTIFACTS / "report-seed.png").stat().st_size > 100_000

@@ -122,7 +122,7 @@ def test_bad_scenario_is_one_line_exit_2_and_writes_nothing(capsys, write_scenar
 
 @pytest.mark.parametrize("argv, field", [
     (["run", "missing.toml"], "no such scenario file"),
-    (["run", "--preset", "nope"], "--preset: unknown preset 'nope'; allowed: kamal-like, seed, seed-claims, seed-front"),
+    (["run", "--preset", "nope"], "--preset: unknown preset 'nope'; allowed: camry-2018-ncap, kamal-like, seed, seed-claims"),
     (["run", "--engines", "reference,ansys"], "--engines: unknown run 'ansys'"),
     (["run", "--engines", "exudyn:rk5"], "unknown Exudyn solver"),
     (["run", "--frobnicate"], "unrecognized arguments"),

@@ -14,6 +14,10 @@ from crashval.cli import main
 from crashval.comparisons.render.figures import FIGURES
 from crashval.comparisons.render.report import SECTIONS
 
+# The seed extension's figures (its parameter claims; its car beside NHTSA test 10146), on
+# every report of the seed's car.
+SEED_FIGURES = ["fig9_parameter_claims.png", "fig10_seed_against_test.png"]
+
 
 def _images(page: str) -> list[str]:
     return re.findall(r"<img src='data:image/png;base64,([A-Za-z0-9+/=]+)'", page)
@@ -24,8 +28,8 @@ def test_seed_report_holds_every_section_figure_and_claim(seed_report, expected)
     for key in list(SECTIONS) + ["claims"]:  # the report's sections, and the seed's
         assert f'<h2 id="{key}">' in page, key
     # The seed's figures, the difference plots, and the parameter claims' panels (seed scenarios).
-    assert len(_images(page)) == len(FIGURES) + 1 and all(len(b) > 10_000 for b in _images(page))
-    for filename in [f for f, _ in FIGURES] + ["fig9_parameter_claims.png"]:
+    assert len(_images(page)) == len(FIGURES) + len(SEED_FIGURES) and all(len(b) > 10_000 for b in _images(page))
+    for filename in [f for f, _ in FIGURES] + SEED_FIGURES:
         assert (seed_report / filename).stat().st_size > 10_000
     assert "So front-soft is not safer here" in page and "it rises, not falls" in page
     # Every engine named in the figures' legends, the claims checked under both readings.
@@ -52,7 +56,7 @@ def test_seed_report_holds_every_section_figure_and_claim(seed_report, expected)
 def test_seed_front_report_builds(tmp_path):
     assert main(["run", "--preset", "seed-front", "--out", str(tmp_path)]) == 0
     page = (tmp_path / "index.html").read_text()
-    assert len(_images(page)) == len(FIGURES) + 1  # the parameter claims: the seed's parameters
+    assert len(_images(page)) == len(FIGURES) + len(SEED_FIGURES)  # the seed's car: its extension's too
     assert "moving = &quot;front&quot;" in page
 
 
@@ -60,7 +64,7 @@ def test_seed_front_report_builds(tmp_path):
 def test_one_engine_report_builds(tmp_path, runs):
     assert main(["run", "--preset", "seed", "--engines", runs, "--out", str(tmp_path)]) == 0
     page = (tmp_path / "index.html").read_text()
-    assert len(_images(page)) == len(FIGURES) + 1
+    assert len(_images(page)) == len(FIGURES) + len(SEED_FIGURES)
     if runs == "reference":
         assert "Only the reference ran: nothing to compare." in page
 
@@ -90,7 +94,7 @@ def test_another_car_calls_nothing_of_the_seed_material(tmp_path, monkeypatch):
     results = json.loads((tmp_path / "results.json").read_text())
     assert all(results[key] is None for key in seed.KEYS)
     page = (tmp_path / "index.html").read_text()
-    assert "The seed's claims" not in page and not (tmp_path / "fig9_parameter_claims.png").exists()
+    assert "The seed's claims" not in page and not any((tmp_path / f).exists() for f in SEED_FIGURES)
 
 
 def test_report_rebuilds_without_running_any_engine(seed_report, tmp_path, monkeypatch, capsys):
@@ -172,7 +176,7 @@ def test_report_of_a_damaged_run_folder_names_what_is_wrong_and_writes_nothing(s
 def test_plastic_report_plots_the_hysteresis_loops(tmp_path):
     assert main(["run", "--preset", "seed-plastic", "--engines", "pybullet:exact", "--out", str(tmp_path)]) == 0
     page = (tmp_path / "index.html").read_text()
-    assert len(_images(page)) == len(FIGURES) + 2 and "fig8_crush_curves.png" in page
+    assert len(_images(page)) == len(FIGURES) + 1 + len(SEED_FIGURES) and "fig8_crush_curves.png" in page
     assert (tmp_path / "fig8_crush_curves.png").stat().st_size > 10_000
 
 

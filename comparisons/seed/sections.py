@@ -7,7 +7,7 @@ from pathlib import Path
 from typing import Any
 
 from ..render.html import bullets, escape, figure_html, html_table
-from . import parameter_claims
+from . import against_test, parameter_claims
 
 TITLE = "The seed's claims"
 
@@ -15,8 +15,10 @@ TITLE = "The seed's claims"
 def section(results: Any, folder: Path) -> tuple[str, str, str]:
     """(id, title, HTML) of the seed's section, from results.extensions."""
     ext = results.extensions
+    against = ext.get("seed_against_test")  # absent from results an older crashval wrote
     return ("claims", TITLE, claims_html(ext["seed_claims"]) + calibrated_html(ext["seed_calibrated"])
-            + parameter_claims_html(ext["seed_parameter_claims"], folder))
+            + parameter_claims_html(ext["seed_parameter_claims"], folder)
+            + (against_test.section_html(against, results.model, folder) if against else ""))
 
 
 def _range(lo: float | None, hi: float | None, unit: str) -> str:
