@@ -170,6 +170,7 @@ def test_bad_test_files_are_one_line_exit_2(tmp_path, folder, damage, field):
     (["validate", "no-such-test", "--preset", "kamal-like"], "TEST"),
     (["validate", "{csv}", "--preset", "kamal-like"], "--mass-kg"),
     (["validate", "{csv}", "--preset", "kamal-like", "--mass-kg", "-3", "--speed-kmh", "50"], "--mass-kg"),
+    (["validate", "{bad_csv}", "--preset", "kamal-like", "--mass-kg", "1719", "--speed-kmh", "57"], "t_s,accel_g"),
     (["validate", "nhtsa-10146", "--preset", "kamal-like", "--engine-mass", "9"], "--engine-mass"),
     (["validate", "nhtsa-10146", "--preset", "kamal-like", "--threshold", "1.5"], "--threshold"),
     (["fit", "nhtsa-10146", "--preset", "kamal-like", "--vary", "vehicle.nonsense"], "--vary"),
@@ -178,7 +179,9 @@ def test_bad_test_files_are_one_line_exit_2(tmp_path, folder, damage, field):
 def test_bad_options_are_one_line_exit_2(tmp_path, argv, field):
     csv = tmp_path / "p.csv"
     csv.write_text("t_s,accel_g\n" + "\n".join(f"{i * 1e-4:.4f},-10" for i in range(2000)) + "\n")
-    _refused([a.replace("{csv}", str(csv)) for a in argv], tmp_path, field)
+    bad = tmp_path / "bad.csv"
+    bad.write_text("time,accel\n" + "\n".join(f"{i * 1e-4:.4f},-10" for i in range(2000)) + "\n")
+    _refused([a.replace("{csv}", str(csv)).replace("{bad_csv}", str(bad)) for a in argv], tmp_path, field)
 
 
 @pytest.fixture(scope="module")
