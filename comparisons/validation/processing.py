@@ -204,8 +204,12 @@ def measures(h: Histories) -> dict[str, float | None]:
     if h.barrier_n is not None:
         force60 = -h.cfc60("barrier_n")  # the force on the barrier, compression > 0
         j = int(np.argmax(force60))
+        from crashmetrics.energy import absorbed_energy
+
+        end = i_crush + 1  # the loading branch: barrier force over dynamic crush up to its maximum
         out |= {"peak_barrier_force_kN": 1e-3 * float(force60[j]), "peak_barrier_force_time_ms": 1e3 * float(h.t[j]),
-                "barrier_impulse_Ns": float(np.trapezoid(-h.barrier_n, h.t))}
+                "barrier_impulse_Ns": float(np.trapezoid(-h.barrier_n, h.t)),
+                "energy_absorbed_kJ": 1e-3 * float(absorbed_energy(x[:end], force60[:end])[-1])}
     return out
 
 
@@ -213,6 +217,9 @@ MEASURES = {
     "peak_barrier_force_kN": ("kN", "peak barrier force, CFC 60"),
     "peak_barrier_force_time_ms": ("ms", "its time"),
     "barrier_impulse_Ns": ("N s", "barrier impulse, raw, over the window"),
+    "energy_absorbed_kJ": ("kJ", "the area under the force-crush characteristic up to maximum crush (crashmetrics): "
+                                 "the kinetic energy for a car that crushes as one spring, more where parts of it "
+                                 "stop before the compartment (test 10146: 248 kJ of its 216 kJ)"),
     "delta_v_kmh": ("km/h", "velocity change, impact plus rebound (the raw pulse integrated)"),
     "max_dynamic_crush_mm": ("mm", "maximum dynamic crush (the pulse integrated twice)"),
     "max_dynamic_crush_time_ms": ("ms", "its time"),

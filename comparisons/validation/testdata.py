@@ -74,6 +74,7 @@ class CrashTest:
     crush_width_mm: float | None = None
     max_static_crush_mm: float | None = None
     records: dict[str, list] = field(default_factory=dict, repr=False, compare=False)
+    axes: str = "NHTSA vehicle axes: X positive forward, Y right, Z down; time from first contact"
     unread: dict[int, tuple[int, str, str, str, str, str]] = field(default_factory=dict, repr=False)
     # unread: the channels the EV5 lists whose files are not there, number ->
     # (vehicle, attachment, axis, status, comment, file): processing names one it needs
