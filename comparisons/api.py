@@ -198,3 +198,19 @@ def fit(model_or_name: str | Path | Model, test, vary: list[str], engine_mass: i
                                  description=f"{model.name} fitted to {test.name} ({test.title})")
     write_text(out, to_toml(fitted))
     return dataclasses.replace(result, model=fitted)
+
+
+def car_from_test(test, out: str | Path | None = None) -> Model:
+    """The direct route (validation.direct): a two-mass car on the test's own force-crush
+    characteristic, nothing fitted; written to `out` if given."""
+    from .validation.direct import from_test
+
+    test = read_test(test) if isinstance(test, (str, Path)) else test
+    model = from_test(test)
+    if out is not None:
+        out = Path(out)
+        if out.is_dir():
+            raise ModelError("--out", f"{out} is a folder; give a file name")
+        output_folder(str(out.parent), out.parent)
+        write_text(out, to_toml(model))
+    return model

@@ -18,6 +18,7 @@ line, or `python -m crashval`, is a thin layer over this API.
 from .comparisons.api import (
     baseline,
     calibrate,
+    car_from_test,
     check,
     check_step,
     converge,
@@ -39,5 +40,5 @@ from .reference import DEFINITIONS, Model, ModelError, Trajectory, preset_names
 
 __all__ = ["DEFINITIONS", "Basis", "Calibration", "CheckResult", "ConvergenceResult", "Engine", "MetricComparison",
            "Model", "ModelError", "Rating", "Results", "Run", "StabilityResult", "Status", "SweepResult",
-           "ToleranceBasis", "Trajectory", "Variant", "baseline", "calibrate", "check", "check_step", "converge",
+           "ToleranceBasis", "Trajectory", "Variant", "baseline", "calibrate", "car_from_test", "check", "check_step", "converge",
            "fit", "load", "preset_names", "read_test", "register", "run", "stability", "sweep", "unregister", "validate"]

@@ -4,6 +4,7 @@
                       [--engine-mass I] [--threshold R] [--out DIR] [--force]
     crashval fit TEST [SCENARIO.toml | --preset NAME] --vary KEY [...] [--mass-kg M --speed-kmh V]
                  [--engine-mass I] [--starts N] [--out FILE]
+    crashval fit TEST --direct [--out FILE]   two masses on the test's own force-crush curve
 TEST: a shipped test (nhtsa-10146), an NHTSA folder or archive (EV5 + ASCII), or a CSV pulse
 (t_s,accel_g or t_s,accel_mps2) with --mass-kg and --speed-kmh. Exit 0 when every held
 rating meets its threshold, 1 otherwise, 2 for bad input.
@@ -15,6 +16,7 @@ import argparse
 from collections.abc import Callable
 
 import crashval
+from crashval import ModelError
 from crashval.comparisons.files import check_out, default_out, output_folder
 from crashval.comparisons.render.summary import table
 from crashval.comparisons.validation.fit import KEYS as FIT_KEYS
@@ -45,6 +47,8 @@ def add(command: Callable[..., argparse.ArgumentParser]) -> None:
             c.add_argument("--vary", action="append", default=[], help=f"a key to scale, repeatable: "
                            f"{', '.join(FIT_KEYS)}; KEY@A:B a group, KEY@each every segment (mass) its own")
             c.add_argument("--starts", type=int, help="least-squares starts (default 6)")
+            c.add_argument("--direct", action="store_true", help="fit nothing: build two masses on the test's own "
+                           "force-crush characteristic (validation.direct), and hold them against the test")
 
 
 def _test(args: argparse.Namespace):
@@ -74,6 +78,16 @@ def cmd_validate(args: argparse.Namespace, command: str, model: crashval.Model, 
 
 
 def cmd_fit(args: argparse.Namespace, command: str, model: crashval.Model, progress) -> int:
+    if args.direct:
+        if args.vary or args.scenario or args.preset:
+            raise ModelError("--direct", "builds the car from the test alone: no --vary, scenario or --preset")
+        test = _test(args)
+        out = args.out or default_out(f"{test.name}-direct", suffix=".toml")
+        car = crashval.car_from_test(test, out)
+        result = crashval.validate(car, test, progress=progress)
+        _print(result)
+        print(f"Wrote {out}")
+        return 0 if result.ok else 1
     result = crashval.fit(model, _test(args), args.vary, args.engine_mass, args.out, args.starts, progress)
     print(table(["key", "factor on the scenario's value"], [[k, f"x {f:.6g}"] for k, f in result.factors.items()]))
     print()

@@ -239,3 +239,19 @@ def test_the_seed_report_puts_the_seed_beside_the_test():
     assert m["max_dynamic_crush_mm"]["test"] == pytest.approx(745.87, abs=0.01)
     assert m["max_dynamic_crush_mm"]["seed_at_test"] > 2 * m["max_dynamic_crush_mm"]["test"]  # far softer
     assert data["ratings"]["pulse"] < 0.58 and data["ratings"]["barrier_force"] < 0.58  # poor, as the text says
+
+
+def test_the_direct_route_builds_the_car_from_the_test_alone(test10146, expected):
+    from crashval.comparisons.validation.direct import from_test
+
+    car = from_test(test10146)
+    law = car.crush[0]
+    d, f = processing.force_crush(processing.test_histories(test10146))
+    depths = np.array([p[0] for p in law.compression[1:]])
+    assert np.allclose([p[1] for p in law.compression[1:]], np.maximum(np.interp(depths, d, f), 1.0), rtol=1e-12)
+    assert sum(car.masses) == pytest.approx(test10146.mass_kg) and car.speed == test10146.speed_mps
+    result = validate(car, test10146)
+    ratings = {r.name: r.ratings["overall"] for r in result.ratings}
+    expected("validation.direct.barrier_force_rating", ratings["barrier_force"])
+    expected("validation.direct.pulse_rating", ratings["pulse"])
+    expected("validation.direct.max_dynamic_crush_mm", result.model_measures["max_dynamic_crush_mm"])
