@@ -83,3 +83,20 @@ def test_a_group_of_segments_is_scaled_alone_and_calibrated():
 ])
 def test_bad_calibration_request_is_exit_2(tmp_path, refused, argv, field):
     refused(["calibrate", "--preset", "seed", *argv, "--out", str(tmp_path / "c.toml")], field, tmp_path / "c.toml")
+
+
+def test_a_stalled_search_is_polished_on_its_largest_residual(monkeypatch):
+    # Nine least-squares starts stall at kinks of the peak metrics; the Nelder-Mead polish of
+    # their best ends lowers the largest residual (measured: 8.4 % -> 4.3 %).
+    from crashval.comparisons.studies import calibrate as module
+
+    m = reference.load_preset("seed-plastic")
+    keys = ["vehicle.stiffness", "vehicle.crush.yield_force", "wall.stiffness", "wall.damping"]
+    targets = {"max_crush_mm": 400.0, "peak_deceleration_g": 20.0}
+    monkeypatch.setattr(module, "SOBOL_STARTS", 0)
+    worst = {}
+    for polished in (0, module.POLISHED):
+        monkeypatch.setattr(module, "POLISHED", polished)
+        result = calibrate(m, targets, keys)
+        worst[polished] = max(abs(result.metrics[k] / t - 1) for k, t in targets.items())
+    assert worst[module.POLISHED] < 0.75 * worst[0], worst

@@ -25,6 +25,8 @@ TOLERANCE = 0.01  # each target within 1 %
 BOUNDS = (1e-3, 1e3)  # the factors searched
 SOBOL_STARTS = 16
 DIFF_STEP = 1e-4  # the finite differences' relative step on the log factors
+POLISH_EVALUATIONS = 300  # Nelder-Mead's, from an end where least squares stalled
+POLISHED = 3  # the best stalled ends polished, when no start met every target
 
 
 def wall_damping_scale(model: Model) -> float:
@@ -193,18 +195,31 @@ def calibrate(model: Model, targets: dict[str, float], keys: list[str]) -> Calib
     starts = [np.zeros(n)] + [np.log(3.0) * sign * np.eye(n)[i] for i in range(n) for sign in (1, -1)]
     sobol = qmc.Sobol(n, seed=0).random(SOBOL_STARTS)
     starts += list(np.log(BOUNDS[0]) + sobol * (np.log(BOUNDS[1]) - np.log(BOUNDS[0])))
-    best = None
+    def worst(log_factors: np.ndarray) -> float:
+        return float(np.max(np.abs(residuals(np.clip(log_factors, lower, upper)))))
+
+    ends = []  # (largest |residual|, log factors, how the search ended), one per start
     for start in starts:
         solution = scipy.optimize.least_squares(residuals, start, jac=jacobian, bounds=(lower, upper),
                                                 xtol=1e-10, ftol=1e-10, max_nfev=100)
-        if best is None or solution.cost < best.cost:
-            best = solution
-        if np.max(np.abs(best.fun)) <= TOLERANCE / 2:
+        ends.append((float(np.max(np.abs(solution.fun))), solution.x, solution.message))
+        if ends[-1][0] <= TOLERANCE / 2:
             break
-    solution = best
-    factors = dict(zip(keys, np.exp(solution.x)))
+    best = min(ends, key=lambda end: end[0])
+    # Every start stalled: the metrics are peaks, and where a peak moves from one event to
+    # another (the wall's jump at first touch, the crush) the residuals have a kink that
+    # Gauss-Newton steps do not cross. A derivative-free polish of the largest residual,
+    # from the best ends.
+    for end in sorted(ends, key=lambda end: end[0])[:POLISHED] if best[0] > TOLERANCE / 2 else []:
+        polish = scipy.optimize.minimize(worst, end[1], method="Nelder-Mead",
+                                         options={"maxfev": POLISH_EVALUATIONS, "xatol": 1e-8, "fatol": TOLERANCE / 100})
+        if polish.fun < best[0]:
+            best = (float(polish.fun), np.clip(polish.x, lower, upper), f"{end[2]}; then Nelder-Mead")
+        if best[0] <= TOLERANCE / 2:
+            break
+    factors = dict(zip(keys, np.exp(best[1])))
     calibrated = apply(model, factors)
     got = compute(calibrated, solve(calibrated))
     met = {m: abs(got[m] / t - 1) <= TOLERANCE for m, t in targets.items()}
     return Calibration({k: float(v) for k, v in factors.items()}, calibrated, dict(targets), got, met, len(evaluations),
-                       solution.message)
+                       best[2])
