@@ -46,7 +46,7 @@ def add(command: Callable[..., argparse.ArgumentParser]) -> None:
         else:
             c.add_argument("--vary", action="append", default=[], help=f"a key to scale, repeatable: "
                            f"{', '.join(FIT_KEYS)}; KEY@A:B a group, KEY@each every segment (mass) its own")
-            c.add_argument("--starts", type=int, help="least-squares starts (default 6)")
+            c.add_argument("--starts", type=int, help="least-squares starts (default 10)")
             c.add_argument("--direct", action="store_true", help="fit nothing: build two masses on the test's own "
                            "force-crush characteristic (validation.direct), and hold them against the test")
 

@@ -152,15 +152,17 @@ def _one(m, x, v, k, c, rest, scalars, n_steps, plastic, crush, occupant, belt, 
                 d = -s
                 p = crush[i, SET]
                 held = k[i] * (d - p)
+                new_set = p
                 if held > 0.0 and d > 0.0:
                     limit = curve_force(crush, i, POINTS, int(crush[i, COUNT_C]), d)
                     if held > limit:
                         held = limit
+                        new_set = d - held / k[i]
                 elif held < 0.0 and crush[i, COUNT_T] > 0:
                     limit = curve_force(crush, i, tension, int(crush[i, COUNT_T]), p - d)
                     if -held > limit:
                         held = -limit
-                new_set = d - held / k[i]
+                        new_set = d - held / k[i]
                 crush[i, SET] = new_set  # at the last sample too, as metrics.permanent_sets replays it
                 f = -held + c[i] * dv
                 if j > 0:

@@ -12,7 +12,9 @@ curves:
     F = max(k_e (d - p), -F_t(p - d))   when it pulls (d < p), if a tension curve is given:
                                         the tension curve of the extension from the set,
                                         so a crushed member pulled back yields in tension
-and p is committed once a step, from the state at its start: p = d - F / k_e. Every
+and p is committed once a step, from the state at its start: p = d - F / k_e where F is
+held to a curve (elsewhere p is kept as it is: recomputing it as d - k_e (d - p) / k_e
+gives p only to rounding, at a division per spring and step). Every
 force evaluation (a Runge-Kutta stage, a Newton iterate) applies the same hold with the
 step's committed p. The plastic work is the force times the growth of p.
 """
@@ -109,6 +111,8 @@ def curve_force(crush, i, offset, count, d):
     extrapolated along its last segment)."""
     if d <= crush[i, offset] or count == 1:  # the first segment, from (0, 0): most evaluations
         return crush[i, offset + 2] * d
+    if count == 2:  # a bilinear law: the loop's first iteration, the same expression, without the loop
+        return crush[i, offset + 1] + crush[i, offset + 5] * (d - crush[i, offset])
     last = offset + 3 * (count - 1)
     for j in range(offset + 3, last + 3, 3):
         if d <= crush[i, j] or j == last:
@@ -172,12 +176,11 @@ def commit(x, k, rest, crush):
             if held > 0.0 and d > 0.0:
                 limit = curve_force(crush, i, POINTS, int(crush[i, COUNT_C]), d)
                 if held > limit:
-                    held = limit
+                    crush[i, SET] = d - limit / k[i]
             elif held < 0.0 and crush[i, COUNT_T] > 0:
                 limit = curve_force(crush, i, tension, int(crush[i, COUNT_T]), p - d)
                 if -held > limit:
-                    held = -limit
-            crush[i, SET] = d - held / k[i]
+                    crush[i, SET] = d + limit / k[i]
 
 
 @njit(cache=True)
@@ -210,8 +213,9 @@ def replay(X, k, rest, crush, P, F):
             d = -(x[i + 1] - x[i] - rest[i])
             plastic = crush[i, COUNT_C] > 0
             if plastic:
-                force, _ = held_force(i, d, k[i], crush)
-                crush[i, SET] = d - force / k[i]
+                force, held = held_force(i, d, k[i], crush)
+                if held != 0:
+                    crush[i, SET] = d - force / k[i]
             else:
                 force = k[i] * d
             P[j, i] = crush[i, SET] if plastic else 0.0
@@ -242,8 +246,9 @@ def step_forces(s, k, crush, out):
     stretch-convention force k s, held to its curves (N, > 0 pulling), into `out`."""
     for i in range(k.shape[0]):
         if crush[i, COUNT_C] > 0:
-            force, _ = held_force(i, -s[i], k[i], crush)
-            crush[i, SET] = -s[i] - force / k[i]
+            force, held = held_force(i, -s[i], k[i], crush)
+            if held != 0:
+                crush[i, SET] = -s[i] - force / k[i]
             out[i] = -force
         else:
             out[i] = k[i] * s[i]

@@ -68,8 +68,9 @@ def calibrated_html(cal: dict[str, Any]) -> str:
             f"front mass sinking into the soft wall. The car shortens by {k['max_shortening_mm']:.3g} mm, keeps "
             f"{k['permanent_crush_mm']:.3g} mm of permanent crush and rebounds (restitution "
             f"{k['coefficient_of_restitution']:.2f}). The wall damper takes {k['energy_dissipated_pct']:.3g} % of the "
-            f"energy, and the peak comes at t = {k['peak_contact_force_time_s']:.2g} s, the damper's jump at first "
-            "touch. So the claims do not follow from a car whose structure crushes (README: Calibration).</p>")
+            f"energy, and the peak comes at t = {k['peak_contact_force_time_s']:.2g} s"
+            + (", the damper's jump at first touch" if k["peak_contact_force_time_s"] < 1e-3 else "")
+            + ". So the claims do not follow from a car whose structure crushes (README: Calibration).</p>")
 
 
 def parameter_claims_html(data: dict[str, Any], folder: Path) -> str:

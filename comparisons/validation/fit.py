@@ -42,7 +42,7 @@ from .validate import HELD, PAIRS, ValidationResult, at_test, model_histories, v
 
 KEYS = (*calibrate.KEYS, "vehicle.masses", "vehicle.crush.deflection")
 FACTOR_BOUNDS = (0.01, 100.0)
-STARTS = 6
+STARTS = 10
 START_SPREAD = 0.7  # the seeded starts: each log factor uniform in +- this around the model's values
 # Finite differences on the log factors: the curves move by samples where a segment starts
 # to yield, so a smaller step measures the rounding of those onsets, not the slope.

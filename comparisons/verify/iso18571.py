@@ -166,7 +166,8 @@ class Rating:
         t_norm = np.max(np.abs(self.reference_curve[:, 1]))
         inner, outer = self.A_0 * t_norm, self.B_0 * t_norm
         diff = np.abs(self.reference_curve[:, 1] - self.comparison_curve[:, 1])
-        c = ((outer - diff) / (outer - inner)) ** self.K_Z
+        with np.errstate(over="ignore"):  # a sample far outside: its inf is set to 0 below
+            c = ((outer - diff) / (outer - inner)) ** self.K_Z
         c[diff < inner] = 1
         c[diff > outer] = 0
         return _rounded(sum(c) / len(diff), ndigits)

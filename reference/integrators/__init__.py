@@ -15,6 +15,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+from ..crush import COUNT_T
 from ..exact import solve_exact
 from ..model import Model
 from ..trajectory import Trajectory
@@ -79,7 +80,10 @@ def integrate(model: Model, method: str, x: np.ndarray, v: np.ndarray, steps: in
     if method.startswith(_RHO):
         generalized_alpha.integrate(*args, rho_inf=float(method[len(_RHO):]))
     else:
-        METHODS[method].integrate(*args)
+        module = METHODS[method]
+        crush = args[11]
+        split = getattr(module, "TENSION_SPLIT", False) and crush is not None and np.any(crush[:, COUNT_T] > 0)
+        module.integrate(*args, **({"tension_laws": crush} if split else {}))
     return X, V, A, W
 
 

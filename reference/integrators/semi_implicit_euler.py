@@ -14,10 +14,11 @@ from . import stability
 
 ORDER = 1  # nominal, on smooth damped models
 STABILITY = stability.CONDITIONAL
+TENSION_SPLIT = True  # integrate takes tension_laws (see there); integrators.integrate passes it
 
 
 @njit(cache=True)
-def integrate(x, v, dt, n_steps, m, k, c, rest, kw, cw, bonded, crush, belt, X, V, A, W):
+def integrate(x, v, dt, n_steps, m, k, c, rest, kw, cw, bonded, crush, belt, X, V, A, W, tension_laws=None):
     """Advance (x m, v m/s) n_steps of dt s in place, filling X, V, A (N+1, n) and W (N+1,).
 
     The forces are forces.accelerations written out in the step loop, operation for
@@ -29,7 +30,12 @@ def integrate(x, v, dt, n_steps, m, k, c, rest, kw, cw, bonded, crush, belt, X, 
     commit-then-accelerations evaluates k_e (d - p) again with the new set, the same value
     to rounding (p = d - F / k_e), at the cost of a second hold per spring and step.
     tests/test_methods.py holds the two equal: to the bit on linear models, to rounding on
-    plastic ones."""
+    plastic ones.
+
+    `tension_laws` is the crush state again when some law has a tension curve (else None, and
+    numba compiles the loop without the tension branch, TENSION_SPLIT). Without tension
+    curves no set falls below zero, so k_e (d - p) <= k_e d and the first segment never
+    holds: the curve is looked up only past its first point."""
     n = x.shape[0]
     springs = rest.shape[0]  # the chain's; an occupant, if any, comes after it
     tension = 0
@@ -48,16 +54,25 @@ def integrate(x, v, dt, n_steps, m, k, c, rest, kw, cw, bonded, crush, belt, X, 
                     d = -s
                     p = crush[i, SET]
                     held = k[i] * (d - p)
-                    if held > 0.0 and d > 0.0:
+                    if tension_laws is None:
+                        if held > 0.0 and d > crush[i, POINTS]:
+                            limit = curve_force(crush, i, POINTS, int(crush[i, COUNT_C]), d)
+                            if held > limit:
+                                held = limit
+                                if j < n_steps:  # crush.commit: the set, once a step, from its start
+                                    crush[i, SET] = d - held / k[i]
+                    elif held > 0.0 and d > 0.0:
                         limit = curve_force(crush, i, POINTS, int(crush[i, COUNT_C]), d)
                         if held > limit:
                             held = limit
+                            if j < n_steps:
+                                crush[i, SET] = d - held / k[i]
                     elif held < 0.0 and crush[i, COUNT_T] > 0:
                         limit = curve_force(crush, i, tension, int(crush[i, COUNT_T]), p - d)
                         if -held > limit:
                             held = -limit
-                    if j < n_steps:  # crush.commit: the set, once a step, from its start
-                        crush[i, SET] = d - held / k[i]
+                            if j < n_steps:
+                                crush[i, SET] = d - held / k[i]
                     f = -held + c[i] * (v[i + 1] - v[i])
                 else:
                     f = k[i] * s + c[i] * (v[i + 1] - v[i])
