@@ -73,7 +73,7 @@ def bare_pybullet(model):
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--preset", default="seed")
-    parser.add_argument("--rounds", type=int, default=20)
+    parser.add_argument("--rounds", type=int, default=40)
     args = parser.parse_args()
     model = reference.load_preset(args.preset)
     seed, plastic = reference.load_preset("seed"), reference.load_preset("seed-plastic")
