@@ -44,9 +44,11 @@ KEYS = (*calibrate.KEYS, "vehicle.masses", "vehicle.crush.deflection")
 FACTOR_BOUNDS = (0.01, 100.0)
 STARTS = 10
 START_SPREAD = 0.7  # the seeded starts: each log factor uniform in +- this around the model's values
-# Finite differences on the log factors: the curves move by samples where a segment starts
-# to yield, so a smaller step measures the rounding of those onsets, not the slope.
-DIFF_STEP = 0.03
+# Finite differences on the log factors. At kamal-like's values the residuals' derivatives
+# from steps of 1e-5 to 1e-3 agree to 0.2 % (3e-2: 3 to 7 % off), so the step trades the
+# search's length against where it ends. Measured on test 10146 from kamal-like (22 keys):
+# 3e-2 ends at 0.833 in 23 s, 1e-2 at 0.849 in 25 s, 1e-3 at 0.866 in 80 s (26,207 runs).
+DIFF_STEP = 1e-2
 LEAST_SQUARES_EVALUATIONS = 300
 POLISH_EVALUATIONS = 1500
 SEED = 0
