@@ -41,8 +41,10 @@ def test_the_seed_claims_calibration_meets_both_and_verifies_on_every_engine(tmp
     got = reference.compute(m, reference.solve(m))
     assert got["max_crush_mm"] == pytest.approx(400, rel=0.01)
     assert got["peak_deceleration_g"] == pytest.approx(20, rel=0.01)
-    shipped = reference.load_preset("seed-claims")
-    assert m.wall_damping == pytest.approx(shipped.wall_damping, rel=1e-6)  # deterministic search
+    # Not the shipped point itself: the four keys trade along a valley of equal (crush, peak),
+    # and where the search ends on it moves with the arithmetic's rounding (seed-claims says
+    # so: the same libraries on an AMD EPYC machine end at 4.4e8 N/m, the shipped point lies at
+    # the 8e8 bound). The finding is what every end of the valley shares:
     assert got["max_front_penetration_mm"] > 300  # the wall, not the car, takes the crush
 
 

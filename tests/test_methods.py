@@ -84,8 +84,18 @@ def test_each_method_behaves_as_its_declared_stability_class(stability_study, ca
         elif declared == classes.UNCONDITIONAL:
             assert row["predicted_s"] is None and row["bounded"], method
         else:  # no limit to find: a growth per step that rises with the step (damping holds the smallest)
-            growth = [g["growth_per_step"] for g in row["growth"]]
+            growth = resolved_growth(row["growth"])
             assert "predicted_s" not in row and growth == sorted(growth) and growth[-1] > 0, method
+
+
+def resolved_growth(rows: list[dict]) -> list[float]:
+    """Each step's growth per step, with what is within the study's tolerance of rho = 1 as 0.
+
+    At the smallest steps damping holds the fastest mode below 1 and the largest eigenvalue
+    is the free chain's rigid-body pair, 1 + a few 1e-12 of LAPACK rounding: an order between
+    two such roundings is not a fact of the method.
+    """
+    return [g["growth_per_step"] if g["growth_per_step"] > stability.RHO_TOLERANCE else 0.0 for g in rows]
 
 
 def test_implicit_methods_run_at_1ms_and_forward_euler_grows(stability_study):
@@ -96,7 +106,7 @@ def test_implicit_methods_run_at_1ms_and_forward_euler_grows(stability_study):
             # to 1 + 2e-9).
             assert row["predicted_s"] is None and row["bounded"]
             assert row["spectral_radius_at"] <= 1 + stability.RHO_TOLERANCE
-        growth = [g["growth_per_step"] for g in case["methods"]["forward-euler"]["growth"]]
+        growth = resolved_growth(case["methods"]["forward-euler"]["growth"])
         assert growth == sorted(growth) and growth[-1] > 1  # grows faster with the step; 170 % at 0.01 s
 
 

@@ -76,9 +76,10 @@ def test_every_sub_rating_equals_the_library_to_1e6(name, reference, comparison)
 
 def test_a_constant_other_than_zero_has_no_correlation_where_the_library_finds_one_in_rounding():
     # np.corrcoef of 0.3 everywhere against a pulse: the mean of 0.3 is not exact, so the
-    # "correlation" is rounding, and the library shifts the curve by it (208 samples here).
+    # "correlation" is rounding, and the library shifts the curve by it: by as many samples as
+    # the rounding happens to favour (208 on one machine, 233 on another).
     # The standard's correlation of a constant is undefined: crashval's is NaN, no shift.
     reference, comparison = np.column_stack([T, pulse(T)]), np.column_stack([T, np.full(T.size, 0.3)])
     with np.errstate(invalid="ignore", divide="ignore"):
         oracle, ours = ISO18571(reference, comparison, dt=DT), Rating(reference, comparison, dt=DT)
-    assert oracle._n_eps == 208 and ours._n_eps == 0 and np.isnan(ours._rho_e)
+    assert oracle._n_eps != 0 and ours._n_eps == 0 and np.isnan(ours._rho_e)
