@@ -14,13 +14,19 @@ The objective, in two stages over the factors' logarithms within FACTOR_BOUNDS:
    compartment's velocity (the pulse integrated, normalised by the closing speed: the
    velocity change and the rebound a pulse's shape alone leaves loose), with a segment
    shortened past STACK_UP of its length as a cost (masses may not pass), from the model's own
-   values and from STARTS - 1 seeded points around them (the histories of a plastic
-   chain are peaks and onsets: a local search stalls, so several starts);
+   values and from STARTS - 1 seeded points around them, then HOPS more from points near
+   the best end so far (the histories of a plastic chain are peaks and onsets: a local
+   search stalls, so several starts);
 2. from the best, a Nelder-Mead polish of the ISO/TS 18571 rating itself: the smallest
    overall rating of the held pairs, maximised, less a penalty where the velocity change
    or the maximum dynamic crush leaves its tolerance (HELD_MEASURES).
 A factor that makes the model invalid (a crush slope above the elastic one) is a point of
 no value (the residuals' worst), never an error.
+
+Where the search ends depends on the machine's rounding: a yield onset that moves by one
+step changes a finite-difference derivative by far more than rounding, so two machines'
+searches part and end in different local optima. What holds on every machine is what the
+fitted car is validated for, not its factors' digits.
 """
 
 from __future__ import annotations
@@ -51,6 +57,17 @@ START_SPREAD = 0.7  # the seeded starts: each log factor uniform in +- this arou
 DIFF_STEP = 1e-2
 LEAST_SQUARES_EVALUATIONS = 300
 POLISH_EVALUATIONS = 1500
+# The polish's simplex: POLISH_STEP on each log factor (scipy's default, 5 % of each
+# coordinate, is 2.5e-4 at a log factor of 0), restarted from its end until a round gains
+# less than POLISH_GAIN, at most POLISH_ROUNDS times (Nelder-Mead stalls in many dimensions).
+POLISH_STEP = 0.1
+POLISH_ROUNDS = 5
+POLISH_GAIN = 1e-3
+# Basin hopping after the seeded starts: HOPS more least-squares searches, each from the best
+# end so far moved by up to HOP_SPREAD on every log factor. Measured on test 10146 from
+# kamal-like: the ten starts end at 0.760 at best, the hops at 0.796, the polish at 0.813.
+HOPS = 6
+HOP_SPREAD = 0.2
 SEED = 0
 # The polish keeps the two numbers a pulse is first judged by near the test's (relative
 # tolerances: the acceptance of issue 14), each point outside costing PENALTY x its excess.
@@ -191,28 +208,51 @@ def fit(model: Model, test: CrashTest, vary: list[str], engine_mass: int | None 
         overall = [iso18571(theirs.t, targets[name], h.cfc60(PAIRS[name][0]))["overall"] for name in held]
         ours = processing.measures(h)
         missed = sum(max(0.0, abs(ours[m] / wanted[m] - 1) - tol) for m, tol in HELD_MEASURES.items())
-        return min(o if o is not None else 0.0 for o in overall) - PENALTY * (missed + float(np.sum(overlap)))
+        score = min(o if o is not None else 0.0 for o in overall) - PENALTY * (missed + float(np.sum(overlap)))
+        return max(score, -PENALTY)  # a run far off (segments crushed through each other) is no worse than that
 
     lower, upper = np.full(len(keys), np.log(FACTOR_BOUNDS[0])), np.array([np.log(_largest(model, k)) for k in keys])
     progress(f"fitting {len(keys)} factors of {model.name} to {test.name} ...")
     rng = np.random.default_rng(SEED)
     points = [np.zeros(len(keys))] + [np.clip(rng.uniform(-START_SPREAD, START_SPREAD, len(keys)), lower, upper)
                                       for _ in range(starts - 1)]
-    best, stages = None, []
+    ends, stages = [], []
     for i, start in enumerate(points):
         solution = scipy.optimize.least_squares(residuals, start, bounds=(lower, upper), diff_step=DIFF_STEP,
                                                 max_nfev=LEAST_SQUARES_EVALUATIONS)
-        score = rating(solution.x)
-        stages.append(f"start {i + 1}: curve cost {solution.cost:.4g}, score {score:.3f} (the smallest held rating, "
-                      "less the measures' penalty)")
+        ends.append((rating(solution.x), i, solution.x))
+        stages.append(f"start {i + 1}: curve cost {solution.cost:.4g}, score {ends[-1][0]:.3f} (the smallest held "
+                      "rating, less the measures' penalty)")
         progress(stages[-1])
-        if best is None or score > best[0]:
-            best = (score, solution.x)
-    polish = scipy.optimize.minimize(lambda x: -rating(x), best[1], method="Nelder-Mead",
-                                     options={"maxfev": POLISH_EVALUATIONS, "xatol": 1e-3, "fatol": 1e-4})
-    x = np.clip(polish.x, lower, upper) if -polish.fun > best[0] else best[1]
-    stages.append(f"polish (Nelder-Mead on the score): score {max(-polish.fun, best[0]):.3f}")
+    for hop in range(HOPS):  # basin hopping: restarts seeded around the best end so far
+        begun, _, y = max(ends, key=lambda e: e[0])
+        start = np.clip(y + rng.uniform(-HOP_SPREAD, HOP_SPREAD, len(keys)), lower, upper)
+        solution = scipy.optimize.least_squares(residuals, start, bounds=(lower, upper), diff_step=DIFF_STEP,
+                                                max_nfev=LEAST_SQUARES_EVALUATIONS)
+        ends.append((rating(solution.x), len(ends), solution.x))
+        stages.append(f"hop {hop + 1} (search {len(ends)}) from score {begun:.3f}: curve cost {solution.cost:.4g}, "
+                      f"score {ends[-1][0]:.3f}")
+        progress(stages[-1])
+    begun, i, x = max(ends, key=lambda e: e[0])
+    score, x = _polish(lambda z: -rating(z), x, begun, lower, upper, scipy.optimize.minimize)
+    stages.append(f"polish of search {i + 1} (Nelder-Mead on the score): score {begun:.3f} to {score:.3f}")
     progress(stages[-1])
     factors = {k: float(f) for k, f in zip(keys, np.exp(x))}
     fitted = at_test(apply(model, factors), test)
     return FitResult(fitted, factors, validate(fitted, test, engine_mass, held=held), count[0], stages)
+
+
+def _polish(cost, x, score, lower, upper, minimize) -> tuple[float, np.ndarray]:
+    """Nelder-Mead on `cost` from x, restarted with a fresh simplex of POLISH_STEP per log
+    factor (scipy's default steps 5 % of each coordinate: none at a log factor of 0) until a
+    round gains less than POLISH_GAIN, at most POLISH_ROUNDS rounds: (score, x)."""
+    for _ in range(POLISH_ROUNDS):
+        simplex = np.clip(x + np.vstack([np.zeros(len(x)), POLISH_STEP * np.eye(len(x))]), lower, upper)
+        polish = minimize(cost, x, method="Nelder-Mead", options={
+            "maxfev": POLISH_EVALUATIONS, "xatol": 1e-3, "fatol": 1e-4, "initial_simplex": simplex})
+        gained = -polish.fun - score
+        if gained > 0:
+            score, x = -polish.fun, np.clip(polish.x, lower, upper)
+        if gained < POLISH_GAIN:
+            break
+    return score, x
