@@ -129,12 +129,17 @@ def test_a_csv_pulse_is_a_test(tmp_path, histories, test10146):
     with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
         code = main(["validate", str(path), "--preset", "camry-2018-ncap", "--mass-kg", "1719", "--speed-kmh",
                      "57.09", "--out", str(out)])
-    assert code in (0, 1) and (out / "validation.json").is_file()
+    assert code == 0 and (out / "validation.json").is_file()  # 0.847 against the left crossmember alone
+    pair = next(r for r in validate(reference.load_preset("camry-2018-ncap"), pulse).ratings if r.name == "pulse")
+    assert pair.test_channel == "compartment pulse (CSV)" and pair.ratings["overall"] >= 0.8
     fit_out = tmp_path / "fitted.toml"
     with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
         code = main(["fit", str(path), "--preset", "kamal-like", "--vary", "vehicle.crush.yield_force",
                      "--mass-kg", "1719", "--speed-kmh", "57.09", "--starts", "1", "--out", str(fit_out)])
-    assert code in (0, 1) and reference.load_file(fit_out).n == 5
+    assert code in (0, 1) and reference.load_file(fit_out).n == 5  # one key: the threshold may be out of reach
+    before, after = (next(r.ratings["overall"] for r in validate(m, pulse).ratings if r.name == "pulse")
+                     for m in (reference.load_preset("kamal-like"), reference.load_file(fit_out)))
+    assert after > before
 
 
 def _refused(argv, tmp_path, field):

@@ -141,14 +141,19 @@ def _needed(found: list[Channel], what: str, test: CrashTest) -> list[Channel]:
     return found
 
 
+def pulse_channels(test: CrashTest) -> list[Channel]:
+    """The channels whose mean is the compartment pulse: the crossmember X accelerometers
+    as measured (status P), or a CSV's pulse."""
+    pair = [c for c in test.find(attachment=CROSSMEMBER, status="P", vehicle=1) if c.axis.startswith("X")]
+    return pair or _needed(test.find(attachment="PULSE"), "crossmember X or pulse", test)
+
+
 def test_histories(test: CrashTest, end: float = WINDOW_S) -> Histories:
     """The test's Histories: the crossmember pair's mean (or a CSV's pulse), the barrier
     sum, the engine (top) and driver chest X where recorded with data as measured."""
     test.require("the compartment pulse", vehicle=1, attachment=CROSSMEMBER, axis="X", status="P")
     test.require("the barrier force", vehicle=0, axis="X", unit="N")
-    pair = [c for c in test.find(attachment=CROSSMEMBER, status="P", vehicle=1) if c.axis.startswith("X")]
-    if not pair:
-        pair = _needed(test.find(attachment="PULSE"), "crossmember X or pulse", test)
+    pair = pulse_channels(test)
     t = _one_grid(pair, "the compartment pulse")
     pulse = np.mean([c.values for c in pair], axis=0)
     left = next((c for c in pair if c.attachment == "FLLR"), None)

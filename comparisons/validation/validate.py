@@ -123,6 +123,8 @@ def validate(model: Model, test: CrashTest, engine_mass: int | None = None, thre
         a, b = theirs.cfc60(history), ours.cfc60(history)
         if a is None or b is None:
             continue
+        if name == "pulse" and theirs.left_g is None:  # not the crossmember pair: say which channel it is
+            channel = "; ".join(c.comment for c in processing.pulse_channels(test))
         ratings.append(PairRating(name, channel, modelled, iso18571(theirs.t, a, b),
                                   threshold if name in held else None))
     left_vs_right = (iso18571(theirs.t, theirs.cfc60("left_g"), theirs.cfc60("right_g"))
