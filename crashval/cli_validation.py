@@ -20,6 +20,7 @@ from crashval import ModelError
 from crashval.comparisons.files import check_out, default_out, output_folder
 from crashval.comparisons.render.summary import table
 from crashval.comparisons.validation.fit import KEYS as FIT_KEYS
+from crashval.comparisons.validation.fit import STARTS as FIT_STARTS
 from crashval.comparisons.validation.page import ratings_rows
 from crashval.comparisons.validation.testdata import SHIPPED
 from crashval.comparisons.validation.validate import THRESHOLD, table_rows
@@ -46,7 +47,7 @@ def add(command: Callable[..., argparse.ArgumentParser]) -> None:
         else:
             c.add_argument("--vary", action="append", default=[], help=f"a key to scale, repeatable: "
                            f"{', '.join(FIT_KEYS)}; KEY@A:B a group, KEY@each every segment (mass) its own")
-            c.add_argument("--starts", type=int, help="least-squares starts (default 10)")
+            c.add_argument("--starts", type=int, help=f"least-squares starts before the hops (default {FIT_STARTS})")
             c.add_argument("--direct", action="store_true", help="fit nothing: build two masses on the test's own "
                            "force-crush characteristic (validation.direct), and hold them against the test")
 

@@ -32,7 +32,10 @@ fitted car is validated for, not its factors' digits.
 from __future__ import annotations
 
 import dataclasses
+import os
+import threading
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -48,12 +51,12 @@ from .validate import HELD, PAIRS, ValidationResult, at_test, model_histories, v
 
 KEYS = (*calibrate.KEYS, "vehicle.masses", "vehicle.crush.deflection")
 FACTOR_BOUNDS = (0.01, 100.0)
-STARTS = 10
+STARTS = 3
 START_SPREAD = 0.7  # the seeded starts: each log factor uniform in +- this around the model's values
-# Finite differences on the log factors. At kamal-like's values the residuals' derivatives
-# from steps of 1e-5 to 1e-3 agree to 0.2 % (3e-2: 3 to 7 % off), so the step trades the
-# search's length against where it ends. Measured on test 10146 from kamal-like (22 keys):
-# 3e-2 ends at 0.833 in 23 s, 1e-2 at 0.849 in 25 s, 1e-3 at 0.866 in 80 s (26,207 runs).
+# Forward differences of DIFF_STEP on the log factors (jacobian in fit). Measured on test
+# 10146 from kamal-like (22 keys): from the model's own values the least squares end at a
+# curve cost of 9.8 and a score of 0.861 in 12 s; least_squares' own relative step (1.5e-8
+# there) ended that start at a cost of 20.3 and a score of 0.18 in 32 s.
 DIFF_STEP = 1e-2
 LEAST_SQUARES_EVALUATIONS = 300
 POLISH_EVALUATIONS = 1500
@@ -65,7 +68,7 @@ POLISH_ROUNDS = 5
 POLISH_GAIN = 1e-3
 # Basin hopping after the seeded starts: HOPS more least-squares searches, each from the best
 # end so far moved by up to HOP_SPREAD on every log factor. Measured on test 10146 from
-# kamal-like: the ten starts end at 0.760 at best, the hops at 0.796, the polish at 0.813.
+# kamal-like: the three starts end at 0.861 at best, the hops at 0.862, the polish at 0.866.
 HOPS = 6
 HOP_SPREAD = 0.2
 SEED = 0
@@ -175,12 +178,13 @@ def fit(model: Model, test: CrashTest, vary: list[str], engine_mass: int | None 
     wanted = processing.measures(theirs)
     velocity = processing.kinematics(theirs)[0]  # the pulse's integral: its velocity change, rebound included
     worst = np.full((len(held) + 1) * len(theirs.t) + max(len(model.masses) - 1, 0), 10.0)
-    count = [0]
+    count, counting = [0], threading.Lock()
 
     def histories(log_factors: np.ndarray):
         """(Histories, overlap) of the model at these factors, or None: overlap, per segment,
         how far it shortened past STACK_UP of its length, over that length."""
-        count[0] += 1
+        with counting:  # the Jacobian's columns run in threads
+            count[0] += 1
         try:
             run = at_test(apply(model, dict(zip(keys, np.exp(log_factors)))), test)
             traj = solve(run)
@@ -212,27 +216,46 @@ def fit(model: Model, test: CrashTest, vary: list[str], engine_mass: int | None 
         return max(score, -PENALTY)  # a run far off (segments crushed through each other) is no worse than that
 
     lower, upper = np.full(len(keys), np.log(FACTOR_BOUNDS[0])), np.array([np.log(_largest(model, k)) for k in keys])
+    last: dict = {}
+
+    def curve_residuals(log_factors: np.ndarray) -> np.ndarray:
+        last["x"], last["f"] = log_factors.copy(), residuals(log_factors)
+        return last["f"]
+
+    def jacobian(log_factors: np.ndarray, pool) -> np.ndarray:
+        """Forward differences of DIFF_STEP on each log factor (max(1, |x|) times it; turned
+        back where a step would leave the bounds), the columns in threads. Not least_squares'
+        own: its diff_step is relative to x, so at the model's own values (log factors of 0)
+        it steps by 1.5e-8, where a plastic chain's histories are steps, not slopes."""
+        f0 = last["f"] if np.array_equal(last.get("x"), log_factors) else residuals(log_factors)
+        h = DIFF_STEP * np.where(log_factors >= 0, 1.0, -1.0) * np.maximum(1.0, np.abs(log_factors))
+        h = np.where((log_factors + h < lower) | (log_factors + h > upper), -h, h)
+        points = [log_factors + h[i] * np.eye(len(keys))[i] for i in range(len(keys))]
+        columns = list(pool.map(residuals, points))
+        return np.column_stack([(f - f0) / (p[i] - log_factors[i]) for i, (f, p) in enumerate(zip(columns, points))])
     progress(f"fitting {len(keys)} factors of {model.name} to {test.name} ...")
     rng = np.random.default_rng(SEED)
     points = [np.zeros(len(keys))] + [np.clip(rng.uniform(-START_SPREAD, START_SPREAD, len(keys)), lower, upper)
                                       for _ in range(starts - 1)]
     ends, stages = [], []
-    for i, start in enumerate(points):
-        solution = scipy.optimize.least_squares(residuals, start, bounds=(lower, upper), diff_step=DIFF_STEP,
-                                                max_nfev=LEAST_SQUARES_EVALUATIONS)
-        ends.append((rating(solution.x), i, solution.x))
-        stages.append(f"start {i + 1}: curve cost {solution.cost:.4g}, score {ends[-1][0]:.3f} (the smallest held "
-                      "rating, less the measures' penalty)")
-        progress(stages[-1])
-    for hop in range(HOPS):  # basin hopping: restarts seeded around the best end so far
-        begun, _, y = max(ends, key=lambda e: e[0])
-        start = np.clip(y + rng.uniform(-HOP_SPREAD, HOP_SPREAD, len(keys)), lower, upper)
-        solution = scipy.optimize.least_squares(residuals, start, bounds=(lower, upper), diff_step=DIFF_STEP,
-                                                max_nfev=LEAST_SQUARES_EVALUATIONS)
-        ends.append((rating(solution.x), len(ends), solution.x))
-        stages.append(f"hop {hop + 1} (search {len(ends)}) from score {begun:.3f}: curve cost {solution.cost:.4g}, "
-                      f"score {ends[-1][0]:.3f}")
-        progress(stages[-1])
+    # The finite-difference columns in threads: the run's kernels and the CFC pass release the GIL.
+    with ThreadPoolExecutor(os.cpu_count() or 1) as pool:
+        for i, start in enumerate(points):
+            solution = scipy.optimize.least_squares(curve_residuals, start, lambda x: jacobian(x, pool),
+                                                    bounds=(lower, upper), max_nfev=LEAST_SQUARES_EVALUATIONS)
+            ends.append((rating(solution.x), i, solution.x))
+            stages.append(f"start {i + 1}: curve cost {solution.cost:.4g}, score {ends[-1][0]:.3f} (the smallest held "
+                          "rating, less the measures' penalty)")
+            progress(stages[-1])
+        for hop in range(HOPS):  # basin hopping: restarts seeded around the best end so far
+            begun, _, y = max(ends, key=lambda e: e[0])
+            start = np.clip(y + rng.uniform(-HOP_SPREAD, HOP_SPREAD, len(keys)), lower, upper)
+            solution = scipy.optimize.least_squares(curve_residuals, start, lambda x: jacobian(x, pool),
+                                                    bounds=(lower, upper), max_nfev=LEAST_SQUARES_EVALUATIONS)
+            ends.append((rating(solution.x), len(ends), solution.x))
+            stages.append(f"hop {hop + 1} (search {len(ends)}) from score {begun:.3f}: curve cost {solution.cost:.4g}, "
+                          f"score {ends[-1][0]:.3f}")
+            progress(stages[-1])
     begun, i, x = max(ends, key=lambda e: e[0])
     score, x = _polish(lambda z: -rating(z), x, begun, lower, upper, scipy.optimize.minimize)
     stages.append(f"polish of search {i + 1} (Nelder-Mead on the score): score {begun:.3f} to {score:.3f}")

@@ -42,7 +42,7 @@ J211_FREQUENCY_FACTOR = 2.0775  # SAE J211-1 Appendix C: the design frequency is
 PAD_S = 0.010  # odd-reflection padding at each end, as crashmetrics.signals.cfc_filter pads
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)  # nogil: the fit filters its variants' histories in threads
 def _pass(x: np.ndarray, a0: float, b1: float, b2: float) -> np.ndarray:
     """One pass of the J211 recursion y_i = a0 (x_i + 2 x_{i-1} + x_{i-2}) + b1 y_{i-1} + b2 y_{i-2},
     started as if the signal had been constant at x_0 (unit gain at rest)."""

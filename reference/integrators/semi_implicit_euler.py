@@ -17,7 +17,7 @@ STABILITY = stability.CONDITIONAL
 TENSION_SPLIT = True  # integrate takes tension_laws (see there); integrators.integrate passes it
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)  # nogil: callers may run variants in threads (validation.fit)
 def integrate(x, v, dt, n_steps, m, k, c, rest, kw, cw, bonded, crush, belt, X, V, A, W, tension_laws=None):
     """Advance (x m, v m/s) n_steps of dt s in place, filling X, V, A (N+1, n) and W (N+1,).
 
