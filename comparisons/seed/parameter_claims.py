@@ -88,7 +88,7 @@ def figure(data: dict[str, Any]):
     """Three panels, one per claim: the metrics the claim speaks of against its parameter."""
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, 3, figsize=(15, 4.2), layout="constrained")
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4.2))
     panels = [("peak_deceleration_g", "max_crush_mm"), ("coefficient_of_restitution", "energy_dissipated_pct"),
               ("peak_deceleration_g", "max_crush_mm")]
     for ax, (name, sweep), (left, right) in zip(axes, data.items(), panels):
@@ -103,4 +103,6 @@ def figure(data: dict[str, Any]):
             ax.set_xscale("log")
         ax.grid(alpha=0.3)
     fig.suptitle("The seed's parameter claims, as the model answers them (reference, batch kernel)")
+    # A fixed layout: with the twin axes a computed one (constrained or tight) cost 0.6 s more.
+    fig.subplots_adjust(left=0.045, right=0.955, bottom=0.13, top=0.88, wspace=0.42)
     return fig
