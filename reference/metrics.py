@@ -9,6 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .cfc import cfc_filter
 from .crush import pack, replay
 from .model import STANDARD_GRAVITY, Model
 from .trajectory import Trajectory
@@ -250,11 +251,9 @@ def occupant_metrics(model: Model, traj: Trajectory) -> dict[str, float | None]:
 
 def filtered_decelerations(traj: Trajectory) -> tuple[dict[str, float | None], dict[str, str]]:
     """Peak decelerations (g) of the front and rear masses after CFC 60 and CFC 180
-    (crashmetrics.signals.cfc_filter, SAE J211-1 Appendix C), deceleration being the
-    acceleration away from the wall (+x); None, with the reason, where the sampling is too
-    coarse for the filter class."""
-    from crashmetrics.signals import cfc_filter
-
+    (reference.cfc: SAE J211-1 Appendix C, crashmetrics.signals.cfc_filter compiled),
+    deceleration being the acceleration away from the wall (+x); None, with the reason, where
+    the sampling is too coarse for the filter class."""
     out, notes = {}, {}
     for where, index in (("front", 0), ("rear", -1)):
         for cfc in (60, 180):

@@ -2,8 +2,10 @@
 
 import dataclasses
 
+import numpy as np
 import pytest
 from conftest import metrics, model, trajectory
+from crashmetrics.signals import cfc_filter
 
 from crashval import reference
 
@@ -41,3 +43,28 @@ def test_filtered_peaks_not_defined_at_a_coarse_step():
     values, notes = reference.compute_with_notes(m, reference.solve(m))
     assert values["peak_rear_deceleration_cfc180_g"] is None and "too low for CFC 180" in notes["peak_rear_deceleration_cfc180_g"]
     assert values["peak_rear_deceleration_cfc60_g"] is not None
+
+
+@pytest.mark.parametrize("preset", ["seed", "seed-plastic", "seed-occupant", "kamal-like"])
+def test_the_compiled_filter_is_crashmetrics_bit_for_bit(preset):
+    # reference.cfc runs crashmetrics' operations in the same order, so every pinned CFC
+    # metric is unchanged: equal to the bit on every mass, class and sampling, and its
+    # refusals in crashmetrics' words.
+    from crashval.reference.cfc import cfc_filter as compiled
+
+    traj = trajectory(preset, "reference")
+    for j in range(traj.a.shape[1]):
+        for cfc in (60, 180, 600, 1000):
+            assert np.array_equal(compiled(traj.t, traj.a[:, j], cfc), cfc_filter(traj.t, traj.a[:, j], cfc))
+    rng = np.random.default_rng(0)
+    for _ in range(50):
+        n, step, cfc = int(rng.integers(3, 2000)), 10 ** rng.uniform(-6, -3), float(rng.choice([60, 180, 600, 1000]))
+        t, y = np.arange(n) * step, rng.normal(size=n).cumsum()
+        try:
+            theirs = cfc_filter(t, y, cfc)
+        except ValueError as exc:
+            with pytest.raises(ValueError, match="too low for CFC"):
+                compiled(t, y, cfc)
+            assert "too low for CFC" in str(exc)
+            continue
+        assert np.array_equal(compiled(t, y, cfc), theirs)

@@ -2,10 +2,10 @@
 a model's histories, so that test and model meet as one type (Histories) and one set of
 measures.
 
-- Filtering: SAE J211-1 CFC (crashmetrics.signals.cfc_filter) over the whole record, the
-  pre-contact samples included, then cut at time zero (first contact). CFC 60 for the
-  structure's pulses and the barrier force (J211 and the ISO/TS 18571 practice for
-  vehicle-level comparison).
+- Filtering: SAE J211-1 CFC (reference.cfc: crashmetrics.signals.cfc_filter compiled) over
+  the whole record, the pre-contact samples included, then cut at time zero (first
+  contact). CFC 60 for the structure's pulses and the barrier force (J211 and the ISO/TS
+  18571 practice for vehicle-level comparison).
 - The compartment pulse: the mean of the left and right rear-seat crossmember X
   accelerometers (their spread beside it: the test's own scatter).
 - Velocity and dynamic crush: the pulse integrated from first contact at the closing speed
@@ -26,9 +26,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
 
 from crashval.reference import ModelError
+from crashval.reference.cfc import cfc_filter
 
 from .testdata import STANDARD_GRAVITY, Channel, CrashTest
 
@@ -38,42 +38,14 @@ CFC_STRUCTURE = 60
 CROSSMEMBER = ("FLLR", "FLRR")  # floor, left / right rear: the rear-seat crossmember
 
 
-J211_FREQUENCY_FACTOR = 2.0775  # SAE J211-1 Appendix C: the design frequency is CFC x 2.0775 Hz
-PAD_S = 0.010  # odd-reflection padding at each end, as crashmetrics.signals.cfc_filter pads
-
-
-@njit(cache=True, nogil=True)  # nogil: the fit filters its variants' histories in threads
-def _pass(x: np.ndarray, a0: float, b1: float, b2: float) -> np.ndarray:
-    """One pass of the J211 recursion y_i = a0 (x_i + 2 x_{i-1} + x_{i-2}) + b1 y_{i-1} + b2 y_{i-2},
-    started as if the signal had been constant at x_0 (unit gain at rest)."""
-    y = np.empty_like(x)
-    x1 = x2 = y1 = y2 = x[0]
-    for i in range(x.shape[0]):
-        yi = a0 * x[i] + 2.0 * a0 * x1 + a0 * x2 + b1 * y1 + b2 * y2
-        y[i] = yi
-        x2, x1 = x1, x[i]
-        y2, y1 = y1, yi
-    return y
-
-
 def cfc(t: np.ndarray, y: np.ndarray, cfc_class: float) -> np.ndarray:
-    """SAE J211-1 Appendix C CFC filter of y(t), uniformly sampled: the 2-pole Butterworth
-    recursion run forward and backward, after an odd reflection of PAD_S at each end: the
-    filter crashmetrics.signals.cfc_filter is, with its recursion compiled (crashmetrics
-    runs it as a Python loop, 15 ms a 0.15 s model history at 100 kHz, and a fit evaluates
-    thousands). tests/test_validation.py holds the two equal to 1e-9 of the signal's range."""
-    step = (t[-1] - t[0]) / (len(t) - 1)
-    half_angle = np.pi * cfc_class * J211_FREQUENCY_FACTOR * step
-    if not 0 < half_angle < np.pi / 2:
-        raise ModelError("CFC", f"a sampling rate of {1 / step:g} Hz is too low for CFC {cfc_class:g}")
-    wa = np.tan(half_angle)
-    denominator = 1.0 + np.sqrt(2.0) * wa + wa**2
-    a0, b1, b2 = wa**2 / denominator, -2.0 * (wa**2 - 1.0) / denominator, (-1.0 + np.sqrt(2.0) * wa - wa**2) / denominator
-    y = np.ascontiguousarray(y, dtype=np.float64)
-    pad = min(len(y) - 1, int(round(PAD_S / step)))
-    padded = np.concatenate((2 * y[0] - y[pad:0:-1], y, 2 * y[-1] - y[-2:-pad - 2:-1])) if pad > 0 else y
-    out = _pass(np.ascontiguousarray(_pass(padded, a0, b1, b2)[::-1]), a0, b1, b2)[::-1]
-    return out[pad:len(out) - pad] if pad > 0 else out
+    """SAE J211-1 Appendix C CFC filter of y(t), uniformly sampled: reference.cfc, the filter
+    crashmetrics.signals.cfc_filter is with its recursion compiled (a fit filters thousands of
+    histories); ModelError naming CFC where it refuses the signal."""
+    try:
+        return cfc_filter(t, y, cfc_class)
+    except ValueError as exc:
+        raise ModelError("CFC", str(exc)) from None
 
 
 @dataclass(frozen=True)
