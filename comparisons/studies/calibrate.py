@@ -11,6 +11,7 @@ every target counts in relative terms.
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -144,6 +145,18 @@ class Calibration:
         return self.all_met and (self.verification is None or self.verification.ok)
 
 
+def forward_differences(x: np.ndarray, f0: np.ndarray, evaluate: Callable[[list[np.ndarray]], list[np.ndarray]],
+                        lower: np.ndarray, upper: np.ndarray, step: float) -> np.ndarray:
+    """The Jacobian of f at x (f(x) = f0) by forward differences of step x max(1, |x_i|) on
+    each coordinate, turned back where a step would leave [lower, upper]; `evaluate` gives f
+    at a list of points at once (a batch call, or a map over threads)."""
+    h = step * np.where(x >= 0, 1.0, -1.0) * np.maximum(1.0, np.abs(x))
+    h = np.where((x + h < lower) | (x + h > upper), -h, h)
+    points = [x + h[i] * np.eye(len(x))[i] for i in range(len(x))]
+    columns = evaluate(points)
+    return np.column_stack([(f - f0) / (p[i] - x[i]) for i, (f, p) in enumerate(zip(columns, points))])
+
+
 def calibrate(model: Model, targets: dict[str, float], keys: list[str]) -> Calibration:
     """The factors on `keys` that give the `targets` (metric -> value), found on the reference."""
     check_request(model, targets, keys)
@@ -174,15 +187,9 @@ def calibrate(model: Model, targets: dict[str, float], keys: list[str]) -> Calib
         return last["f"]
 
     def jacobian(log_factors: np.ndarray) -> np.ndarray:
-        """Forward differences, as least_squares' own 2-point scheme steps (diff_step
-        relative, turned back where a step would leave the bounds), but every column in
-        one batch call."""
+        """Every column in one batch call."""
         f0 = last["f"] if np.array_equal(last.get("x"), log_factors) else evaluate([log_factors])[0]
-        h = DIFF_STEP * np.where(log_factors >= 0, 1.0, -1.0) * np.maximum(1.0, np.abs(log_factors))
-        h = np.where((log_factors + h < lower) | (log_factors + h > upper), -h, h)
-        points = [log_factors + h[i] * np.eye(len(keys))[i] for i in range(len(keys))]
-        columns = evaluate(points)
-        return np.column_stack([(f - f0) / (p[i] - log_factors[i]) for i, (f, p) in enumerate(zip(columns, points))])
+        return forward_differences(log_factors, f0, evaluate, lower, upper, DIFF_STEP)
 
     # Starts: the scenario's own values, then each key three times larger or smaller in
     # turn, then scrambled-Sobol points (seeded: the search is deterministic) over the

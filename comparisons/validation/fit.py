@@ -223,16 +223,20 @@ def fit(model: Model, test: CrashTest, vary: list[str], engine_mass: int | None 
         return last["f"]
 
     def jacobian(log_factors: np.ndarray, pool) -> np.ndarray:
-        """Forward differences of DIFF_STEP on each log factor (max(1, |x|) times it; turned
-        back where a step would leave the bounds), the columns in threads. Not least_squares'
-        own: its diff_step is relative to x, so at the model's own values (log factors of 0)
-        it steps by 1.5e-8, where a plastic chain's histories are steps, not slopes."""
+        """Forward differences of DIFF_STEP on each log factor, the columns in threads. Not
+        least_squares' own: its diff_step is relative to x, so at the model's own values (log
+        factors of 0) it steps by 1.5e-8, where a plastic chain's histories are steps, not
+        slopes."""
         f0 = last["f"] if np.array_equal(last.get("x"), log_factors) else residuals(log_factors)
-        h = DIFF_STEP * np.where(log_factors >= 0, 1.0, -1.0) * np.maximum(1.0, np.abs(log_factors))
-        h = np.where((log_factors + h < lower) | (log_factors + h > upper), -h, h)
-        points = [log_factors + h[i] * np.eye(len(keys))[i] for i in range(len(keys))]
-        columns = list(pool.map(residuals, points))
-        return np.column_stack([(f - f0) / (p[i] - log_factors[i]) for i, (f, p) in enumerate(zip(columns, points))])
+        return calibrate.forward_differences(log_factors, f0, lambda points: list(pool.map(residuals, points)),
+                                             lower, upper, DIFF_STEP)
+
+    def search(start: np.ndarray, pool) -> tuple[float, np.ndarray, float]:
+        """(score, log factors, curve cost) where the least squares from `start` end."""
+        solution = scipy.optimize.least_squares(curve_residuals, start, lambda x: jacobian(x, pool),
+                                                bounds=(lower, upper), max_nfev=LEAST_SQUARES_EVALUATIONS)
+        return rating(solution.x), solution.x, solution.cost
+
     progress(f"fitting {len(keys)} factors of {model.name} to {test.name} ...")
     rng = np.random.default_rng(SEED)
     points = [np.zeros(len(keys))] + [np.clip(rng.uniform(-START_SPREAD, START_SPREAD, len(keys)), lower, upper)
@@ -241,20 +245,17 @@ def fit(model: Model, test: CrashTest, vary: list[str], engine_mass: int | None 
     # The finite-difference columns in threads: the run's kernels and the CFC pass release the GIL.
     with ThreadPoolExecutor(os.cpu_count() or 1) as pool:
         for i, start in enumerate(points):
-            solution = scipy.optimize.least_squares(curve_residuals, start, lambda x: jacobian(x, pool),
-                                                    bounds=(lower, upper), max_nfev=LEAST_SQUARES_EVALUATIONS)
-            ends.append((rating(solution.x), i, solution.x))
-            stages.append(f"start {i + 1}: curve cost {solution.cost:.4g}, score {ends[-1][0]:.3f} (the smallest held "
+            score, x, cost = search(start, pool)
+            ends.append((score, i, x))
+            stages.append(f"start {i + 1}: curve cost {cost:.4g}, score {score:.3f} (the smallest held "
                           "rating, less the measures' penalty)")
             progress(stages[-1])
         for hop in range(HOPS):  # basin hopping: restarts seeded around the best end so far
             begun, _, y = max(ends, key=lambda e: e[0])
-            start = np.clip(y + rng.uniform(-HOP_SPREAD, HOP_SPREAD, len(keys)), lower, upper)
-            solution = scipy.optimize.least_squares(curve_residuals, start, lambda x: jacobian(x, pool),
-                                                    bounds=(lower, upper), max_nfev=LEAST_SQUARES_EVALUATIONS)
-            ends.append((rating(solution.x), len(ends), solution.x))
-            stages.append(f"hop {hop + 1} (search {len(ends)}) from score {begun:.3f}: curve cost {solution.cost:.4g}, "
-                          f"score {ends[-1][0]:.3f}")
+            score, x, cost = search(np.clip(y + rng.uniform(-HOP_SPREAD, HOP_SPREAD, len(keys)), lower, upper), pool)
+            ends.append((score, len(ends), x))
+            stages.append(f"hop {hop + 1} (search {len(ends)}) from score {begun:.3f}: curve cost {cost:.4g}, "
+                          f"score {score:.3f}")
             progress(stages[-1])
     begun, i, x = max(ends, key=lambda e: e[0])
     score, x = _polish(lambda z: -rating(z), x, begun, lower, upper, scipy.optimize.minimize)
