@@ -75,11 +75,23 @@ def masses(model: Model) -> dict[str, int]:
     return {"front": 0, "middle": model.n // 2, "rear": model.n - 1}
 
 
-def _finish(fig, axes, title: str):
+def fixed_layout(fig, rows: int, cols: int, left: float = 1.05, right: float = 0.15, bottom: float = 0.6,
+                 top: float = 0.7, wgap: float = 0.9, hgap: float = 0.4) -> None:
+    """Place a rows x cols grid of axes by margins and gaps in inches (labels, tick labels and
+    titles live there). tight_layout finds them by measuring every text, a draw's work
+    again: fixed, they were read off its layouts of the presets' figures, with room to spare."""
+    w, h = fig.get_size_inches()
+    width = (w - left - right - (cols - 1) * wgap) / cols
+    height = (h - bottom - top - (rows - 1) * hgap) / rows
+    fig.subplots_adjust(left=left / w, right=1 - right / w, bottom=bottom / h, top=1 - top / h,
+                        wspace=wgap / width, hspace=hgap / height)
+
+
+def _finish(fig, axes, title: str, **layout):
     fig.suptitle(title, fontsize=13)
     for ax in np.ravel(axes):
         ax.grid(True, alpha=0.3)
-    fig.tight_layout()
+    fixed_layout(fig, *np.ravel(axes)[0].get_subplotspec().get_gridspec().get_geometry(), **layout)
     return fig
 
 
@@ -142,7 +154,7 @@ def energy(model: Model, trajs: dict[str, Trajectory]):
     axes[0, 0].legend(fontsize=8)
     for ax in axes[1]:
         ax.set_xlabel("time (s)")
-    return _finish(fig, axes, "3. Energy: kinetic, elastic, total, damper work and the balance")
+    return _finish(fig, axes, "3. Energy: kinetic, elastic, total, damper work and the balance", top=0.5, hgap=0.25)
 
 
 def wall_and_crush(model: Model, trajs: dict[str, Trajectory], overlay=None):
@@ -160,7 +172,7 @@ def wall_and_crush(model: Model, trajs: dict[str, Trajectory], overlay=None):
         ax.set_ylabel(text, fontsize=9)
     axes[0].legend(fontsize=8)
     axes[-1].set_xlabel("time (s)")
-    return _finish(fig, axes, "4. Wall force and frontal crush")
+    return _finish(fig, axes, "4. Wall force and frontal crush", top=0.5, hgap=0.25)
 
 
 def space_time(model: Model, trajs: dict[str, Trajectory]):
@@ -218,7 +230,7 @@ def phase_space(model: Model, trajs: dict[str, Trajectory]):
     handles, labels = ax.get_legend_handles_labels()
     fig.legend(handles, labels, loc="lower center", ncol=min(4, len(labels)), fontsize=8)
     fig.suptitle("6. Phase-space trajectories", fontsize=13)
-    fig.tight_layout(rect=(0, 0.07, 1, 1))
+    fixed_layout(fig, 1, 3, left=0.15, right=0.4, bottom=0.55, top=0.5, wgap=0.4)
     return fig
 
 
@@ -243,7 +255,7 @@ def differences(model: Model, trajs: dict[str, Trajectory]):
     axes[0, 1].set_title("front displacement: run - reference (m)\n" + axes[0, 1].get_title(), fontsize=9)
     for ax in axes[-1]:
         ax.set_xlabel("time (s)")
-    return _finish(fig, axes, "Differences from the reference")
+    return _finish(fig, axes, "Differences from the reference", top=0.9, hgap=0.5)
 
 
 def crush_curves(model: Model, trajs: dict[str, Trajectory]):

@@ -14,7 +14,7 @@ import numpy as np
 from crashval import engines
 from crashval.reference import Model, Trajectory, energies
 
-from .figures import DPI, plt
+from .figures import DPI, fixed_layout, plt
 from .html import bullets, escape, figure_html, html_table, page
 from .numbers import number
 
@@ -101,7 +101,7 @@ def convergence_figure(seed: dict[str, Any], smooth: dict[str, Any], path: Path)
             _slopes(ax, next(iter(study.values()))["steps"], 1e-1)
     _legend(fig, axes)
     fig.suptitle(f"Error against {AGAINST[_truth(seed)][2]} vs step, with reference slopes", fontsize=13)
-    fig.tight_layout(rect=(0, 0.12, 1, 1))
+    fixed_layout(fig, 1, 3, left=0.85, bottom=1.3, wgap=0.9)  # the legend below
     fig.savefig(path)
     plt.close(fig)
 
@@ -113,7 +113,7 @@ def work_precision_figure(seed: dict[str, Any], path: Path) -> None:
             f"max |F - {f}| / max {f}", "Work-precision: wall-force error vs wall time (each point a step)",
             ax, x_of=lambda e: e["wall_time_s"])
     _legend(fig, ax)
-    fig.tight_layout(rect=(0, 0.13, 1, 1))
+    fixed_layout(fig, 1, 1, left=1.0, bottom=1.6, top=0.4)  # the legend below
     fig.savefig(path)
     plt.close(fig)
 
@@ -136,7 +136,7 @@ def energy_figure(model: Model, trajs: dict[str, Trajectory], path: Path) -> dic
     ax.set_title(f"Energy behaviour at dt = {model.step:g} s", fontsize=11)
     ax.grid(True, alpha=0.3)
     _legend(fig, ax)
-    fig.tight_layout(rect=(0, 0.13, 1, 1))
+    fixed_layout(fig, 1, 1, left=1.0, bottom=1.6, top=0.4)  # the legend below
     fig.savefig(path)
     plt.close(fig)
     return largest

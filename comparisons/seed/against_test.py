@@ -51,6 +51,8 @@ def _figure(model: Model, folder: Path) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from ..render.figures import fixed_layout
+
     test, own, result = _runs(model)
     th, mh = result.test_histories, result.model_histories
     fig, axes = plt.subplots(1, 2, figsize=(14, 4.8), dpi=100)
@@ -66,7 +68,7 @@ def _figure(model: Model, folder: Path) -> Path:
         ax.set_xlabel("time from first contact (ms)")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
-    fig.tight_layout()
+    fixed_layout(fig, 1, 2, left=0.8, top=0.2, wgap=0.85)
     path = folder / "fig10_seed_against_test.png"
     fig.savefig(path)
     plt.close(fig)

@@ -53,6 +53,8 @@ def _figures(result: ValidationResult, folder: Path) -> list[tuple[str, str]]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from ..render.figures import fixed_layout
+
     th, mh = result.test_histories, result.model_histories
     ms = 1e3 * th.t
     out = []
@@ -72,7 +74,7 @@ def _figures(result: ValidationResult, folder: Path) -> list[tuple[str, str]]:
         ax.grid(alpha=0.3)
         if ax.get_legend_handles_labels()[0]:  # a CSV pulse has no barrier force to draw
             ax.legend(fontsize=8)
-    fig.tight_layout()
+    fixed_layout(fig, 1, 2, left=0.8, top=0.2, wgap=0.85)
     fig.savefig(folder / "validation_force_pulse.png")
     plt.close(fig)
     out.append(("validation_force_pulse.png", "Barrier force and compartment pulse, test against model (CFC 60)."))
@@ -95,7 +97,7 @@ def _figures(result: ValidationResult, folder: Path) -> list[tuple[str, str]]:
         ax.grid(alpha=0.3)
         if ax.get_legend_handles_labels()[0]:
             ax.legend(fontsize=8)
-    fig.tight_layout()
+    fixed_layout(fig, 1, 3, left=0.85, top=0.25, wgap=0.85)
     fig.savefig(folder / "validation_kinematics.png")
     plt.close(fig)
     out.append(("validation_kinematics.png", "Velocity and dynamic crush from first contact (the pulse integrated "
@@ -113,7 +115,7 @@ def _figures(result: ValidationResult, folder: Path) -> list[tuple[str, str]]:
             ax.set_ylabel("acceleration, CFC 60 (g)")
             ax.grid(alpha=0.3)
             ax.legend(fontsize=8)
-        fig.tight_layout()
+        fixed_layout(fig, 1, len(others), left=0.9, top=0.4, wgap=0.9)
         fig.savefig(folder / "validation_other_channels.png")
         plt.close(fig)
         out.append(("validation_other_channels.png", "The channels not held to a threshold."))
