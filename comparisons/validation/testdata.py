@@ -133,11 +133,13 @@ def _shipped(name: str) -> CrashTest:
 
 
 def _read_archive(path: Path, name: str) -> CrashTest:
-    """A tar archive of a test folder, read from memory (nothing extracted)."""
+    """A tar archive of a test folder, read from memory (nothing extracted), as a stream:
+    listing the members first and then reading each seeks back in the compressed stream,
+    which decompressed the shipped test's xz twice (0.46 s against 0.21 s)."""
     try:
-        with tarfile.open(path) as archive:
+        with tarfile.open(path, mode="r|*") as archive:
             files = {Path(m.name).name: archive.extractfile(m).read().decode("latin-1")
-                     for m in archive.getmembers() if m.isfile()}
+                     for m in archive if m.isfile()}
     except (tarfile.TarError, EOFError, OSError) as exc:
         raise ModelError(path.name, f"not a readable archive ({exc})") from None
     return _from_files(files, path.name, name)
