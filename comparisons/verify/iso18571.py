@@ -29,6 +29,7 @@ the DTW fills only the band (benchmarks/bench_ratings.py times the two).
 
 from __future__ import annotations
 
+from functools import cached_property
 from typing import Any
 
 import numpy as np
@@ -97,31 +98,32 @@ def best_shift(reference: np.ndarray, comparison: np.ndarray, window: int) -> tu
 
 @njit(cache=True)
 def dtw_path(x: np.ndarray, y: np.ndarray, band: int) -> np.ndarray:
-    """The warping path (k x 2 indices, from (0, 0) to the ends) of x against y."""
+    """The warping path (k x 2 indices, from (0, 0) to the ends) of x against y. The
+    accumulated cost D(i, j) is kept for the band alone, at P[i + 1, j - i + band + 1], in
+    a border of inf that stands for every cell outside the matrix or the band: no bounds
+    to test in the loop (the full n x m matrix was 18 MB to fill for 1500 samples)."""
     n, m = x.shape[0], y.shape[0]
-    D = np.full((n, m), np.inf)
+    P = np.full((n + 1, 2 * band + 3), np.inf)
     for i in range(n):
         for j in range(max(0, i - band), min(m, i + band + 1)):
+            k = j - i + band + 1
             cost = (x[i] - y[j]) ** 2
             if i == 0 and j == 0:
-                D[i, j] = cost
+                P[1, k] = cost
                 continue
-            best = np.inf
-            if i > 0:
-                best = D[i - 1, j]
-            if j > 0 and D[i, j - 1] < best:
-                best = D[i, j - 1]
-            if i > 0 and j > 0 and D[i - 1, j - 1] < best:
-                best = D[i - 1, j - 1]
+            best = P[i, k + 1]  # D(i - 1, j)
+            if P[i + 1, k - 1] < best:  # D(i, j - 1)
+                best = P[i + 1, k - 1]
+            if P[i, k] < best:  # D(i - 1, j - 1)
+                best = P[i, k]
             if best != np.inf:
-                D[i, j] = best + cost
+                P[i + 1, k] = best + cost
     path = np.empty((n + m, 2), dtype=np.int64)
-    i, j, k = n - 1, m - 1, 0
+    i, j, c = n - 1, m - 1, 0
     path[0, 0], path[0, 1] = i, j
     while not (i == 0 and j == 0):
-        up = D[i - 1, j] if i > 0 else np.inf
-        left = D[i, j - 1] if j > 0 else np.inf
-        diagonal = D[i - 1, j - 1] if i > 0 and j > 0 else np.inf
+        k = j - i + band + 1
+        up, left, diagonal = P[i, k + 1], P[i + 1, k - 1], P[i, k]
         if up == np.inf and left == np.inf and diagonal == np.inf:
             break
         if up <= left and up <= diagonal:  # the first smallest, in the library's order
@@ -130,9 +132,9 @@ def dtw_path(x: np.ndarray, y: np.ndarray, band: int) -> np.ndarray:
             j -= 1
         else:
             i, j = i - 1, j - 1
-        k += 1
-        path[k, 0], path[k, 1] = i, j
-    return path[: k + 1][::-1]
+        c += 1
+        path[c, 0], path[c, 1] = i, j
+    return path[: c + 1][::-1]
 
 
 class Rating:
@@ -163,6 +165,19 @@ class Rating:
         return comparison.copy(), reference.copy(), 0, rho
 
     def corridor_rating(self, ndigits: int = 3) -> float:
+        return _rounded(self._corridor, ndigits)
+
+    def phase_rating(self, ndigits: int = 3) -> float:
+        return _rounded(self._phase, ndigits)
+
+    def magnitude_rating(self, ndigits: int = 3) -> float:
+        return _rounded(self._magnitude, ndigits)
+
+    def slope_rating(self, ndigits: int = 3) -> float:
+        return _rounded(self._slope, ndigits)
+
+    @cached_property  # unrounded, computed once: the overall rating uses all four
+    def _corridor(self) -> float:
         t_norm = np.max(np.abs(self.reference_curve[:, 1]))
         inner, outer = self.A_0 * t_norm, self.B_0 * t_norm
         diff = np.abs(self.reference_curve[:, 1] - self.comparison_curve[:, 1])
@@ -170,32 +185,31 @@ class Rating:
             c = ((outer - diff) / (outer - inner)) ** self.K_Z
         c[diff < inner] = 1
         c[diff > outer] = 0
-        return _rounded(sum(c) / len(diff), ndigits)
+        return sum(c) / len(diff)
 
-    def phase_rating(self, ndigits: int = 3) -> float:
+    @cached_property
+    def _phase(self) -> float:
         threshold = self.reference_curve.shape[0] * self._max_shift
         if self._n_eps == 0:
-            score = 1
-        elif abs(self._n_eps) >= threshold:
-            score = 0
-        else:
-            score = ((threshold - abs(self._n_eps)) / threshold) ** self.K_P
-        return _rounded(score, ndigits)
+            return 1
+        if abs(self._n_eps) >= threshold:
+            return 0
+        return ((threshold - abs(self._n_eps)) / threshold) ** self.K_P
 
-    def magnitude_rating(self, ndigits: int = 3) -> float:
+    @cached_property
+    def _magnitude(self) -> float:
         x, y = self._cae_ts[:, 1], self._t_ts[:, 1]
         band = int(np.ceil(0.1 * x.shape[0])) - 1
         path = dtw_path(np.ascontiguousarray(x, dtype=np.float64), np.ascontiguousarray(y, dtype=np.float64), band)
         cae, ref = x[path[:, 0]], y[path[:, 1]]
         e = np.linalg.norm(cae - ref, ord=1) / np.linalg.norm(ref, ord=1)
-        score = 1 if e == 0 else 0 if e > self.EPS_M else ((self.EPS_M - e) / self.EPS_M) ** self.K_M
-        return _rounded(score, ndigits)
+        return 1 if e == 0 else 0 if e > self.EPS_M else ((self.EPS_M - e) / self.EPS_M) ** self.K_M
 
-    def slope_rating(self, ndigits: int = 3) -> float:
+    @cached_property
+    def _slope(self) -> float:
         cae, ref = (_smoothed_slope(curve[:, 1], self.dt) for curve in (self._cae_ts, self._t_ts))
         e = np.linalg.norm(cae - ref, ord=1) / np.linalg.norm(ref, ord=1)
-        score = 1 if e <= 0 else 0 if e >= self.E_S else (self.E_S - e) / self.E_S
-        return _rounded(score, ndigits)
+        return 1 if e <= 0 else 0 if e >= self.E_S else (self.E_S - e) / self.E_S
 
     def overall_rating(self, ndigits: int = 3) -> float:
         parts = (self.corridor_rating(-1), self.phase_rating(-1), self.magnitude_rating(-1), self.slope_rating(-1))
