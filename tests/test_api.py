@@ -175,9 +175,12 @@ def test_run_at_another_step_and_above_the_limit():
 
 def test_python_m_crashval_writes_what_the_crashval_command_writes(tmp_path):
     argv = ["run", "--preset", "seed-front", "--engines", "reference"]
-    for out, command in (("a", [sys.executable, "-m", "crashval"]), ("b", [str(Path(sys.executable).with_name("crashval"))])):
-        proc = subprocess.run(command + argv + ["--out", out], capture_output=True, text=True, cwd=tmp_path)
-        assert proc.returncode == 0, proc.stderr
+    commands = {"a": [sys.executable, "-m", "crashval"], "b": [str(Path(sys.executable).with_name("crashval"))]}
+    procs = [subprocess.Popen(command + argv + ["--out", out], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                              text=True, cwd=tmp_path) for out, command in commands.items()]  # both at once: 2 cores
+    for proc in procs:
+        err = proc.communicate()[1]
+        assert proc.returncode == 0, err
 
     def settled(out):  # less what differs between any two runs
         doc = json.loads((tmp_path / out / "results.json").read_text())

@@ -167,7 +167,9 @@ def test_killed_five_times_and_resumed_gives_the_uninterrupted_contents(tmp_path
     cmd = [sys.executable, "-m", "crashval"]
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     out = ["--out", str(tmp_path / "o")]
-    assert subprocess.run(cmd + SWEEP + out + ["--db", str(whole)], env=env, capture_output=True).returncode == 0
+    # The uninterrupted run beside the killed ones (its own folder and database; 2 cores).
+    uninterrupted = subprocess.Popen(cmd + SWEEP + ["--out", str(tmp_path / "w"), "--db", str(whole)], env=env,
+                                     stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     rng = np.random.default_rng(2026)
     stored = []
     for _ in range(5):
@@ -181,6 +183,7 @@ def test_killed_five_times_and_resumed_gives_the_uninterrupted_contents(tmp_path
         stored.append(len(_contents(resumed)[1]))
     assert 0 < stored[0] < 2400 and stored == sorted(stored)  # killed mid-sweep, never losing rows
     assert subprocess.run(cmd + SWEEP + out + ["--db", str(resumed)], env=env, capture_output=True).returncode == 0
+    assert uninterrupted.wait() == 0
     assert _contents(resumed) == _contents(whole)
     assert len(_contents(whole)[1]) == 2400
 
