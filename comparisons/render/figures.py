@@ -19,6 +19,8 @@ from crashval.reference import Model, Trajectory, energies  # noqa: E402
 from crashval.reference.crush import POINTS, curve_force, pack  # noqa: E402
 from crashval.reference.metrics import permanent_sets  # noqa: E402
 
+from .. import forked  # noqa: E402
+
 STYLES = [("black", "-", 2.2), ("tab:blue", "--", 1.6), ("tab:orange", "-.", 1.6), ("tab:green", ":", 2.0),
           ("tab:red", (0, (5, 1, 1, 1)), 1.4), ("tab:purple", (0, (1, 1)), 1.4), ("tab:brown", "--", 1.2)]
 MASS_COLOURS = {"front": "tab:red", "middle": "tab:green", "rear": "tab:blue"}  # as the seed's figures
@@ -317,46 +319,14 @@ def render(model: Model, trajs: dict[str, Trajectory], folder, overlay=None, mea
 
 
 def split_draw(jobs: list, draw, meanwhile):
-    """draw(jobs) and meanwhile() (returned), half the jobs in a forked child when there
-    are two cores and the parent's half then meanwhile(): the child ignores Ctrl-C (the
-    parent handles it, and kills the child), dies with the parent (PR_SET_PDEATHSIG: a
-    kill -9 leaves no orphan writing), and if it fails the parent draws its half itself,
-    so the figures never depend on the fork."""
-    import os
-    import signal
-
-    if len(jobs) < 2 or (os.cpu_count() or 1) < 2 or not hasattr(os, "fork"):
+    """draw(jobs) and meanwhile() (returned): with two cores, half the jobs drawn in a forked
+    child (comparisons.forked) while this process draws the other half, then meanwhile()."""
+    if len(jobs) < 2:
         draw(jobs)
         return meanwhile()
-    theirs, mine = jobs[0::2], jobs[1::2]  # the child the larger half: the parent has meanwhile()
-    pid = os.fork()
-    if pid == 0:  # the child: draw, then leave without running the parent's exit handlers
-        code = 1
-        try:
-            signal.signal(signal.SIGINT, signal.SIG_IGN)
-            _die_with_parent()
-            draw(theirs)
-            code = 0
-        finally:
-            os._exit(code)
-    try:
+    theirs, mine = jobs[0::2], jobs[1::2]  # the child the larger half: this process has meanwhile()
+    with forked.Child(lambda: draw(theirs)) as child:
         draw(mine)
         extra = meanwhile()
-        _, status = os.waitpid(pid, 0)
-    except BaseException:
-        os.kill(pid, signal.SIGKILL)
-        os.waitpid(pid, 0)
-        raise
-    if not (os.WIFEXITED(status) and os.WEXITSTATUS(status) == 0):
-        draw(theirs)
+        child.result()
     return extra
-
-
-def _die_with_parent() -> None:
-    """Ask Linux to SIGKILL this process when its parent dies (a no-op elsewhere)."""
-    try:
-        import ctypes
-
-        ctypes.CDLL(None, use_errno=True).prctl(1, 9)  # PR_SET_PDEATHSIG, SIGKILL
-    except (OSError, AttributeError):
-        pass

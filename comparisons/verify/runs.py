@@ -20,7 +20,7 @@ from crashval.reference import (
 )
 from crashval.reference.scenario import to_dict
 
-from .. import extensions
+from .. import extensions, forked
 from . import ratings
 from .compare import compare
 from .results import Results, Run, Status, ToleranceBasis
@@ -107,7 +107,28 @@ def run_all(model: Model, names: list[str], progress: Callable[[str], None] = la
     `with_extensions`) add the material of each extension that applies to `model` (null
     keys where it does not, or when not asked for)."""
     facts = stability(model)
-    runs = {name: run_one(model, name, reference_method, progress, facts["stable_step_s"]) for name in names}
+
+    def each(some: list[str], tell: Callable[[str], None]) -> dict[str, Run]:
+        return {n: run_one(model, n, reference_method, tell, facts["stable_step_s"]) for n in some}
+
+    def told(some: list[str]) -> tuple[dict[str, Run], list[str]]:
+        lines: list[str] = []
+        return each(some, lines.append), lines
+
+    runs = each(names[:1], progress)
+    # The engines' steps hold the GIL (PyBullet's stepSimulation): the later half of the other
+    # runs go to a forked child (its progress lines told when it is done), the earlier half
+    # and the extensions' material run here meanwhile.
+    others = names[1:]
+    mine, theirs = others[:len(others) // 2], others[len(others) // 2:]
+    with forked.Child(lambda: told(theirs), fork=bool(theirs)) as child:
+        runs |= each(mine, progress)
+        extras = extensions.evaluate(model) if with_extensions else extensions.absent()
+        done, lines = child.result()
+    for line in lines:
+        progress(line)
+    runs |= done
+    runs = {name: runs[name] for name in names}
     ref = runs["reference"]
     comparison, history_ratings = {}, {}
     for name in names[1:]:
@@ -123,5 +144,4 @@ def run_all(model: Model, names: list[str], progress: Callable[[str], None] = la
     return Results(scenario=scenario, stability=facts, runs=runs, comparison=comparison,
                    ratings=history_ratings, crashval_version=crashval_version(),
                    created=datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
-                   command=command, extensions=extensions.evaluate(model) if with_extensions else
-                   extensions.absent())
+                   command=command, extensions=extras)
