@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import numpy as np
 
@@ -95,7 +96,7 @@ class Model:
             _check(len(self.crush) == n - 1, "vehicle.crush", f"has {len(self.crush)} laws, expected {n - 1}")
             for i, law in enumerate(self.crush):
                 if law is not None:
-                    problem = law.check(f"vehicle.crush (segment {i})")
+                    problem = _law_problem(law, i)
                     _check(problem is None, "vehicle.crush", problem or "")
                     _check(abs(law.elastic / self.stiffness[i] - 1) < 1e-9, "vehicle.crush",
                            f"segment {i}: the curve's elastic slope {law.elastic:g} N/m must be "
@@ -231,6 +232,13 @@ def stable_step(model: Model) -> float:
 def _check(ok: bool, field_name: str, message: str) -> None:
     if not ok:
         raise ModelError(field_name, message)
+
+
+@lru_cache(maxsize=4096)
+def _law_problem(law, segment: int) -> str | None:
+    """law.check's answer, once per law: a fit or calibration rebuilds a model from the same
+    laws at every step of its search, and the checks were a third of each model's validation."""
+    return law.check(f"vehicle.crush (segment {segment})")
 
 
 def _positive(field_name: str, value: float, unit: str) -> None:

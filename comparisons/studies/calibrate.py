@@ -62,18 +62,24 @@ def _segment_factors(model: Model, factors: dict[str, float], base: str) -> np.n
 
 def apply(model: Model, factors: dict[str, float]) -> Model:
     """`model` with each key's value times its factor (wall.damping: see wall_damping_scale)."""
+    return dataclasses.replace(model, **changes(model, factors))
+
+
+def changes(model: Model, factors: dict[str, float]) -> dict:
+    """apply's new field values, for a caller that changes more fields in the same
+    replace (each Model is validated whole)."""
     f = lambda key: factors.get(key, 1.0)  # noqa: E731
     k, c, y, h = (_segment_factors(model, factors, base) for base in PER_SEGMENT)
     crush = model.crush
     if crush:
         crush = tuple(None if law is None else scaled(law, elastic=k[i], yield_=y[i], hardening=h[i])
                       for i, law in enumerate(crush))
-    return dataclasses.replace(model, stiffness=tuple(float(v) for v in np.asarray(model.stiffness) * k),
-                               damping=tuple(float(v) for v in np.asarray(model.damping) * c),
-                               wall_stiffness=model.wall_stiffness * f("wall.stiffness"),
-                               wall_damping=wall_damping_scale(model) * factors["wall.damping"]
-                               if "wall.damping" in factors else model.wall_damping,
-                               speed=model.speed * f("impact.speed"), crush=crush)
+    return dict(stiffness=tuple(float(v) for v in np.asarray(model.stiffness) * k),
+                damping=tuple(float(v) for v in np.asarray(model.damping) * c),
+                wall_stiffness=model.wall_stiffness * f("wall.stiffness"),
+                wall_damping=wall_damping_scale(model) * factors["wall.damping"]
+                if "wall.damping" in factors else model.wall_damping,
+                speed=model.speed * f("impact.speed"), crush=crush)
 
 
 def parse_targets(texts: list[str]) -> dict[str, float]:

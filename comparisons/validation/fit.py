@@ -128,12 +128,12 @@ def apply(model: Model, factors: dict[str, float]) -> Model:
             stretch[where] *= factor
         else:
             rest[key] = factor
-    out = dataclasses.replace(calibrate.apply(model, rest), masses=tuple(float(m) for m in masses))
-    if not np.any(stretch != 1.0) or not out.crush:
-        return out
-    laws = tuple(None if law is None else _stretched(law, s) for law, s in zip(out.crush, stretch))
-    stiffness = tuple(k if law is None else law.elastic for k, law in zip(out.stiffness, laws))
-    return dataclasses.replace(out, crush=laws, stiffness=stiffness)
+    fields = {**calibrate.changes(model, rest), "masses": tuple(float(m) for m in masses)}
+    if np.any(stretch != 1.0) and fields["crush"]:
+        fields["crush"] = tuple(None if law is None else _stretched(law, s) for law, s in zip(fields["crush"], stretch))
+        fields["stiffness"] = tuple(k if law is None else law.elastic for k, law in zip(fields["stiffness"],
+                                                                                      fields["crush"]))
+    return dataclasses.replace(model, **fields)  # one replace: each Model is validated whole
 
 
 def _stretched(law: CrushLaw, factor: float) -> CrushLaw:
