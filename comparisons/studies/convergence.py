@@ -33,6 +33,7 @@ import numpy as np
 from crashval import engines
 from crashval.reference import DEFINITIONS, Model, Trajectory, compute, solve
 
+from .. import forked
 from ..verify import ratings
 
 SAFETY_FACTOR = 1.25  # Celik et al. for three grids
@@ -131,36 +132,65 @@ def sweep(model: Model, runs: list[str], steps: list[float],
     history the values, the truth's values (None in self-convergence), errors, observed
     order and GCI. If `keep` is a dict, each run's trajectory at the finest step is put in
     it; a run the engine cannot make (NotImplementedError) is left out, its reason put in
-    `unsupported`."""
+    `unsupported`.
+
+    Every other run goes to a forked child (comparisons.forked; the engines' steps hold
+    the GIL), the rest and the truth run here meanwhile; each run's wall time is its own
+    process's, one run a core. A progress line is numbered by the run's place in the study;
+    the child's are told when it is done."""
     steps = sorted(steps)
-    truth = truth_of(model)
-    exact: dict[float, tuple[Trajectory | None, dict[str, float | None]]] = {}
-    for h in steps:
-        m = dataclasses.replace(model, step=h)
-        traj = solve(m, "exact") if truth == "exact" else None
-        exact[h] = (traj, compute(m, traj) if traj is not None else dict.fromkeys(DEFINITIONS))
+    total = len(runs) * len(steps)
+
+    def each(names: list[str], tell: Callable[[str], None]) -> dict[str, tuple[list | None, str | None]]:
+        return {name: _runs(model, name, steps, runs.index(name) * len(steps), total, tell) for name in names}
+
+    def told(names: list[str]):
+        lines: list[str] = []
+        return each(names, lines.append), lines
+
+    theirs, mine = runs[0::2], runs[1::2]
+    with forked.Child(lambda: told(theirs), fork=len(runs) > 1) as child:
+        truth = truth_of(model)
+        exact: dict[float, tuple[Trajectory | None, dict[str, float | None]]] = {}
+        for h in steps:
+            m = dataclasses.replace(model, step=h)
+            traj = solve(m, "exact") if truth == "exact" else None
+            exact[h] = (traj, compute(m, traj) if traj is not None else dict.fromkeys(DEFINITIONS))
+        done = each(mine, progress)
+        done_there, lines = child.result()
+    for line in lines:
+        progress(line)
+    done |= done_there
     out: dict[str, Any] = {}
-    total, done = len(runs) * len(steps), 0
     for name in runs:
-        rows = []
-        try:
-            for h in steps:
-                m = dataclasses.replace(model, step=h)
-                start = time.perf_counter()
-                traj = engines.run(m, name)
-                wall = time.perf_counter() - start
-                done += 1
-                progress(f"[{done}/{total}] {name} dt={h:.3g} s: {wall:.3f} s")
-                rows.append((wall, compute(m, traj), traj, m))
-        except NotImplementedError as exc:
-            progress(f"  {name}: UNSUPPORTED ({exc})")
+        rows, why = done[name]
+        if rows is None:
             if unsupported is not None:
-                unsupported[name] = str(exc)
+                unsupported[name] = why
             continue
         if keep is not None:
             keep[name] = rows[0][2]
         out[name] = _entry(steps, rows, exact, truth)
     return out
+
+
+def _runs(model: Model, name: str, steps: list[float], before: int, total: int,
+          tell: Callable[[str], None]) -> tuple[list | None, str | None]:
+    """(rows of (wall time s, metrics, trajectory, model) per step, None), or (None, why)
+    when the engine cannot make the run; `before` runs of the study's `total` precede it."""
+    rows = []
+    try:
+        for k, h in enumerate(steps):
+            m = dataclasses.replace(model, step=h)
+            start = time.perf_counter()
+            traj = engines.run(m, name)
+            wall = time.perf_counter() - start
+            tell(f"[{before + k + 1}/{total}] {name} dt={h:.3g} s: {wall:.3f} s")
+            rows.append((wall, compute(m, traj), traj, m))
+    except NotImplementedError as exc:
+        tell(f"  {name}: UNSUPPORTED ({exc})")
+        return None, str(exc)
+    return rows, None
 
 
 def _entry(steps: list[float], rows: list, exact: dict, truth: str) -> dict[str, Any]:
