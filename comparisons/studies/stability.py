@@ -36,6 +36,8 @@ from crashval.reference import (
 )
 from crashval.reference.integrators import integrate, stability
 
+from .. import forked
+
 OBSERVE_STEPS = 4000
 DIVERGENCE_FACTOR = 1e6
 # The free chain's rigid-body motion is a double eigenvalue 1 of G (a Jordan block), which
@@ -141,30 +143,37 @@ def growth_per_step(model: Model, method: str, steps: list[float]) -> list[dict[
 
 def study(model: Model) -> dict[str, Any]:
     """stability.json's content: frequencies, and per linear case and method the predicted
-    and observed limits (s), their ratio, or the growth per step / the implicit check."""
+    and observed limits (s), their ratio, or the growth per step / the implicit check. The
+    cases are independent: the first is studied in a forked child (comparisons.forked)."""
     out: dict[str, Any] = {"omega_max_rad_per_s": float(natural_frequencies(model)[-1]),
                            "omega_max_without_wall_rad_per_s": float(natural_frequencies(model, wall=False)[-1]),
                            "observe_steps": OBSERVE_STEPS, "divergence_factor": DIVERGENCE_FACTOR, "cases": {}}
-    for case, m in linear_cases(model).items():
-        omega = float(natural_frequencies(m, wall=case == "bonded wall")[-1])
-        if omega == 0:  # one free mass: no spring, no mode to go unstable
-            out["cases"][case] = {"omega_max_rad_per_s": 0.0, "methods": {},
-                                  "note": "a single free mass has no oscillating mode: every method is stable"}
-            continue
-        rows: dict[str, Any] = {}
-        for method in WITH_LIMIT:
-            predicted = predicted_limit(m, PREDICTED_AS.get(method, method), omega)
-            observed = observed_limit(m, method, predicted)
-            rows[method] = {"predicted_s": predicted, "observed_s": observed, "omega_h_at_limit": omega * predicted,
-                            "observed_over_predicted": observed / predicted,
-                            "predicted_as": PREDICTED_AS.get(method, method)}
-        for method in GROWING:
-            rows[method] = {"growth": growth_per_step(m, method, [model.step * 10**k for k in range(0, 4)])}
-        for method in UNCONDITIONAL:
-            rows[method] = {"predicted_s": predicted_limit(m, method, omega),
-                            "bounded_at_s": IMPLICIT_TEST_STEP,
-                            "bounded": runs_bounded(m, method, IMPLICIT_TEST_STEP),
-                            "spectral_radius_at": spectral_radius(m, method, IMPLICIT_TEST_STEP)}
-        out["cases"][case] = {"omega_max_rad_per_s": omega, "methods": rows}
+    cases = list(linear_cases(model).items())
+    with forked.Child(lambda: _case(model, *cases[0]), fork=len(cases) > 1) as child:
+        rest = {case: _case(model, case, m) for case, m in cases[1:]}
+        out["cases"] = {cases[0][0]: child.result(), **rest}
     out["nominal_orders"] = ORDERS
     return out
+
+
+def _case(model: Model, case: str, m: Model) -> dict[str, Any]:
+    """stability.json's entry for one linear case `m` of `model`."""
+    omega = float(natural_frequencies(m, wall=case == "bonded wall")[-1])
+    if omega == 0:  # one free mass: no spring, no mode to go unstable
+        return {"omega_max_rad_per_s": 0.0, "methods": {},
+                "note": "a single free mass has no oscillating mode: every method is stable"}
+    rows: dict[str, Any] = {}
+    for method in WITH_LIMIT:
+        predicted = predicted_limit(m, PREDICTED_AS.get(method, method), omega)
+        observed = observed_limit(m, method, predicted)
+        rows[method] = {"predicted_s": predicted, "observed_s": observed, "omega_h_at_limit": omega * predicted,
+                        "observed_over_predicted": observed / predicted,
+                        "predicted_as": PREDICTED_AS.get(method, method)}
+    for method in GROWING:
+        rows[method] = {"growth": growth_per_step(m, method, [model.step * 10**k for k in range(0, 4)])}
+    for method in UNCONDITIONAL:
+        rows[method] = {"predicted_s": predicted_limit(m, method, omega),
+                        "bounded_at_s": IMPLICIT_TEST_STEP,
+                        "bounded": runs_bounded(m, method, IMPLICIT_TEST_STEP),
+                        "spectral_radius_at": spectral_radius(m, method, IMPLICIT_TEST_STEP)}
+    return {"omega_max_rad_per_s": omega, "methods": rows}
