@@ -14,7 +14,8 @@ import numpy as np
 from crashval import engines
 from crashval.reference import Model, Trajectory, energies
 
-from .figures import DPI, fixed_layout, plt
+from .. import forked
+from .figures import DPI, fixed_layout, keep, plt
 from .html import bullets, escape, figure_html, html_table, page
 from .numbers import number
 
@@ -43,12 +44,15 @@ def run_style(names: list[str], name: str) -> dict:
             "linestyle": DASHES.get(name.partition(":")[0], ":"), "linewidth": 1.3}
 
 
-def _legend(fig, axes, rows: int = 3) -> None:
+def _legend(fig, axes, columns: int) -> float:
+    """One legend below the axes, in `columns` (what the figure's width holds: more ran
+    past its edges); returns the bottom margin, in inches, that it and the x label need."""
     handles = {}
     for ax in np.ravel(axes):
         for h, lab in zip(*ax.get_legend_handles_labels()):
             handles.setdefault(lab, h)
-    fig.legend(list(handles.values()), list(handles), loc="lower center", ncol=-(-len(handles) // rows), fontsize=8)
+    fig.legend(list(handles.values()), list(handles), loc="lower center", ncol=columns, fontsize=8)
+    return 0.75 + 0.19 * -(-len(handles) // columns)
 
 
 def _loglog(study: dict[str, Any], pick, xlabel: str, ylabel: str, title: str, ax, x_of=None) -> None:
@@ -99,9 +103,9 @@ def convergence_figure(seed: dict[str, Any], smooth: dict[str, Any], path: Path)
     for ax, study in zip(axes, (seed, seed, smooth)):
         if study:  # no reference run asked for: no contact-free study
             _slopes(ax, next(iter(study.values()))["steps"], 1e-1)
-    _legend(fig, axes)
+    bottom = _legend(fig, axes, 5)
     fig.suptitle(f"Error against {AGAINST[_truth(seed)][2]} vs step, with reference slopes", fontsize=13)
-    fixed_layout(fig, 1, 3, left=0.85, bottom=1.3, wgap=0.9)  # the legend below
+    fixed_layout(fig, 1, 3, left=0.85, bottom=bottom, wgap=0.9)
     fig.savefig(path)
     plt.close(fig)
 
@@ -112,8 +116,7 @@ def work_precision_figure(seed: dict[str, Any], path: Path) -> None:
     _loglog(seed, lambda e: _errors(e["histories"]["wall_force_max"]["errors"]), "wall time of one run (s)",
             f"max |F - {f}| / max {f}", "Work-precision: wall-force error vs wall time (each point a step)",
             ax, x_of=lambda e: e["wall_time_s"])
-    _legend(fig, ax)
-    fixed_layout(fig, 1, 1, left=1.0, bottom=1.6, top=0.4)  # the legend below
+    fixed_layout(fig, 1, 1, left=1.0, bottom=_legend(fig, ax, 3), top=0.4)
     fig.savefig(path)
     plt.close(fig)
 
@@ -128,15 +131,15 @@ def energy_figure(model: Model, trajs: dict[str, Trajectory], path: Path) -> dic
         e = energies(model, traj)
         err = 100 * (e.total - e.kinetic[0]) / e.kinetic[0]
         largest[name] = float(np.max(np.abs(err)))
-        ax.plot(traj.t, err, label=f"{name} (max {largest[name]:.2g} %)",
+        idx = keep(err)  # each bin's extremes: no peak a pixel could show is lost
+        ax.plot(traj.t[idx], err[idx], label=f"{name} (max {largest[name]:.2g} %)",
                 **{**run_style(names, name), "marker": None})
     ax.set_yscale("symlog", linthresh=1e-6)
     ax.set_xlabel("time (s)")
     ax.set_ylabel("energy error (% of KE_0), symmetric log scale")
     ax.set_title(f"Energy behaviour at dt = {model.step:g} s", fontsize=11)
     ax.grid(True, alpha=0.3)
-    _legend(fig, ax)
-    fixed_layout(fig, 1, 1, left=1.0, bottom=1.6, top=0.4)  # the legend below
+    fixed_layout(fig, 1, 1, left=1.0, bottom=_legend(fig, ax, 3), top=0.4)
     fig.savefig(path)
     plt.close(fig)
     return largest
@@ -152,9 +155,13 @@ def build(model: Model, seed: dict[str, Any], smooth: dict[str, Any], stability:
     the runs left out, each with why."""
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
-    convergence_figure(seed, smooth, folder / "methods_convergence.png")
-    work_precision_figure(seed, folder / "methods_work_precision.png")
-    largest = energy_figure(model, trajs, folder / "methods_energy.png")
+    def two() -> None:
+        convergence_figure(seed, smooth, folder / "methods_convergence.png")
+        work_precision_figure(seed, folder / "methods_work_precision.png")
+
+    with forked.Child(two) as child:  # two figures in a forked child, the third here meanwhile
+        largest = energy_figure(model, trajs, folder / "methods_energy.png")
+        child.result()
     steps = next(iter(seed.values()))["steps"]
     smooth_steps = next(iter(smooth.values()))["steps"] if smooth else []
     against = AGAINST[_truth(seed)][2]
