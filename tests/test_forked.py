@@ -46,3 +46,26 @@ def test_leaving_the_block_early_kills_the_child():
 
 def test_without_a_fork_the_job_runs_here():
     assert forked.Child(os.getpid, fork=False).result() == os.getpid()
+
+
+@needs_fork
+def test_split_draw_shares_the_jobs_and_draws_here_what_a_dead_child_left(tmp_path):
+    from crashval.comparisons.render.figures import split_draw
+
+    here = os.getpid()
+
+    def draw(some):
+        for job in some:
+            if job == 3 and os.getpid() != here:
+                os._exit(1)  # the child dies in the middle of a job
+            (tmp_path / f"{job}.{'here' if os.getpid() == here else 'child'}").write_text("")
+            time.sleep(0.05)
+
+    def meanwhile():  # long enough for the child to take the first four jobs and die in the fourth
+        time.sleep(1.0)
+        return "meanwhile"
+
+    assert split_draw(list(range(8)), draw, meanwhile) == "meanwhile"
+    drawn = sorted(p.name for p in tmp_path.iterdir())
+    assert sorted(int(name.split(".")[0]) for name in drawn) == list(range(8))  # each job once
+    assert {"0.child", "1.child", "2.child", "3.here"} <= set(drawn), drawn

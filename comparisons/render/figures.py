@@ -6,6 +6,7 @@ first) and returns a Figure. Units: s, m, m/s, kN, mm, kJ, N as each axis says.
 
 from __future__ import annotations
 
+import os
 from typing import Any
 
 import matplotlib
@@ -303,7 +304,7 @@ def render(model: Model, trajs: dict[str, Trajectory], folder, overlay=None, mea
 
     The figures are independent and each costs matplotlib's fixed work (layout, ticks,
     text, PNG encoding) far more than its lines, so on a machine with two cores or more
-    a forked child draws half of them (see split_draw)."""
+    a forked child shares them (see split_draw)."""
     from pathlib import Path
 
     jobs = FIGURES + ([("fig8_crush_curves.png", crush_curves)] if model.has_crush else [])
@@ -319,14 +320,33 @@ def render(model: Model, trajs: dict[str, Trajectory], folder, overlay=None, mea
 
 
 def split_draw(jobs: list, draw, meanwhile):
-    """draw(jobs) and meanwhile() (returned): with two cores, half the jobs drawn in a forked
-    child (comparisons.forked) while this process draws the other half, then meanwhile()."""
-    if len(jobs) < 2:
+    """draw(jobs) and meanwhile() (returned). With two cores a forked child (comparisons.forked)
+    and this process take the jobs one at a time, this one after meanwhile(), so the two end
+    together whatever each job costs; a job the child took and did not finish (it died) is
+    drawn here. The jobs' numbers wait in a pipe: a read of one byte takes one, and no other
+    reader gets it."""
+    import mmap
+
+    if len(jobs) < 2 or len(jobs) > 255 or not forked.worthwhile():
         draw(jobs)
         return meanwhile()
-    theirs, mine = jobs[0::2], jobs[1::2]  # the child the larger half: this process has meanwhile()
-    with forked.Child(lambda: draw(theirs)) as child:
-        draw(mine)
-        extra = meanwhile()
-        child.result()
+    read, write = os.pipe()
+    os.write(write, bytes(range(len(jobs))))
+    os.close(write)  # before the fork: once the numbers are taken, both readers see the end
+    done = mmap.mmap(-1, len(jobs))  # shared with the child
+
+    def take() -> None:
+        while number := os.read(read, 1):
+            draw([jobs[number[0]]])
+            done[number[0]] = 1
+
+    try:
+        with forked.Child(take) as child:
+            extra = meanwhile()
+            take()
+            child.result()
+        draw([job for i, job in enumerate(jobs) if not done[i]])
+    finally:
+        os.close(read)
+        done.close()
     return extra
