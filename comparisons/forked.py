@@ -4,7 +4,8 @@ GIL (PyBullet's steps, matplotlib's drawing), on a machine with two cores or mor
 The child ignores Ctrl-C (this process handles it, and kills the child), dies with this
 process (PR_SET_PDEATHSIG: a kill -9 leaves no orphan writing), sends what the job returned
 back pickled over a pipe, and leaves without running this process's exit handlers. If it
-fails in any way, `result()` runs the job here, so nothing depends on the fork.
+fails in any way, or no child can be had, `result()` runs the job here, so nothing depends
+on the fork.
 """
 
 from __future__ import annotations
@@ -27,11 +28,19 @@ class Child:
     result()."""
 
     def __init__(self, job: Callable[[], Any], fork: bool = True):
-        self.job, self.pid = job, None
+        self.job, self.pid, self.read = job, None, None
         if not (fork and worthwhile()):
             return
-        read, write = os.pipe()
-        pid = os.fork()
+        try:
+            read, write = os.pipe()
+        except OSError:  # no descriptors left: the job is done here
+            return
+        try:
+            pid = os.fork()
+        except OSError:  # no process to be had: the job is done here
+            os.close(read)
+            os.close(write)
+            return
         if pid == 0:  # the child
             code = 1
             try:
@@ -57,8 +66,9 @@ class Child:
         """What job() returned: the child's, or if it failed (or there was none) the job run here."""
         if self.pid is None:
             return self.job()
+        read, self.read = self.read, None  # the file object below owns it now, and closes it
         try:
-            with os.fdopen(self.read, "rb") as pipe:
+            with os.fdopen(read, "rb") as pipe:
                 data = pipe.read()  # to the end before waiting: a full pipe would block the child
             _, status = os.waitpid(self.pid, 0)
         except BaseException:
@@ -80,11 +90,20 @@ class Child:
                 os.waitpid(self.pid, 0)
             except (ProcessLookupError, ChildProcessError):
                 pass
-            try:
-                os.close(self.read)
-            except OSError:  # result() closed it
-                pass
             self.pid = None
+        if self.read is not None:  # not yet handed to result()'s reader
+            os.close(self.read)
+            self.read = None
+
+
+def telling(work: Callable[[Callable[[str], None]], Any]) -> Callable[[], tuple[Any, list[str]]]:
+    """A job for Child from work(tell): it returns (what work returned, the lines work told),
+    for this process to tell in their order once the child is done (a child's lines printed as
+    they come would interleave with this process's)."""
+    def job() -> tuple[Any, list[str]]:
+        lines: list[str] = []
+        return work(lines.append), lines
+    return job
 
 
 def _die_with_parent() -> None:

@@ -44,6 +44,20 @@ def test_leaving_the_block_early_kills_the_child():
         os.waitpid(pid, os.WNOHANG)  # reaped: no child left behind
 
 
+def test_when_the_system_gives_no_child_the_job_runs_here(monkeypatch):
+    def refused():
+        raise BlockingIOError(11, "Resource temporarily unavailable")
+
+    monkeypatch.setattr(forked.os, "fork", refused)
+    monkeypatch.setattr(forked, "worthwhile", lambda: True)
+    with forked.Child(os.getpid) as child:
+        assert child.pid is None and child.result() == os.getpid()
+
+
+def test_telling_returns_the_lines_beside_the_result():
+    assert forked.telling(lambda tell: (tell("one"), tell("two"), 3)[-1])() == (3, ["one", "two"])
+
+
 def test_without_a_fork_the_job_runs_here():
     assert forked.Child(os.getpid, fork=False).result() == os.getpid()
 

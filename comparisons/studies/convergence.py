@@ -144,16 +144,12 @@ def sweep(model: Model, runs: list[str], steps: list[float],
     def each(names: list[str], tell: Callable[[str], None]) -> dict[str, tuple[list | None, str | None]]:
         return {name: _runs(model, name, steps, runs.index(name) * len(steps), total, tell) for name in names}
 
-    def told(names: list[str]):
-        lines: list[str] = []
-        return each(names, lines.append), lines
-
     # numba's first load from its cache costs about 0.5 s in a process, whichever function:
     # paid here, before the fork, not inside a timed run (the work-precision figure's).
     coarsest = dataclasses.replace(model, step=steps[-1])
     compute(coarsest, solve(coarsest))
     theirs, mine = runs[0::2], runs[1::2]
-    with forked.Child(lambda: told(theirs), fork=len(runs) > 1) as child:
+    with forked.Child(forked.telling(lambda tell: each(theirs, tell)), fork=len(runs) > 1) as child:
         truth = truth_of(model)
         exact: dict[float, tuple[Trajectory | None, dict[str, float | None]]] = {}
         for h in steps:

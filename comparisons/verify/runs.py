@@ -111,17 +111,13 @@ def run_all(model: Model, names: list[str], progress: Callable[[str], None] = la
     def each(some: list[str], tell: Callable[[str], None]) -> dict[str, Run]:
         return {n: run_one(model, n, reference_method, tell, facts["stable_step_s"]) for n in some}
 
-    def told(some: list[str]) -> tuple[dict[str, Run], list[str]]:
-        lines: list[str] = []
-        return each(some, lines.append), lines
-
     runs = each(names[:1], progress)
     # The engines' steps hold the GIL (PyBullet's stepSimulation): the later half of the other
     # runs go to a forked child (its progress lines told when it is done), the earlier half
     # and the extensions' material run here meanwhile.
     others = names[1:]
     mine, theirs = others[:len(others) // 2], others[len(others) // 2:]
-    with forked.Child(lambda: told(theirs), fork=bool(theirs)) as child:
+    with forked.Child(forked.telling(lambda tell: each(theirs, tell)), fork=bool(theirs)) as child:
         runs |= each(mine, progress)
         extras = extensions.evaluate(model) if with_extensions else extensions.absent()
         done, lines = child.result()
