@@ -103,6 +103,24 @@ def test_plastic_variants_go_through_the_batch_kernel_with_every_metric():
     assert rows[1]["metrics"]["permanent_crush_mm"] > rows[0]["metrics"]["permanent_crush_mm"] > 0
 
 
+def test_a_builder_shares_the_model_before_crush_factors_and_gives_what_build_gives():
+    plastic = reference.load_preset("seed-plastic")
+    base = to_dict(plastic)
+    varies = [spec.parse_vary("vehicle.stiffness*=0.5:2:2", plastic),
+              spec.parse_vary("vehicle.crush.yield_force*=0.5:2:3", plastic), spec.parse_vary("impact.speed=-1:20:2", plastic)]
+    make = spec.builder(base, varies)
+    for params in spec.sample(varies, "grid"):
+        if params["impact.speed"] < 0:  # invalid, each time it is asked for, as build says
+            for _ in range(2):
+                with pytest.raises(reference.ModelError, match="impact.speed"):
+                    make(params)
+            with pytest.raises(reference.ModelError, match="impact.speed"):
+                spec.build(base, varies, params)
+            continue
+        assert to_dict(make(params)) == to_dict(spec.build(base, varies, params))
+        assert make(params).crush != plastic.crush or params["vehicle.crush.yield_force*"] == 1.0
+
+
 def test_latin_hypercube_is_reproducible_and_spans_each_range():
     varies = [spec.Vary("impact.speed", 8.0, 20.0, 0), spec.Vary("vehicle.stiffness", 0.5, 2.0, 0, scale=True)]
     a, b = spec.sample(varies, "lhs:40"), spec.sample(varies, "lhs:40")

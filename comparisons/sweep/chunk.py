@@ -15,7 +15,7 @@ from crashval.reference.scenario import to_dict
 
 from ..status import Status
 from .cluster import run_chunks
-from .spec import Vary, build, sample
+from .spec import Vary, builder, sample
 from .store import variant_key
 
 CHUNK = 500  # variants per batch call and per transaction
@@ -27,11 +27,12 @@ def run_chunk(base: dict[str, Any], varies: list[Vary], chunk: list[tuple[int, d
     the CFC-filtered peaks and the OLC too); an invalid or diverging variant is a row with
     its reason. Pure: the same chunk gives the same rows (workers call it too)."""
     rows, batched = [], []
+    build = builder(base, varies)
     for idx, params in chunk:
         row = {"key": variant_key(params), "idx": idx, "params": params, "metrics": {}, "status": Status.OK.value,
                "reason": None}
         try:
-            model = build(base, varies, params)
+            model = build(params)
         except ModelError as exc:
             row.update(status=Status.INVALID.value, reason=str(exc))
             rows.append(row)

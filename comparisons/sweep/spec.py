@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import itertools
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -108,10 +109,38 @@ def sample(varies: list[Vary], how: str) -> list[dict[str, float]]:
 
 def build(base: dict[str, Any], varies: list[Vary], params: dict[str, float]) -> Model:
     """The variant's Model from the scenario table `base` (ModelError if it is invalid)."""
+    return builder(base, varies)(params)
+
+
+def builder(base: dict[str, Any], varies: list[Vary]) -> Callable[[dict[str, float]], Model]:
+    """build(base, varies, params) for many params: the model before the crush factors (a
+    whole scenario parsed and checked, its crush laws too) is made once for each set of
+    the other parameters, and shared by the variants that differ only in crush factors."""
+    crush = [v for v in varies if v.key in CRUSH_KEYS]
+    if not crush:
+        return lambda params: _from_table(base, varies, params)
+    made: dict[tuple, Model | ModelError] = {}
+
+    def make(params: dict[str, float]) -> Model:
+        key = tuple(params[v.name] for v in varies if v.key not in CRUSH_KEYS)
+        if key not in made:
+            try:
+                made[key] = _from_table(base, varies, params)
+            except ModelError as exc:
+                made[key] = exc
+        model = made[key]
+        if isinstance(model, ModelError):
+            raise model
+        return apply(model, {v.key: params[v.name] for v in crush})
+    return make
+
+
+def _from_table(base: dict[str, Any], varies: list[Vary], params: dict[str, float]) -> Model:
+    """The variant's Model but for its crush factors."""
     table = {k: dict(v) if isinstance(v, dict) else v for k, v in base.items()}  # values are replaced, not mutated
     for v in varies:
         if v.key in CRUSH_KEYS:
-            continue  # applied to the built model below
+            continue  # builder applies them to the model made here
         section, key = v.key.split(".", 1)
         value = params[v.name]
         if v.key == "vehicle.total_mass":
@@ -124,6 +153,4 @@ def build(base: dict[str, Any], varies: list[Vary], params: dict[str, float]) ->
             table[section][key] = [x * value for x in old] if v.scale else [value] * len(old)
         else:
             table[section][key] = old * value if v.scale else value
-    model = from_dict(table, default_name=base["name"])
-    factors = {v.key: params[v.name] for v in varies if v.key in CRUSH_KEYS}
-    return apply(model, factors) if factors else model
+    return from_dict(table, default_name=base["name"])
