@@ -46,7 +46,8 @@ class Variant:
     basis; cause: (model, comparison, settings) -> (headline, detail), the known
     difference from the reference said with its numbers (comparison: metric -> an entry
     with value, reference, predicted, rel_diff; settings: the trajectory's); default: in
-    `crashval run`'s default runs; study: in `crashval converge`'s default runs."""
+    `crashval run`'s default runs; study: in `crashval converge`'s default runs; smooth:
+    also swept on the study's contact-free case (where a method shows its nominal order)."""
 
     name: str
     order: int | None
@@ -54,6 +55,7 @@ class Variant:
     cause: Callable[[Model, dict[str, Any], dict[str, Any]], tuple[str, str]] | None = None
     default: bool = False
     study: bool = True
+    smooth: bool = False
 
 
 @dataclass(frozen=True)

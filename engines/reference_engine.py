@@ -32,7 +32,7 @@ def _lookup(variant: str) -> str:
 
 ENGINE = Engine(
     "reference",
-    (Variant("", ORDERS[DEFAULT_METHOD], _SEED, default=True),)
-    + tuple(Variant(m, ORDERS[m], ANOTHER_METHOD, another_method) for m in METHODS if m != DEFAULT_METHOD)
+    (Variant("", ORDERS[DEFAULT_METHOD], _SEED, default=True, smooth=True),)
+    + tuple(Variant(m, ORDERS[m], ANOTHER_METHOD, another_method, smooth=True) for m in METHODS if m != DEFAULT_METHOD)
     + (Variant("exact", None, ANOTHER_METHOD, another_method, study=False),),
     settings, run, _lookup)

@@ -151,7 +151,7 @@ def converge(model: Model, runs: list[str] | None = None, steps: list[float] | s
     while steps[-1] * factor > model.duration * (1 + 1e-12) and factor > 1:
         factor /= 2
     free_steps = [h * factor for h in steps]
-    free_runs = [n for n in runs if n.startswith("reference")]
+    free_runs = [n for n in runs if engines.variant_of(n).smooth]
     progress(f"contact-free version: {len(free_runs)} runs x {len(free_steps)} steps")
     smooth = convergence.sweep(free_model, free_runs, free_steps, progress)
     progress("stability study ...")
