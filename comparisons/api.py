@@ -152,6 +152,18 @@ def check(baseline_dir: str | Path, scenario: str | Path | None = None, toleranc
     return regression.check(baseline_dir, scenario, tolerances, progress, command, out, force)
 
 
+def define_engines(path: str | Path | None = None, beside: str | Path | None = None) -> list[str]:
+    """Register the external programs [engines.NAME] of the TOML file `path` (or, without
+    it, of engines.toml beside the scenario file `beside`, if there is one) as the runs
+    external:NAME (crashval.engines.external: the protocol); their run names. ModelError
+    naming the field for a definition that is wrong."""
+    from crashval.engines import define_external, external
+
+    if path is None and beside is not None and (Path(beside).parent / external.DEFINITIONS_FILE).is_file():
+        path = Path(beside).parent / external.DEFINITIONS_FILE
+    return define_external(external.load(path)) if path is not None else []
+
+
 def read_test(source: str | Path, mass_kg: float | None = None, speed_kmh: float | None = None):
     """A crash test (validation.testdata.CrashTest): a shipped test's name (nhtsa-10146), an
     NHTSA folder or archive (EV5 + ASCII channels), or a CSV pulse with its mass and speed."""

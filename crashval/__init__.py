@@ -6,6 +6,7 @@ tolerance derived from its stated cause. The API (crashval.comparisons.api):
 
     load(preset | path | TOML text) -> Model
     run(model_or_name, engines=..., method=..., step=...) -> Results
+    define_engines(engines.toml): any program as the engine external:NAME
     converge, stability, calibrate, sweep, baseline, check: the studies, typed results
     read_test, validate, fit: the model held against a physical crash test
 
@@ -22,6 +23,7 @@ from .comparisons.api import (
     check,
     check_step,
     converge,
+    define_engines,
     fit,
     load,
     read_test,
@@ -41,4 +43,5 @@ from .reference import DEFINITIONS, Model, ModelError, Trajectory, preset_names
 __all__ = ["DEFINITIONS", "Basis", "Calibration", "CheckResult", "ConvergenceResult", "Engine", "MetricComparison",
            "Model", "ModelError", "Rating", "Results", "Run", "StabilityResult", "Status", "SweepResult",
            "ToleranceBasis", "Trajectory", "Variant", "baseline", "calibrate", "car_from_test", "check", "check_step", "converge",
+           "define_engines",
            "fit", "load", "preset_names", "read_test", "register", "run", "stability", "sweep", "unregister", "validate"]

@@ -1,7 +1,7 @@
 """The `crashval` command: parses, calls crashval's API, prints what it returned.
 
     crashval run [SCENARIO.toml | --preset NAME] [--engines NAME,...] [--method NAME] [--out DIR]
-                 [--allow-unstable]
+                 [--allow-unstable] [--engines-file FILE]
     crashval report RESULTS_DIR            crashval presets
     crashval converge [SCENARIO.toml | --preset NAME] [--runs NAME,...] [--steps DT,...] [--out DIR]
     crashval stability [SCENARIO.toml | --preset NAME] [--out DIR]
@@ -33,6 +33,7 @@ from crashval.comparisons.render.summary import scenario_line, table, tables, ve
 from crashval.comparisons.studies.calibrate import KEYS as CALIBRATION_KEYS
 from crashval.comparisons.studies.calibrate import parse_targets
 from crashval.engines import default_runs, study_runs
+from crashval.engines.external import DEFINITIONS_FILE as ENGINES_FILE
 from crashval.reference import DEFAULT_METHOD, ModelError, load_file, load_preset, method_names, preset_names
 
 
@@ -70,7 +71,12 @@ def _parser() -> argparse.ArgumentParser:
             raise argparse.ArgumentTypeError("give at least one run name (leave the option out for the default)")
         return text.split(",")
 
+    def programs(c) -> None:
+        c.add_argument("--engines-file", help="TOML defining external programs [engines.NAME], run as external:NAME "
+                       f"(default: {ENGINES_FILE} beside the scenario file, if there is one)")
+
     run = command("run", "run a scenario on the reference and the engines, and compare")
+    programs(run)
     run.add_argument("--engines", type=listed, help=f"comma-separated runs (default: {','.join(default_runs())}); "
                                                     "the reference always runs")
     run.add_argument("--method", default=DEFAULT_METHOD,
@@ -86,6 +92,7 @@ def _parser() -> argparse.ArgumentParser:
     base = command("baseline", "write a regression baseline (metrics JSON, 10 kHz history CSVs)",
                    "baseline folder (default: reports/baselines/<scenario name>)")
     base.add_argument("--engines", type=listed, help="comma-separated runs (default: the run command's)")
+    programs(base)
     check = command("check", "run a baseline's scenario and runs, and compare with the baseline",
                     "folder for the new run's report (default: reports/check-<scenario name>)", scenario=False)
     check.add_argument("baseline", help="a folder `crashval baseline` wrote")
@@ -93,6 +100,7 @@ def _parser() -> argparse.ArgumentParser:
     check.add_argument("--tolerances", help="TOML overriding the default tolerances")
     check.add_argument("--junit", help="write JUnit XML here")
     check.add_argument("--summary", help="write the Markdown summary here (e.g. $GITHUB_STEP_SUMMARY)")
+    programs(check)
     cal = command("calibrate", "find the factors on chosen parameters that give target metrics (reference), "
                                "write the scenario, verify it on the engines",
                   "calibrated scenario file (default: reports/<name>-calibrated.toml)")
@@ -108,6 +116,7 @@ def _parser() -> argparse.ArgumentParser:
     sw.add_argument("--engines", type=listed, help="runs for --verify (default: the run command's, less the "
                                                    "reference)")
     sw.add_argument("--verify", type=int, default=0, help="also run N variants spread over the space on the engines")
+    programs(sw)
     sw.add_argument("--db", help="SQLite file (default: OUT/sweep.sqlite)")
     sw.add_argument("--csv", help="also export every row to this CSV file")
     sw.add_argument("--dask", help="a Dask scheduler address, or local (a LocalCluster on this machine)")
@@ -124,6 +133,8 @@ def _parser() -> argparse.ArgumentParser:
 def _model(args: argparse.Namespace) -> crashval.Model:
     if args.scenario and args.preset:
         raise BadInput("give a scenario file or --preset, not both")
+    if hasattr(args, "engines_file"):
+        crashval.define_engines(args.engines_file, beside=args.scenario)
     return load_file(args.scenario) if args.scenario else load_preset(args.preset or "seed")
 
 
@@ -173,6 +184,7 @@ def cmd_baseline(args: argparse.Namespace, command: str) -> int:
 
 def cmd_check(args: argparse.Namespace, command: str) -> int:
     output_file(args.junit, "--junit"), output_file(args.summary, "--summary")
+    crashval.define_engines(args.engines_file, beside=args.scenario)
     result = crashval.check(args.baseline, args.scenario, args.tolerances, _progress, command, args.out, args.force)
     index = result.write(args.out, args.junit, args.summary, args.force)
     print(result.markdown())

@@ -14,7 +14,7 @@ from typing import Any
 
 from crashval.reference import Model, Trajectory
 
-from . import exudyn_engine, mujoco_engine, pybullet_engine, reference_engine
+from . import external, exudyn_engine, mujoco_engine, pybullet_engine, reference_engine
 from .base import (
     ANOTHER_METHOD,
     DISCRETISATION,
@@ -31,10 +31,11 @@ ENTRY_POINT_GROUP = "crashval.engines"
 
 __all__ = ["ANOTHER_METHOD", "DISCRETISATION", "ENTRY_POINT_GROUP", "IDENTICAL", "MECHANISM", "SAME_EQUATIONS",
            "Basis", "Engine", "UnknownRun", "Variant", "allowed_runs", "another_method", "canonical", "default_runs",
-           "parse", "register", "registry", "run", "study_runs", "unregister", "variant_of"]
+           "define_external", "parse", "register", "registry", "run", "study_runs", "unregister", "variant_of"]
 
 _REGISTRY: dict[str, Engine] = {e.name: e for e in (reference_engine.ENGINE, exudyn_engine.ENGINE,
-                                                   pybullet_engine.ENGINE, mujoco_engine.ENGINE)}
+                                                   pybullet_engine.ENGINE, mujoco_engine.ENGINE,
+                                                   external.engine(external.OCTAVE))}
 _PLUGINS: list[bool] = []  # loaded once, on first use
 _BROKEN: dict[str, str] = {}  # entry point -> why it could not be registered
 
@@ -52,6 +53,16 @@ def register(engine: Engine) -> Engine:
         raise ValueError(f"engine {engine.name!r}: its first variant must be the default, named \"\"")
     _REGISTRY[engine.name] = engine
     return engine
+
+
+def define_external(programs: dict[str, external.Program]) -> list[str]:
+    """Register each program as the engine external:NAME (replacing one of that name);
+    return their run names."""
+    names = []
+    for program in programs.values():
+        unregister(program.engine)
+        names.append(register(external.engine(program)).name)
+    return names
 
 
 def unregister(name: str) -> None:
@@ -94,9 +105,12 @@ def study_runs() -> list[str]:
 
 
 def parse(run_name: str) -> tuple[Engine, str, Any]:
-    """`engine[:variant]` -> (engine, variant, settings); UnknownRun if not registered."""
+    """`engine[:variant]` -> (engine, variant, settings); UnknownRun if not registered. A
+    registered name with a colon is an engine of its own (external:NAME, define_external)."""
     engine_name, _, variant = run_name.partition(":")
     engines = registry()
+    if run_name in engines:
+        engine_name, variant = run_name, ""
     if engine_name in _BROKEN and engine_name not in engines:
         raise UnknownRun(f"{run_name!r}: its entry point ({ENTRY_POINT_GROUP}) could not be registered: "
                          f"{_BROKEN[engine_name]}")

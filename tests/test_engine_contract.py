@@ -1,6 +1,8 @@
 """Every registered engine and variant keeps the contract written in crashval.engines.Engine."""
 
 import dataclasses
+import os
+import shutil
 from functools import cache
 
 import numpy as np
@@ -25,10 +27,14 @@ duration = 0.02
 step = 1.0e-5
 """, default_name="small")
 RUNS = engines.allowed_runs()
+# The shipped Octave engine needs GNU Octave: .ci/run installs it, and in CI it must run.
+NO_OCTAVE = not shutil.which("octave-cli") and not os.environ.get("CI")
 
 
 @cache
 def _run(run_name: str):
+    if run_name == "octave" and NO_OCTAVE:
+        pytest.skip("GNU Octave is not installed here (.ci/run installs it; in CI this fails)")
     return engines.run(SMALL, run_name)
 
 

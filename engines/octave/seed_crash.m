@@ -1,0 +1,66 @@
+function seed_crash(scenario, trajectory)
+% The seed tutorial's loop in GNU Octave (or MATLAB), as crashval's external engine `octave`:
+%   octave-cli --eval "seed_crash('SCENARIO.json', 'TRAJECTORY.csv')"
+% Written from the tutorial's description: 15 lumped masses, springs and dampers between
+% neighbours, a penalty wall on the front mass, semi-implicit Euler. It reads the resolved
+% scenario crashval writes (engines/external.py) and writes the trajectory it reads back.
+% What the seed's loop has no term for (crush curves, an occupant) it refuses with exit 69,
+% and the reason as its first line on stderr, which crashval reports as an unsupported run.
+s = jsondecode(fileread(scenario));
+if ~isempty(s.occupant)
+  fprintf(2, 'the seed''s loop has no occupant\n');
+  exit(69);
+end
+% jsondecode reads a list of nulls as NaNs, of laws as a struct array, of both as a cell array
+if iscell(s.crush)
+  plastic = any(~cellfun(@isempty, s.crush));
+else
+  plastic = isstruct(s.crush) || ~all(isnan(s.crush(:)));
+end
+if plastic
+  fprintf(2, 'the seed''s loop has linear springs only (no crush curves)\n');
+  exit(69);
+end
+
+n = s.n_masses;
+m = s.masses_kg(:);
+k = s.stiffness_N_per_m(:);          % spring i joins masses i and i+1 (n-1 of them)
+c = s.damping_N_s_per_m(:);
+rest = s.rest_lengths_m(:);
+kw = s.wall_stiffness_N_per_m;
+cw = s.wall_damping_N_s_per_m;
+dt = s.step_s;
+N = s.n_steps;
+x = s.initial_positions_m(:);
+v = s.initial_velocities_m_per_s(:);
+
+X = zeros(N + 1, n); V = zeros(N + 1, n); A = zeros(N + 1, n); W = zeros(N + 1, 1);
+for j = 1:N + 1
+  % spring and damper forces between neighbours: +f on the front one, -f on the rear one
+  f = k .* (x(2:n) - x(1:n-1) - rest) + c .* (v(2:n) - v(1:n-1));
+  F = [f; 0] - [0; f];
+  % contact: the wall at x = 0 pushes the front mass while it penetrates
+  wall = 0;
+  if s.wall_bonded || x(1) < 0
+    wall = -kw * x(1) - cw * v(1);
+    if ~s.wall_bonded && wall < 0
+      wall = 0;
+    end
+  end
+  F(1) = F(1) + wall;
+  a = F ./ m;
+  X(j, :) = x'; V(j, :) = v'; A(j, :) = a'; W(j) = wall;
+  % semi-implicit Euler: the new velocity moves the position
+  v = v + a * dt;
+  x = x + v * dt;
+end
+
+fid = fopen(trajectory, 'w');
+header = [{'t_s'}, arrayfun(@(i) sprintf('x_%d_m', i), 0:n-1, 'UniformOutput', false), ...
+          arrayfun(@(i) sprintf('v_%d_m_per_s', i), 0:n-1, 'UniformOutput', false), {'wall_force_N'}, ...
+          arrayfun(@(i) sprintf('a_%d_m_per_s2', i), 0:n-1, 'UniformOutput', false)];
+fprintf(fid, '%s\n', strjoin(header, ','));
+row = [repmat('%.17g,', 1, 3 * n + 1) '%.17g\n'];
+fprintf(fid, row, [(0:N)' * dt, X, V, W, A]');
+fclose(fid);
+end
