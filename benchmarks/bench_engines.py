@@ -15,7 +15,9 @@ the process and parallel code timed apart (floor.py says why):
 - the Exudyn adapter against a bare Exudyn solve of the same chain (the same items and
   settings, no sensors, no read-out), and the PyBullet adapter against bare stepSimulation
   calls on the same loaded chain (no joint states read, no torques set, no contacts read):
-  how far each adapter is from its engine's own limit.
+  how far each adapter is from its engine's own limit;
+- each MuJoCo variant's adapter against a bare mj_step loop of the same compiled model
+  (mujoco_engine's MJCF for that variant; no generalised forces set, nothing read).
 Every reference run records the full histories: every mass, every step.
 """
 
@@ -70,6 +72,31 @@ def bare_pybullet(model):
     return run
 
 
+MUJOCO = ("mujoco", "mujoco:exact", "mujoco:implicit-damping", "mujoco:implicitfast", "mujoco:rk4")
+
+
+def bare_mujoco(model, run_name):
+    """A function stepping the MuJoCo adapter's own model of `model` for `run_name` (the
+    same MJCF, initial state) with bare mj_step calls from Python: no qfrc_applied set, no
+    state or contact read, so the wall and any applied dampers are absent; what it times
+    is MuJoCo's step and the call into it."""
+    import mujoco
+    import numpy as np
+
+    from crashval.engines import mujoco_engine as mj
+
+    config = mj.settings(run_name.partition(":")[2])
+
+    def run():
+        m = mujoco.MjModel.from_xml_string(mj._mjcf(model, config))
+        d = mujoco.MjData(m)
+        d.qpos[0] = model.gap
+        d.qvel[:model.n] = np.diff(model.v0, prepend=0.0)
+        for _ in range(model.n_steps):
+            mujoco.mj_step(m, d)
+    return run
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--preset", default="seed")
@@ -107,6 +134,11 @@ def main() -> None:
         want = engines.run(model, "exudyn").x[-1, 0] - model.x0[0]
         assert abs(final - want) <= 1e-9 * abs(want), f"the bare Exudyn solve ended at {final}, the adapter at {want}"
         slow |= {"exudyn, bare SolveDynamic": exudyn_bare, "pybullet, bare stepSimulation": bare_pybullet(model)}
+    mujoco_runs = [name for name in MUJOCO if _supported(model, name)]
+    for name in mujoco_runs:
+        slow[f"{name} adapter"] = lambda name=name: engines.run(model, name)
+        if model.occupant is None:
+            slow[f"{name}, bare mj_step"] = bare_mujoco(model, name)
     times = interleaved(slow, max(3, args.rounds // 5), warmup=1)
     for name, t in times.items():
         print(f"  {name:40s} {t * 1e3:9.3f} ms  {t / floor:6.1f} x floor")
@@ -114,9 +146,21 @@ def main() -> None:
         print(f"  exudyn adapter / its bare solve: {times['exudyn adapter'] / times['exudyn, bare SolveDynamic']:.2f} x; "
               f"pybullet adapter / bare stepSimulation: "
               f"{times['pybullet adapter (exact)'] / times['pybullet, bare stepSimulation']:.2f} x")
+    for name in mujoco_runs:
+        if f"{name}, bare mj_step" in times:
+            print(f"  {name} adapter / its bare mj_step loop: "
+                  f"{times[f'{name} adapter'] / times[f'{name}, bare mj_step']:.2f} x")
     for name, target in TARGETS.items():
         verdict = "met" if ratios[name] <= target else "NOT met"
         print(f"target: {name} at most {target:g}: {ratios[name]:.2f} ({verdict}; floor {floor * 1e3:.3f} ms)")
+
+
+def _supported(model, run_name) -> bool:
+    try:
+        engines.run(model, run_name)
+    except NotImplementedError:
+        return False
+    return True
 
 
 if __name__ == "__main__":

@@ -146,9 +146,12 @@ def baseline(model_or_name: str | Path | Model, engines: list[str] | None = None
 
 def check(baseline_dir: str | Path, scenario: str | Path | None = None, tolerances: str | Path | None = None,
           progress: Progress = _quiet, command: str = "", out: str | Path | None = None,
-          force: bool = False) -> regression.CheckResult:
+          force: bool = False, engines_file: str | Path | None = None) -> regression.CheckResult:
     """Run a baseline's scenario (or `scenario`) and runs again and compare
-    (regression.check); `out` and `force`, the report's folder, are checked before."""
+    (regression.check); `out` and `force`, the report's folder, are checked before. An
+    external program among the runs is defined in `engines_file`, or in engines.toml
+    beside `scenario` (define_engines)."""
+    define_engines(engines_file, beside=scenario)
     return regression.check(baseline_dir, scenario, tolerances, progress, command, out, force)
 
 

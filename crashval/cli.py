@@ -1,19 +1,16 @@
 """The `crashval` command: parses, calls crashval's API, prints what it returned.
 
-    crashval run [SCENARIO.toml | --preset NAME] [--engines NAME,...] [--method NAME] [--out DIR]
-                 [--allow-unstable] [--engines-file FILE]
-    crashval report RESULTS_DIR            crashval presets
+    crashval run [SCENARIO.toml | --preset NAME] [--engines NAME,...] [--method NAME] [--out DIR] [--allow-unstable]
     crashval converge [SCENARIO.toml | --preset NAME] [--runs NAME,...] [--steps DT,...] [--out DIR]
-    crashval stability [SCENARIO.toml | --preset NAME] [--out DIR]
+    crashval stability [SCENARIO.toml | --preset NAME] [--out DIR]    crashval report RESULTS_DIR    crashval presets
     crashval baseline [SCENARIO.toml | --preset NAME] [--engines NAME,...] [--out DIR]
     crashval check BASELINE [--scenario FILE] [--tolerances FILE] [--junit FILE] [--summary FILE] [--out DIR]
     crashval calibrate [SCENARIO.toml | --preset NAME] --target METRIC=VALUE [...] --vary KEY [...] [--out FILE]
-    crashval sweep [SCENARIO.toml | --preset NAME] --vary KEY=START:STOP:COUNT [...] [--sample grid|lhs:N]
-                   [--all-metrics] [--verify N] [--engines NAME,...] [--out DIR] [--db FILE] [--csv FILE]
-                   [--dask ADDRESS|local] [--chunk N]
-Each command that writes a folder takes --force (README: what is never touched). Exit codes:
-0 every run within tolerance, 1 a difference outside tolerance (or a run that diverged or
-failed), 2 bad input (one line on stderr naming the field, nothing written), 130 Ctrl-C.
+    crashval sweep [SCENARIO.toml | --preset NAME] --vary KEY=START:STOP:COUNT [...] [--sample grid|lhs:N] [--out DIR]
+                   [--all-metrics] [--verify N] [--engines NAME,...] [--db FILE] [--csv FILE] [--dask ADDRESS|local] [--chunk N]
+Each command that writes a folder takes --force (README: what is never touched), each --engines-file FILE (README:
+External programs). Exit codes: 0 every run within tolerance, 1 a difference outside tolerance (or a run that
+diverged or failed), 2 bad input (one line on stderr naming the field, nothing written), 130 Ctrl-C.
 """
 
 from __future__ import annotations
@@ -33,7 +30,6 @@ from crashval.comparisons.render.summary import scenario_line, table, tables, ve
 from crashval.comparisons.studies.calibrate import KEYS as CALIBRATION_KEYS
 from crashval.comparisons.studies.calibrate import parse_targets
 from crashval.engines import default_runs, study_runs
-from crashval.engines.external import DEFINITIONS_FILE as ENGINES_FILE
 from crashval.reference import DEFAULT_METHOD, ModelError, load_file, load_preset, method_names, preset_names
 
 
@@ -57,6 +53,8 @@ def _parser() -> argparse.ArgumentParser:
 
     def command(name: str, text: str, out: str = "output folder (default: reports/<scenario name>)", scenario=True):
         c = sub.add_parser(name, help=text)
+        c.add_argument("--engines-file", help="TOML defining external programs [engines.NAME], run as "
+                       "external:NAME (default: engines.toml beside the scenario file, if there is one)")
         if scenario:
             c.add_argument("scenario", nargs="?", help="scenario TOML file (default: --preset seed)")
             c.add_argument("--preset", help=f"a shipped scenario: {', '.join(preset_names())}")
@@ -71,12 +69,7 @@ def _parser() -> argparse.ArgumentParser:
             raise argparse.ArgumentTypeError("give at least one run name (leave the option out for the default)")
         return text.split(",")
 
-    def programs(c) -> None:
-        c.add_argument("--engines-file", help="TOML defining external programs [engines.NAME], run as external:NAME "
-                       f"(default: {ENGINES_FILE} beside the scenario file, if there is one)")
-
     run = command("run", "run a scenario on the reference and the engines, and compare")
-    programs(run)
     run.add_argument("--engines", type=listed, help=f"comma-separated runs (default: {','.join(default_runs())}); "
                                                     "the reference always runs")
     run.add_argument("--method", default=DEFAULT_METHOD,
@@ -92,7 +85,6 @@ def _parser() -> argparse.ArgumentParser:
     base = command("baseline", "write a regression baseline (metrics JSON, 10 kHz history CSVs)",
                    "baseline folder (default: reports/baselines/<scenario name>)")
     base.add_argument("--engines", type=listed, help="comma-separated runs (default: the run command's)")
-    programs(base)
     check = command("check", "run a baseline's scenario and runs, and compare with the baseline",
                     "folder for the new run's report (default: reports/check-<scenario name>)", scenario=False)
     check.add_argument("baseline", help="a folder `crashval baseline` wrote")
@@ -100,7 +92,6 @@ def _parser() -> argparse.ArgumentParser:
     check.add_argument("--tolerances", help="TOML overriding the default tolerances")
     check.add_argument("--junit", help="write JUnit XML here")
     check.add_argument("--summary", help="write the Markdown summary here (e.g. $GITHUB_STEP_SUMMARY)")
-    programs(check)
     cal = command("calibrate", "find the factors on chosen parameters that give target metrics (reference), "
                                "write the scenario, verify it on the engines",
                   "calibrated scenario file (default: reports/<name>-calibrated.toml)")
@@ -116,7 +107,6 @@ def _parser() -> argparse.ArgumentParser:
     sw.add_argument("--engines", type=listed, help="runs for --verify (default: the run command's, less the "
                                                    "reference)")
     sw.add_argument("--verify", type=int, default=0, help="also run N variants spread over the space on the engines")
-    programs(sw)
     sw.add_argument("--db", help="SQLite file (default: OUT/sweep.sqlite)")
     sw.add_argument("--csv", help="also export every row to this CSV file")
     sw.add_argument("--dask", help="a Dask scheduler address, or local (a LocalCluster on this machine)")
@@ -124,8 +114,7 @@ def _parser() -> argparse.ArgumentParser:
     sw.add_argument("--all-metrics", action="store_true", help="also the CFC-filtered peaks and the OLC in the batch "
                     "kernel (keeps three histories; about 20 ms more a variant)")
     cli_validation.add(command)
-    sub.add_parser("report", help="rebuild index.html and its figures from a finished run").add_argument(
-        "results_dir", help="a folder `crashval run` wrote")
+    sub.add_parser("report", help="rebuild index.html and its figures from a finished run").add_argument("results_dir")
     sub.add_parser("presets", help="list the shipped scenarios")
     return p
 
@@ -184,8 +173,8 @@ def cmd_baseline(args: argparse.Namespace, command: str) -> int:
 
 def cmd_check(args: argparse.Namespace, command: str) -> int:
     output_file(args.junit, "--junit"), output_file(args.summary, "--summary")
-    crashval.define_engines(args.engines_file, beside=args.scenario)
-    result = crashval.check(args.baseline, args.scenario, args.tolerances, _progress, command, args.out, args.force)
+    result = crashval.check(args.baseline, args.scenario, args.tolerances, _progress, command, args.out, args.force,
+                            args.engines_file)
     index = result.write(args.out, args.junit, args.summary, args.force)
     print(result.markdown())
     print(f"Wrote {index}" + "".join(f", {p}" for p in (args.junit, args.summary) if p))

@@ -142,6 +142,7 @@ def run(model: Model, config: MujocoSettings) -> Trajectory:
     _unsupported(model, config)
     mj = mujoco.MjModel.from_xml_string(_mjcf(model, config))
     data = mujoco.MjData(mj)
+    bad_acceleration = mujoco.mjtWarning.mjWARN_BADQACC
     n, steps, dt = model.n, model.n_steps, model.step
     occupant = model.occupant
     # qpos order is the bodies' depth-first order: the occupant right after its anchor.
@@ -183,6 +184,12 @@ def run(model: Model, config: MujocoSettings) -> Trajectory:
             applied[belt] += max(0.0, tension)
         data.qfrc_applied[:] = applied
         mujoco.mj_step(mj, data)
+        if data.warning[bad_acceleration].number:
+            # MuJoCo resets the state when an acceleration passes 1e10 or is not finite, and
+            # steps on from the start: past here the run has diverged, which the NaNs say.
+            q[j + 1:], qd[j + 1:], qa[j:], force[j:] = np.nan, np.nan, np.nan, np.nan
+            data.qvel[:] = np.nan
+            break
         qa[j] = data.qacc
         if native:
             wall = float(data.efc_force[:data.nefc].sum())  # condim 1: one normal row a contact
@@ -381,8 +388,8 @@ ENGINE = Engine(
     "mujoco",
     (Variant("", 1, Basis(MECHANISM, "MuJoCo's soft contact solves for a reference acceleration, F = (K imp p - "
                              "a_free) / (1 / m_0 + R) (it also holds back the springs' push): that law reproduced "
-                             "with the reference's forces, x1", native_prediction, 1.0), _native, smooth=True),
-     Variant("exact", 1, SAME_EQUATIONS, _exact, smooth=True),
+                             "with the reference's forces, x1", native_prediction, 1.0), _native, default=True, smooth=True),
+     Variant("exact", 1, SAME_EQUATIONS, _exact, default=True, smooth=True),
      Variant("implicit-damping", 1, IMPLICIT, _implicit, smooth=True),
      Variant("implicitfast", 1, IMPLICIT, _implicit, smooth=True),
      Variant("rk4", 4, Basis(MECHANISM, "MuJoCo's RK4 with the wall force held over each step (set once a step "

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from crashval import reference
+from crashval import engines, reference
 from crashval.cli import main
 from crashval.reference import DEFINITIONS
 
@@ -29,7 +29,7 @@ def test_seed_front_run_writes_results_and_summary(capsys, tmp_path):
     assert code == 0
     results = json.loads((out / "results.json").read_text())
     assert set(results) >= {"scenario", "runs", "comparison"}
-    assert list(results["runs"]) == ["reference", "exudyn", "pybullet", "pybullet:exact"]
+    assert list(results["runs"]) == engines.default_runs() and "mujoco:exact" in results["runs"]
     for name, r in results["runs"].items():
         assert RESULT_KEYS <= set(r), name
         assert set(r["metrics"]) == set(DEFINITIONS)

@@ -102,3 +102,14 @@ def test_each_cause_is_said_with_its_number():
         assert words in head + detail and any(ch.isdigit() for ch in detail), (run_name, head, detail)
         assert all(e.ok for e in comparison.values()), run_name
     assert reference.compute(m, trajectory("seed", "mujoco"))["peak_contact_force_kN"] > 290.0
+
+
+def test_a_diverging_run_is_not_reset_into_a_bounded_one():
+    # MuJoCo resets the state when an acceleration passes 1e10 and steps on from the start;
+    # the adapter ends the history there (NaN), so the run is reported as diverged.
+    import dataclasses
+
+    m = dataclasses.replace(model("seed"), step=0.0085, duration=40.0, wall_bonded=True)  # above 2 / omega_max
+    for run_name in ("mujoco:exact", "mujoco:rk4"):
+        diverged, _ = reference.metrics.divergence(m, engines.run(m, run_name))
+        assert diverged is not None and diverged < m.duration, run_name

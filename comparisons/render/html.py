@@ -28,7 +28,7 @@ th { background: #f2f2f2; } td.num { text-align: right; font-variant-numeric: ta
 .bad { background: #f9c9c2; font-weight: 600; } .in { background: #d7f2db; } .out { background: #f9c9c2; }
 figure { margin: 1.5em 0; } figure img { max-width: 100%; height: auto; border: 1px solid #ddd; }
 figcaption { font-size: 0.9em; color: #444; } pre { background: #f6f6f6; padding: 0.8em; overflow-x: auto; }
-.small { font-size: 0.85em; color: #555; }
+.small { font-size: 0.85em; color: #555; } .scroll { overflow-x: auto; }
 """
 
 _ENV = Environment(loader=FileSystemLoader(Path(__file__).parent / "templates"), autoescape=True,
@@ -51,15 +51,16 @@ def page(title: str, sections: list[tuple[str, str, str]], lead: str = "", headi
 
 
 def html_table(header: list[str], rows: list[list[Any]], numeric_from: int = 1) -> str:
-    """Rows of already-escaped HTML cells; a cell given as (html, css class) gets that class."""
-    out = ["<table><tr>" + "".join(f"<th>{escape(h)}</th>" for h in header) + "</tr>"]
+    """Rows of already-escaped HTML cells; a cell given as (html, css class) gets that class.
+    A table wider than the page (a run a column, six runs and more) scrolls in its own box."""
+    out = ["<div class='scroll'><table><tr>" + "".join(f"<th>{escape(h)}</th>" for h in header) + "</tr>"]
     for row in rows:
         cells = []
         for i, cell in enumerate(row):
             text, cls = cell if isinstance(cell, tuple) else (cell, "num" if i >= numeric_from else "")
             cells.append(f'<td class="{cls}">{text}</td>' if cls else f"<td>{text}</td>")
         out.append("<tr>" + "".join(cells) + "</tr>")
-    return "\n".join(out + ["</table>"])
+    return "\n".join(out + ["</table></div>"])
 
 
 def figure_html(path: Path, caption: str) -> str:
