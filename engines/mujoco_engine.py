@@ -32,6 +32,7 @@ the wall force that acted over the step, as the reference's F(x_j).
 
 from __future__ import annotations
 
+import sys
 from dataclasses import dataclass
 
 import numpy as np
@@ -140,6 +141,9 @@ def run(model: Model, config: MujocoSettings) -> Trajectory:
     import mujoco
 
     _unsupported(model, config)
+    # MuJoCo's own handler prints a warning and appends it to MUJOCO_LOG.TXT in the current
+    # folder: a file outside any output folder. The warning goes to stderr alone.
+    mujoco.set_mju_user_warning(_warning)
     mj = mujoco.MjModel.from_xml_string(_mjcf(model, config))
     data = mujoco.MjData(mj)
     bad_acceleration = mujoco.mjtWarning.mjWARN_BADQACC
@@ -217,6 +221,10 @@ def run(model: Model, config: MujocoSettings) -> Trajectory:
                                 "solimp": [IMPEDANCE, IMPEDANCE, 0.001, 0.5, 2] if native else None,
                                 "note": ("MuJoCo's soft contact (a sphere on a plane, condim 1)" if native else
                                          "contact disabled; the wall a generalised force from the step's start")})
+
+
+def _warning(message: str) -> None:
+    sys.stderr.write(f"MuJoCo: {message}\n")
 
 
 def _offsets(model: Model) -> np.ndarray:
