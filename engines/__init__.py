@@ -31,7 +31,7 @@ ENTRY_POINT_GROUP = "crashval.engines"
 
 __all__ = ["ANOTHER_METHOD", "DISCRETISATION", "ENTRY_POINT_GROUP", "IDENTICAL", "MECHANISM", "SAME_EQUATIONS",
            "Basis", "Engine", "UnknownRun", "Variant", "allowed_runs", "another_method", "canonical", "default_runs",
-           "define_external", "parse", "register", "registry", "run", "study_runs", "unregister", "variant_of"]
+           "define_external", "parse", "register", "registry", "run", "stability_runs", "study_runs", "unregister", "variant_of"]
 
 _REGISTRY: dict[str, Engine] = {e.name: e for e in (reference_engine.ENGINE, exudyn_engine.ENGINE,
                                                    pybullet_engine.ENGINE, mujoco_engine.ENGINE,
@@ -102,6 +102,12 @@ def default_runs() -> list[str]:
 def study_runs() -> list[str]:
     """The runs of `crashval converge` when none are named."""
     return [name for e in registry().values() for v, name in zip(e.variants, _names(e)) if v.study]
+
+
+def stability_runs() -> list[str]:
+    """The engine runs the stability study observes (a variant's stability_as fact)."""
+    return [name for e in registry().values() if e.name != "reference"
+            for v, name in zip(e.variants, _names(e)) if v.stability_as]
 
 
 def parse(run_name: str) -> tuple[Engine, str, Any]:

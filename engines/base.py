@@ -47,7 +47,9 @@ class Variant:
     difference from the reference said with its numbers (comparison: metric -> an entry
     with value, reference, predicted, rel_diff; settings: the trajectory's); default: in
     `crashval run`'s default runs; study: in `crashval converge`'s default runs; smooth:
-    also swept on the study's contact-free case (where a method shows its nominal order)."""
+    also swept on the study's contact-free case (where a method shows its nominal order);
+    stability_as: the reference method whose predicted stability limit the variant's method
+    is held to in the stability study, which observes the variant's own (None: not in it)."""
 
     name: str
     order: int | None
@@ -56,6 +58,7 @@ class Variant:
     default: bool = False
     study: bool = True
     smooth: bool = False
+    stability_as: str | None = None
 
 
 @dataclass(frozen=True)

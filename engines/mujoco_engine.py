@@ -32,7 +32,6 @@ the wall force that acted over the step, as the reference's F(x_j).
 
 from __future__ import annotations
 
-import sys
 from dataclasses import dataclass
 
 import numpy as np
@@ -142,8 +141,9 @@ def run(model: Model, config: MujocoSettings) -> Trajectory:
 
     _unsupported(model, config)
     # MuJoCo's own handler prints a warning and appends it to MUJOCO_LOG.TXT in the current
-    # folder: a file outside any output folder. The warning goes to stderr alone.
-    mujoco.set_mju_user_warning(_warning)
+    # folder: a file outside any output folder. The run keeps its warnings in its settings.
+    mujoco.set_mju_user_warning(_WARNINGS.append)
+    _WARNINGS.clear()
     mj = mujoco.MjModel.from_xml_string(_mjcf(model, config))
     data = mujoco.MjData(mj)
     bad_acceleration = mujoco.mjtWarning.mjWARN_BADQACC
@@ -220,11 +220,11 @@ def run(model: Model, config: MujocoSettings) -> Trajectory:
                                                                      if native else None),
                                 "solimp": [IMPEDANCE, IMPEDANCE, 0.001, 0.5, 2] if native else None,
                                 "note": ("MuJoCo's soft contact (a sphere on a plane, condim 1)" if native else
-                                         "contact disabled; the wall a generalised force from the step's start")})
+                                         "contact disabled; the wall a generalised force from the step's start"),
+                                "messages": " ".join(_WARNINGS)})
 
 
-def _warning(message: str) -> None:
-    sys.stderr.write(f"MuJoCo: {message}\n")
+_WARNINGS: list[str] = []  # this process's MuJoCo warnings, from the run that is stepping
 
 
 def _offsets(model: Model) -> np.ndarray:
@@ -396,12 +396,13 @@ ENGINE = Engine(
     "mujoco",
     (Variant("", 1, Basis(MECHANISM, "MuJoCo's soft contact solves for a reference acceleration, F = (K imp p - "
                              "a_free) / (1 / m_0 + R) (it also holds back the springs' push): that law reproduced "
-                             "with the reference's forces, x1", native_prediction, 1.0), _native, default=True, smooth=True),
-     Variant("exact", 1, SAME_EQUATIONS, _exact, default=True, smooth=True),
-     Variant("implicit-damping", 1, IMPLICIT, _implicit, smooth=True),
-     Variant("implicitfast", 1, IMPLICIT, _implicit, smooth=True),
+                             "with the reference's forces, x1", native_prediction, 1.0), _native, default=True, smooth=True,
+             stability_as="semi-implicit-euler"),
+     Variant("exact", 1, SAME_EQUATIONS, _exact, default=True, smooth=True, stability_as="semi-implicit-euler"),
+     Variant("implicit-damping", 1, IMPLICIT, _implicit, smooth=True, stability_as="semi-implicit-euler"),
+     Variant("implicitfast", 1, IMPLICIT, _implicit, smooth=True, stability_as="semi-implicit-euler"),
      Variant("rk4", 4, Basis(MECHANISM, "MuJoCo's RK4 with the wall force held over each step (set once a step "
                              "as a generalised force): that method reproduced with the reference's forces, x1",
-                             rk4_prediction, 1.0), _rk4, smooth=True)),
+                             rk4_prediction, 1.0), _rk4, smooth=True, stability_as="rk4")),
     settings, run, lambda name: "" if name == "native" else name)
 

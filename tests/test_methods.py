@@ -72,6 +72,25 @@ def test_predicted_and_observed_stability_limits_agree(stability_study, case, me
 
 
 @pytest.mark.parametrize("case", ["bonded wall", "free chain"])
+def test_mujoco_variants_are_observed_beside_their_methods_predicted_limits(stability_study, case):
+    # Each engine run's own edge, found by running it (engine_limit), beside the limit of the
+    # reference method its variant names. mujoco:exact is semi-implicit Euler: the same edge
+    # as the reference's own run, to the bisections' resolution. Joint damping taken
+    # implicitly only widens it (measured +2.4 % bonded, +9.6 % free); RK4 with the wall held
+    # over each step has no edge on the bonded wall: it grows at every step tried.
+    rows, own = stability_study["cases"][case]["engines"], stability_study["cases"][case]["methods"]
+    exact = rows["mujoco:exact"]
+    assert exact["observed_s"] == pytest.approx(own["semi-implicit-euler"]["observed_s"], rel=1e-4)
+    assert rows["mujoco:implicit-damping"]["observed_over_predicted"] > 1.01
+    if case == "bonded wall":
+        assert "unsupported" in rows["mujoco"] and "bonded wall" in rows["mujoco"]["unsupported"]
+        assert "unbounded at every step tried" in rows["mujoco:rk4"]["note"]
+    else:
+        assert rows["mujoco"]["observed_s"] == pytest.approx(exact["observed_s"], rel=1e-9)  # no contact: the same
+        assert rows["mujoco:rk4"]["observed_s"] == pytest.approx(own["rk4"]["observed_s"], rel=1e-3)
+
+
+@pytest.mark.parametrize("case", ["bonded wall", "free chain"])
 def test_each_method_behaves_as_its_declared_stability_class(stability_study, case):
     # The class is the module's fact (reference.integrators.stability); the study observes it.
     from crashval.reference.integrators import stability as classes

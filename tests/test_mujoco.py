@@ -107,12 +107,14 @@ def test_each_cause_is_said_with_its_number():
 def test_a_diverging_run_is_not_reset_into_a_bounded_one(tmp_path, monkeypatch):
     # MuJoCo resets the state when an acceleration passes 1e10 and steps on from the start;
     # the adapter ends the history there (NaN), so the run is reported as diverged. Its
-    # warning goes to stderr, not into a MUJOCO_LOG.TXT where the command was started.
+    # warning stays with the run, not in a MUJOCO_LOG.TXT where the command was started.
     import dataclasses
 
     monkeypatch.chdir(tmp_path)
     m = dataclasses.replace(model("seed"), step=0.0085, duration=40.0, wall_bonded=True)  # above 2 / omega_max
     for run_name in ("mujoco:exact", "mujoco:rk4"):
-        diverged, _ = reference.metrics.divergence(m, engines.run(m, run_name))
+        traj = engines.run(m, run_name)
+        diverged, _ = reference.metrics.divergence(m, traj)
         assert diverged is not None and diverged < m.duration, run_name
+        assert "unstable" in traj.settings["messages"], traj.settings["messages"]
     assert list(tmp_path.iterdir()) == []

@@ -201,6 +201,12 @@ def build(model: Model, seed: dict[str, Any], smooth: dict[str, Any], stability:
                 st_rows.append([escape(case), f"<code>{escape(method)}</code>", "none (unconditionally stable)",
                                 f"bounded at {r['bounded_at_s']:g} s: {r['bounded']}", "",
                                 f"rho(G) = {r['spectral_radius_at']:.6f}"])
+        for run, r in c.get("engines", {}).items():  # an engine's run beside its method's predicted limit
+            observed = _fmt(r["observed_s"], 6) if "observed_s" in r else escape(r.get("unsupported", r.get("note", "")))
+            st_rows.append([escape(case), f"<code>{escape(run)}</code> (as <code>{escape(r['predicted_as'])}</code>)",
+                            _fmt(r.get("predicted_s"), 6), observed,
+                            f"{100 * (r['observed_over_predicted'] - 1):+.3f} %" if "observed_s" in r else "",
+                            _fmt(r.get("omega_h_at_limit"), 4)])
     st_table = _table(["case", "method", "predicted limit (s)", "observed limit (s)", "observed - predicted",
                        "omega_max dt at the limit"], st_rows)
     fe = stability["cases"]["bonded wall"]["methods"]["forward-euler"]["growth"]

@@ -46,9 +46,17 @@ class StabilityResult:
                 else:
                     rows.append([case, method, "none", "growth per step: " + ", ".join(
                         f"{g['growth_per_step']:+.2e} at {g['step_s']:g} s" for g in r["growth"]), ""])
+            for run, r in c.get("engines", {}).items():  # each engine run beside its method's prediction
+                rows.append([case, f"{run} (as {r['predicted_as']})", _limit(r.get("predicted_s")),
+                             _limit(r.get("observed_s")) if "observed_s" in r else r.get("unsupported", r.get("note")),
+                             f"{100 * (r['observed_over_predicted'] - 1):+.3f} %" if "observed_s" in r else ""])
         return (f"omega_max {self.study['omega_max_rad_per_s']:.2f} rad/s with the wall spring, "
                 f"{self.study['omega_max_without_wall_rad_per_s']:.2f} rad/s without\n\n"
                 + table(["case", "method", "predicted limit s", "observed limit s", "observed - predicted"], rows))
+
+
+def _limit(value: float | None) -> str:
+    return "-" if value is None else f"{value:.6g}"
 
 
 def stability_study(model: Model, out: str | Path | None = None, force: bool = False) -> StabilityResult:

@@ -24,6 +24,7 @@ from typing import Any
 
 import numpy as np
 
+from crashval import engines
 from crashval.reference import (
     METHODS,
     ORDERS,
@@ -136,6 +137,35 @@ def observed_limit(model: Model, method: str, near: float) -> float:
     return _bisect(lambda h: runs_bounded(model, method, h), lo, hi, iterations=25)
 
 
+def engine_bounded(model: Model, run_name: str, h: float, steps: int = OBSERVE_STEPS) -> bool:
+    """runs_bounded for an engine's run: `steps` steps of h, the engine's own trajectory."""
+    m = dataclasses.replace(model, step=h, duration=steps * h)
+    with np.errstate(all="ignore"):
+        traj = engines.run(m, run_name)
+        if not (np.isfinite(traj.x).all() and np.isfinite(traj.v).all()):
+            return False
+        e = energies(m, traj)
+        mechanical = e.kinetic + e.spring + e.wall
+        return bool(np.max(mechanical) <= DIVERGENCE_FACTOR * mechanical[0])
+
+
+def engine_limit(model: Model, run_name: str, near: float) -> tuple[float | None, str]:
+    """(the largest h, s, at which the engine's run stays bounded, or None; why none), by
+    bisection from a bracket of +-2 % about `near` (its method's predicted limit), widened
+    by 2x at a time up to [near / 4, 4 near]. Bracketed narrowly, 12 halvings give the edge
+    to 1e-5 of it, at a twentieth of the reference's bisection's runs."""
+    lo, hi = 0.98 * near, 1.02 * near
+    while not engine_bounded(model, run_name, lo):
+        lo, hi = lo / 2, lo
+        if lo < near / 4:
+            return None, f"unbounded at every step tried, down to {hi:.4g} s"
+    while engine_bounded(model, run_name, hi):
+        lo, hi = hi, hi * 2
+        if hi > 4 * near:
+            return None, f"bounded at every step tried, up to {lo:.4g} s"
+    return _bisect(lambda h: engine_bounded(model, run_name, h), lo, hi, iterations=12), ""
+
+
 def growth_per_step(model: Model, method: str, steps: list[float]) -> list[dict[str, float]]:
     """rho(G(h)) - 1 at each h: the relative growth per step of the fastest-growing mode."""
     return [{"step_s": h, "growth_per_step": spectral_radius(model, method, h) - 1} for h in steps]
@@ -176,4 +206,25 @@ def _case(model: Model, case: str, m: Model) -> dict[str, Any]:
                         "bounded_at_s": IMPLICIT_TEST_STEP,
                         "bounded": runs_bounded(m, method, IMPLICIT_TEST_STEP),
                         "spectral_radius_at": spectral_radius(m, method, IMPLICIT_TEST_STEP)}
-    return {"omega_max_rad_per_s": omega, "methods": rows}
+    return {"omega_max_rad_per_s": omega, "methods": rows, "engines": _engine_rows(m, rows, omega)}
+
+
+def _engine_rows(m: Model, rows: dict[str, Any], omega: float) -> dict[str, Any]:
+    """Each engine run's observed limit on the case `m`, beside the predicted limit of the
+    reference method its variant names (stability_as), or why it has none."""
+    out: dict[str, Any] = {}
+    for name in engines.stability_runs():
+        method = engines.variant_of(name).stability_as
+        predicted = rows[method]["predicted_s"] if method in rows else predicted_limit(m, method, omega)
+        try:
+            observed, why = engine_limit(m, name, predicted)
+        except NotImplementedError as exc:
+            out[name] = {"unsupported": str(exc), "predicted_as": method}
+            continue
+        if observed is None:
+            out[name] = {"predicted_s": predicted, "predicted_as": method,
+                         "note": f"no stability edge within 4x of {method}'s limit: {why}"}
+            continue
+        out[name] = {"predicted_s": predicted, "observed_s": observed, "omega_h_at_limit": omega * predicted,
+                     "observed_over_predicted": observed / predicted, "predicted_as": method}
+    return out
