@@ -35,7 +35,8 @@ SCENARIOS = {"seed": lambda: reference.load_preset("seed"),
              "seed-occupant": lambda: reference.load_preset("seed-occupant"),
              "unequal-gap": lambda: reference.load_file(ROOT / "scenarios" / "unequal-gap.toml"),
              "seed-claims": lambda: reference.load_preset("seed-claims"),
-             "kamal-like": lambda: reference.load_preset("kamal-like")}
+             "kamal-like": lambda: reference.load_preset("kamal-like"),
+             "camry-2018-ncap": lambda: reference.load_preset("camry-2018-ncap")}
 
 
 @cache

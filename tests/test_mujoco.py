@@ -8,7 +8,8 @@ from conftest import metrics, model, trajectory
 from crashval import engines, reference
 from crashval.engines import mujoco_engine
 
-SCENARIOS = ["seed", "seed-front", "unequal-gap", "seed-plastic", "seed-occupant", "seed-claims", "kamal-like"]
+SCENARIOS = ["seed", "seed-front", "unequal-gap", "seed-plastic", "seed-occupant", "seed-claims", "kamal-like",
+             "camry-2018-ncap"]  # every preset and the unequal-gap car
 LINEAR = ["seed", "seed-front", "unequal-gap"]  # what the implicit-damping variants take
 
 
@@ -28,12 +29,18 @@ def test_native_is_its_soft_constraint_solve_to_rounding(scenario):
     # MuJoCo's contact force (K imp p - B v - a_free) / (1 / m_0 + R), reproduced step by
     # step (native_steps). It must differ from the penalty law by far more than rounding:
     # a native run that matched would not be the variant it says.
+    # Positions agree to rounding (MuJoCo sums in joint coordinates, the reproduction in
+    # absolute ones); the force then to those positions' difference times the stiffnesses it
+    # reads them through, the wall's and the front spring's (camry's: 1.9e8 and 9.0e7 N/m on
+    # a 0.39 kg node, so 9e-12 m is 1.7e-3 N, 2.2e-9 of its peak; measured), x2.
     m = model(scenario)
     native, ref = trajectory(scenario, "mujoco"), trajectory(scenario, "reference")
     solve = mujoco_engine._steps_trajectory(m, native=True)
     peak = np.abs(ref.wall_force).max()
-    assert np.abs(native.wall_force - solve.wall_force).max() <= 1e-9 * np.abs(native.wall_force).max()
-    assert np.abs(native.x - solve.x).max() <= 1e-9 * m.length
+    dx = np.abs(native.x - solve.x).max()
+    assert dx <= 1e-9 * m.length
+    stiff = m.wall_stiffness + m.stiffness[0]
+    assert np.abs(native.wall_force - solve.wall_force).max() <= 2 * stiff * dx + 1e-9 * np.abs(native.wall_force).max()
     assert np.abs(native.wall_force - ref.wall_force).max() > 1e-2 * peak
 
 
@@ -118,3 +125,18 @@ def test_a_diverging_run_is_not_reset_into_a_bounded_one(tmp_path, monkeypatch):
         assert diverged is not None and diverged < m.duration, run_name
         assert "unstable" in traj.settings["messages"], traj.settings["messages"]
     assert list(tmp_path.iterdir()) == []
+
+
+def test_mujocos_integrators_show_their_orders_on_the_contact_free_case():
+    # crashval converge sweeps MuJoCo's variants on the contact-free chain too (their
+    # `smooth` fact): Euler first order, RK4 fourth (measured 1.00 and 3.95 in the final
+    # kinetic energy, steps 4e-5 to 1.28e-3 s, against the exact solution).
+    from crashval.comparisons.studies import convergence
+
+    free = convergence.contact_free(model("seed"))
+    steps = [4e-5 * 2**i for i in range(6)]
+    study = convergence.sweep(free, ["mujoco:exact", "mujoco:rk4", "mujoco:implicit-damping"], steps)
+    order = {name: study[name]["metrics"]["final_kinetic_energy_kJ"]["order"] for name in study}
+    assert order["mujoco:exact"] == pytest.approx(1, abs=0.1) and order["mujoco:implicit-damping"] == pytest.approx(1, abs=0.1)
+    assert order["mujoco:rk4"] == pytest.approx(4, abs=0.2)
+    assert all(engines.variant_of(name).smooth for name in study)
