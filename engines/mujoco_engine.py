@@ -167,36 +167,41 @@ def run(model: Model, config: MujocoSettings) -> Trajectory:
     force = np.zeros(steps + 1)
     kw, cw = model.wall_stiffness, model.wall_damping
     native = config.contact == "native"
+    # MjData's fixed-size arrays as numpy views, bound once: each attribute access makes a
+    # new view. (The efc_ arrays are laid out anew each step: read through data.)
+    qpos, qvel, qacc, qfrc = data.qpos, data.qvel, data.qacc, data.qfrc_applied
+    warning = data.warning[bad_acceleration]
+    minus_c = -c
+    plastic = np.array([i for i, law in enumerate(model.crush or ()) if law is not None], dtype=int)
+    bonded = model.wall_bonded
     for j in range(steps + 1):
-        q[j], qd[j] = data.qpos, data.qvel
-        applied = -c * data.qvel
+        q[j], qd[j] = qpos, qvel
+        np.multiply(minus_c, qvel, out=qfrc)
         wall = 0.0
         if not native:
-            x, v = data.qpos[0], data.qvel[0]
-            if model.wall_bonded or x < 0.0:  # the reference's law (forces.accelerations)
+            x, v = float(qpos[0]), float(qvel[0])
+            if bonded or x < 0.0:  # the reference's law (forces.accelerations)
                 wall = -kw * x - cw * v
-                if not model.wall_bonded and wall < 0.0:
+                if not bonded and wall < 0.0:
                     wall = 0.0
-            applied[0] += wall
+            qfrc[0] += wall
         if crush is not None:
-            step_forces(data.qpos[chain], k[1:], crush, springs)
-            plastic = [i for i, law in enumerate(model.crush) if law is not None]
-            applied[chain[plastic]] -= springs[plastic]
+            step_forces(qpos[chain], k[1:], crush, springs)
+            qfrc[chain[plastic]] -= springs[plastic]
         if belt is not None:
-            extension = -data.qpos[belt] - occupant.slack
-            tension = occupant.stiffness * extension - occupant.damping * data.qvel[belt] if extension > 0 else 0.0
-            applied[belt] += max(0.0, tension)
-        data.qfrc_applied[:] = applied
+            extension = -qpos[belt] - occupant.slack
+            tension = occupant.stiffness * extension - occupant.damping * qvel[belt] if extension > 0 else 0.0
+            qfrc[belt] += max(0.0, tension)
         mujoco.mj_step(mj, data)
-        if data.warning[bad_acceleration].number:
+        if warning.number:
             # MuJoCo resets the state when an acceleration passes 1e10 or is not finite, and
             # steps on from the start: past here the run has diverged, which the NaNs say.
             q[j + 1:], qd[j + 1:], qa[j:], force[j:] = np.nan, np.nan, np.nan, np.nan
-            data.qvel[:] = np.nan
+            qvel[:] = np.nan
             break
-        qa[j] = data.qacc
+        qa[j] = qacc
         if native:
-            wall = float(data.efc_force[:data.nefc].sum())  # condim 1: one normal row a contact
+            wall = float(data.efc_force.sum())  # condim 1: one normal row a contact
         force[j] = wall
     if config.dampers == "joint":
         # MuJoCo keeps qacc of the explicit forces (of RK4's first stage) and integrates
