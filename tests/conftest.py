@@ -29,6 +29,22 @@ stiffness = 5.0e6
 duration = 0.02
 step = 1.0e-5
 """
+# Three masses, a gap, 20 ms: every feature the seed has, small enough to run every variant.
+SMALL = reference.load_text("""
+[vehicle]
+masses = [300.0, 200.0, 500.0]
+length = 2.0
+stiffness = 4.0e5
+damping = 200.0
+[impact]
+speed = 10.0
+[wall]
+stiffness = 2.0e6
+gap = 0.01
+[time]
+duration = 0.02
+step = 1.0e-5
+""", default_name="small")
 SCENARIOS = {"seed": lambda: reference.load_preset("seed"),
              "seed-front": lambda: reference.load_preset("seed-front"),
              "seed-plastic": lambda: reference.load_preset("seed-plastic"),

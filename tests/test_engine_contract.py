@@ -7,25 +7,10 @@ from functools import cache
 
 import numpy as np
 import pytest
+from conftest import SMALL
 
 from crashval import engines, reference
 
-# Three masses, a gap, 20 ms: every feature the seed has, small enough to run every variant.
-SMALL = reference.load_text("""
-[vehicle]
-masses = [300.0, 200.0, 500.0]
-length = 2.0
-stiffness = 4.0e5
-damping = 200.0
-[impact]
-speed = 10.0
-[wall]
-stiffness = 2.0e6
-gap = 0.01
-[time]
-duration = 0.02
-step = 1.0e-5
-""", default_name="small")
 RUNS = engines.allowed_runs()
 # The shipped Octave engine needs GNU Octave: .ci/run installs it, and in CI it must run.
 NO_OCTAVE = not shutil.which("octave-cli") and not os.environ.get("CI")

@@ -1,6 +1,7 @@
 """Any program as an engine (engines.external): a tiny Python script through the file
 protocol, each way it can fail a one-line reason and exit 1, and the seed's Octave code."""
 
+import dataclasses
 import json
 import os
 import shutil
@@ -8,6 +9,7 @@ import sys
 import textwrap
 
 import pytest
+from conftest import SMALL
 
 from crashval import engines, reference
 from crashval.cli import main
@@ -56,22 +58,7 @@ PROGRAM = textwrap.dedent('''
         for row in rows:
             out.write(",".join(repr(float(value)) for value in row) + "\\n")
 ''')
-SHORT = reference.load_text("""
-[vehicle]
-masses = [300.0, 200.0, 500.0]
-length = 2.0
-stiffness = 4.0e5
-damping = 200.0
-[impact]
-speed = 10.0
-[wall]
-stiffness = 2.0e6
-gap = 0.01
-damping = 500.0
-[time]
-duration = 0.02
-step = 1.0e-5
-""", default_name="short")
+SHORT = dataclasses.replace(SMALL, wall_damping=500.0, name="short")  # a damped wall too
 
 
 @pytest.fixture
