@@ -130,9 +130,9 @@ def _mjcf(model: Model, config: MujocoSettings) -> str:
 def _unsupported(model: Model, config: MujocoSettings) -> None:
     if config.contact == "native" and model.wall_bonded:
         raise NotImplementedError("a bonded wall: MuJoCo's contact only pushes (the exact variant applies it)")
-    if config.dampers == "joint" and (model.has_crush or model.occupant is not None):
-        raise NotImplementedError(f"crush laws or an occupant in the {config.integrator} variant with joint "
-                                  "damping (the exact variant has them all)")
+    if config.integrator == "RK4" and (model.has_crush or model.occupant is not None):
+        raise NotImplementedError("crush laws or an occupant in the rk4 variant: their forces, set once a step, "
+                                  "would be held over its stages (the exact and implicit-damping variants have them)")
 
 
 def run(model: Model, config: MujocoSettings) -> Trajectory:
@@ -266,18 +266,21 @@ def native_steps(x, v, dt, n_steps, m, k, c, rest, kw, cw, bonded, crush, belt, 
 
 
 @njit(cache=True)
-def implicit_damping_steps(x, v, dt, n_steps, m, k, c, rest, kw, cw, bonded, X, V, A, W):
+def implicit_damping_steps(x, v, dt, n_steps, m, k, c, rest, kw, cw, bonded, crush, belt, X, V, A, W):
     """Semi-implicit Euler with the chain's dampers taken implicitly, as MuJoCo's Euler
-    takes joint damping: (M + dt C) a = F(x) - C v, then v += a dt, x += v dt (C the
-    dampers' tridiagonal matrix, F the springs and the wall from the step's start)."""
+    takes joint damping: (M + dt C) a = F(x, v), F the forces at the step's start with the
+    chain's dampers -C v in them (C their tridiagonal matrix; the occupant's row, if any, uncoupled: its belt is a generalised
+    force from the step's start, as `run` applies it), then v += a dt, x += v dt. Crush
+    sets are committed at each step's start, as the reference and `run` do."""
     n = x.shape[0]
     diag, off, rhs = np.empty(n), np.empty(max(n - 1, 1)), np.empty(n)
     chain_matrix(1.0, 0.0, dt, m, k, c, kw, cw, False, diag, off)
     for j in range(n_steps + 1):
+        commit(x, k, rest, crush)
         X[j] = x
         V[j] = v
         a = A[j]
-        W[j] = accelerations(x, v, m, k, c, rest, kw, cw, bonded, None, None, a)  # F(x, v) / m, dampers in
+        W[j] = accelerations(x, v, m, k, c, rest, kw, cw, bonded, crush, belt, a)  # F(x, v) / m, dampers in
         for i in range(n):
             rhs[i] = a[i] * m[i]
         solve_tridiagonal(off, diag, off, rhs, a)
@@ -337,7 +340,8 @@ def _steps_trajectory(model: Model, native: bool, rk4: bool = False) -> Trajecto
     elif rk4:
         rk4_held_wall_steps(x.copy(), v.copy(), model.step, steps, m, k, c, rest, kw, cw, bonded, X, V, A, W)
     else:
-        implicit_damping_steps(x.copy(), v.copy(), model.step, steps, m, k, c, rest, kw, cw, bonded, X, V, A, W)
+        implicit_damping_steps(x.copy(), v.copy(), model.step, steps, m, k, c, rest, kw, cw, bonded, crush, belt,
+                               X, V, A, W)
     occupant = {} if model.occupant is None else {"occupant_x": X[:, n], "occupant_v": V[:, n], "occupant_a": A[:, n]}
     return Trajectory(t=np.arange(steps + 1) * model.step, x=X[:, :n], v=V[:, :n], a=A[:, :n], wall_force=W,
                       engine="mujoco-model", **occupant)

@@ -12,8 +12,6 @@ from crashval.comparisons.verify.compare import compare
 SCENARIOS = ["seed", "seed-front", "unequal-gap", "seed-plastic", "seed-occupant", "seed-claims", "kamal-like"]
 ENGINE_RUNS = ["exudyn", "exudyn:se-start", "pybullet", "pybullet:exact", "mujoco", "mujoco:exact", "mujoco:implicit-damping"]
 NO_STAGGERED_START = {"seed-occupant"}  # the staggered start is for the chain alone
-# MuJoCo's joint-damping variants take the linear chain alone (no crush law, no occupant).
-NO_IMPLICIT_DAMPING = {"seed-plastic", "seed-occupant", "seed-claims", "kamal-like"}
 
 
 def _compare_model(m, run_name):
@@ -32,10 +30,6 @@ def _compare(scenario, run_name):
 def test_engine_within_its_tolerance(scenario, run_name):
     if run_name == "exudyn:se-start" and scenario in NO_STAGGERED_START:
         with pytest.raises(NotImplementedError, match="chain alone"):
-            trajectory(scenario, run_name)
-        return
-    if run_name == "mujoco:implicit-damping" and scenario in NO_IMPLICIT_DAMPING:
-        with pytest.raises(NotImplementedError, match="variant with joint damping"):
             trajectory(scenario, run_name)
         return
     result = _compare(scenario, run_name)

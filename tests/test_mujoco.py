@@ -10,7 +10,7 @@ from crashval.engines import mujoco_engine
 
 SCENARIOS = ["seed", "seed-front", "unequal-gap", "seed-plastic", "seed-occupant", "seed-claims", "kamal-like",
              "camry-2018-ncap"]  # every preset and the unequal-gap car
-LINEAR = ["seed", "seed-front", "unequal-gap"]  # what the implicit-damping variants take
+LINEAR = ["seed", "seed-front", "unequal-gap"]  # what the rk4 variant takes
 
 
 @pytest.mark.parametrize("scenario", SCENARIOS)
@@ -44,16 +44,20 @@ def test_native_is_its_soft_constraint_solve_to_rounding(scenario):
     assert np.abs(native.wall_force - ref.wall_force).max() > 1e-2 * peak
 
 
-@pytest.mark.parametrize("scenario", LINEAR)
+@pytest.mark.parametrize("scenario", SCENARIOS)
 @pytest.mark.parametrize("run_name", ["mujoco:implicit-damping", "mujoco:implicitfast"])
 def test_implicit_damping_is_the_implicit_damper_step_to_rounding(scenario, run_name):
-    # (M + dt C) a = F - C v, the reference's forces (implicit_damping_steps): MuJoCo's Euler
-    # with joint damping, and implicitfast, which takes the same step for joint damping.
+    # (M + dt C) a = F(x, v), the reference's forces (implicit_damping_steps): MuJoCo's Euler
+    # with joint damping, and implicitfast, which takes the same step for joint damping;
+    # crush sets committed at each step's start, the belt a force from it. The force to the
+    # positions' difference times the stiffnesses that read them, as for the native contact.
     m = model(scenario)
     got, ref = trajectory(scenario, run_name), trajectory(scenario, "reference")
     solve = mujoco_engine._steps_trajectory(m, native=False)
-    assert np.abs(got.x - solve.x).max() <= 1e-9 * m.length
-    assert np.abs(got.wall_force - solve.wall_force).max() <= 1e-9 * np.abs(ref.wall_force).max()
+    dx = np.abs(got.x - solve.x).max()
+    assert dx <= 1e-9 * m.length
+    stiff = m.wall_stiffness + m.stiffness[0]
+    assert np.abs(got.wall_force - solve.wall_force).max() <= 2 * stiff * dx + 1e-9 * np.abs(ref.wall_force).max()
     assert np.abs(got.a - solve.a).max() <= 1e-9 * np.abs(ref.a).max()
     assert np.abs(got.x - ref.x).max() > 1e-9 * m.length  # another method: not the reference
 
@@ -86,8 +90,8 @@ def test_the_contact_parameters_are_the_ones_mujoco_forms():
 
 
 @pytest.mark.parametrize("scenario, run_name, feature", [
-    ("bonded", "mujoco", "bonded wall"), ("seed-plastic", "mujoco:implicit-damping", "crush laws"),
-    ("seed-occupant", "mujoco:rk4", "an occupant"), ("seed-plastic", "mujoco:implicitfast", "crush laws")])
+    ("bonded", "mujoco", "bonded wall"), ("seed-plastic", "mujoco:rk4", "crush laws"),
+    ("seed-occupant", "mujoco:rk4", "an occupant")])
 def test_what_a_variant_cannot_express_is_unsupported_with_its_reason(scenario, run_name, feature):
     import dataclasses
 
