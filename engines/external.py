@@ -29,6 +29,7 @@ A definition, in a TOML file (`--engines-file`, or engines.toml beside the scena
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import json
 import math
@@ -123,13 +124,13 @@ def run(model: Model, program: Program) -> Trajectory:
         _call(program, argv)
         if not target.exists():
             raise ProgramFailed(f"external program {program.name!r} exited 0 but wrote no CSV ({{output}})")
-        t, x, v, given, force, occupant, a = read(model, target, program.name)
+        t, x, v, a, force, occupant, given = read(model, target, program.name)
     return Trajectory(t=t, x=x, v=v, a=a, wall_force=force, **occupant, engine=program.engine, variant="",
                       versions={program.name: _version(program)},
                       settings={"command": list(program.command), "timeout_s": program.timeout_s,
                                 "method": program.method, "order": program.order, "dt": model.step,
                                 "folder": program.folder,
-                                "accelerations": "from the CSV" if given is not None else
+                                "accelerations": "from the CSV" if given else
                                 "the step's (v_{j+1} - v_j) / dt; the last sample's F(x_N, v_N) / m"})
 
 
@@ -161,13 +162,13 @@ def _call(program: Program, argv: list[str]) -> None:
     try:
         _, err = proc.communicate(timeout=program.timeout_s)
     except subprocess.TimeoutExpired:
-        with _quiet():
+        with contextlib.suppress(ProcessLookupError):  # gone already
             os.killpg(proc.pid, signal.SIGKILL)
         proc.communicate()
         raise ProgramFailed(f"external program {program.name!r} ran past its timeout of {program.timeout_s:g} s "
                             "(killed)") from None
     except BaseException:  # Ctrl-C: the program goes too
-        with _quiet():
+        with contextlib.suppress(ProcessLookupError):
             os.killpg(proc.pid, signal.SIGKILL)
         raise
     lines = [line.strip() for line in err.decode(errors="replace").splitlines() if line.strip()]
@@ -178,19 +179,9 @@ def _call(program: Program, argv: list[str]) -> None:
                             + (f": {lines[-1][:200]}" if lines else ""))
 
 
-class _quiet:
-    """Ignore a process that is gone already."""
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, kind, exc, tb):
-        return kind is not None and issubclass(kind, ProcessLookupError)
-
-
 def read(model: Model, path: Path, name: str) -> tuple:
-    """(t, x, v, the CSV's a or None, wall force, occupant columns, a) from the program's
-    CSV, checked: the header, the row count, the time grid, every value finite."""
+    """(t, x, v, a, wall force, occupant columns, whether the CSV gave a) from the program's
+    CSV, checked: the header, every row's length, the time grid, every value finite."""
     where = f"external program {name!r}, its CSV"
     expected = columns(model)
     n = model.n
@@ -209,14 +200,14 @@ def read(model: Model, path: Path, name: str) -> tuple:
     if len(body) != model.n_steps + 1:
         raise ProgramFailed(f"{where} has {len(body)} rows, expected {model.n_steps + 1} "
                             f"(t = 0 ... {model.duration:g} s in steps of {model.step:g} s)")
+    short = next((i for i, row in enumerate(body) if len(row) != len(header)), None)
+    if short is not None:  # before the conversion: numpy refuses ragged rows with a ValueError too
+        raise ProgramFailed(f"{where}: row {short + 2} has {len(body[short])} values, expected {len(header)}")
     try:
         data = np.array([[float(x) for x in row] for row in body])
     except ValueError:
         bad = next(i for i, row in enumerate(body) if not all(_is_float(x) for x in row))
         raise ProgramFailed(f"{where}: row {bad + 2} is not {len(header)} numbers") from None
-    if data.shape != (len(body), len(header)):
-        bad = next(i for i, row in enumerate(body) if len(row) != len(header))
-        raise ProgramFailed(f"{where}: row {bad + 2} has {len(body[bad])} values, expected {len(header)}")
     finite = np.isfinite(data)
     if not finite.all():
         row, col = map(int, np.argwhere(~finite)[0])
@@ -235,11 +226,13 @@ def read(model: Model, path: Path, name: str) -> tuple:
     occupant = {}
     if model.occupant is not None:
         occupant = {"occupant_x": data[:, 2 * n + 2], "occupant_v": data[:, 2 * n + 3]}
-    a_all = _step_accelerations(model, x, v, occupant)
-    a = data[:, len(expected):] if given else a_all[:, :n]
-    if occupant:
-        occupant["occupant_a"] = a_all[:, n]
-    return t, x, v, a if given else None, force, occupant, a
+    a = data[:, len(expected):] if given else None
+    if a is None or occupant:  # what the CSV does not give, from its velocities
+        stepped = _step_accelerations(model, x, v, occupant)
+        a = stepped[:, :n] if a is None else a
+        if occupant:
+            occupant["occupant_a"] = stepped[:, n]
+    return t, x, v, a, force, occupant, given
 
 
 def _step_accelerations(model: Model, x: np.ndarray, v: np.ndarray, occupant: dict) -> np.ndarray:

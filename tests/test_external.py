@@ -53,6 +53,8 @@ PROGRAM = textwrap.dedent('''
         rows = rows[:-1]
     if mode == "nan":
         rows[5][3] = float("nan")
+    if mode == "ragged":
+        rows[1] = rows[1][:-1]
     with open(target, "w") as out:
         out.write(",".join(header) + "\\n")
         for row in rows:
@@ -65,7 +67,7 @@ SHORT = dataclasses.replace(SMALL, wall_damping=500.0, name="short")  # a damped
 def definitions(tmp_path):
     """An engines.toml defining the program in each mode, and a scenario file beside it."""
     (tmp_path / "solver.py").write_text(PROGRAM)
-    modes = ["good", "exit3", "hang", "unsupported", "malformed", "short", "nan"]
+    modes = ["good", "exit3", "hang", "unsupported", "malformed", "short", "nan", "ragged"]
     text = "".join(f'[engines.{mode}]\ncommand = ["{sys.executable}", "solver.py", "{mode}", "{{input}}", "{{output}}"]\n'
                    f'timeout = {1 if mode == "hang" else 60}\nmethod = "seed"\n\n' for mode in modes)
     text += ('[engines.missing]\ncommand = ["no-such-program-crashval", "{input}", "{output}"]\n'
@@ -101,6 +103,7 @@ def _run(folder, capsys, run_name):
     ("malformed", "header column 1 is 'time', expected 't_s'"),
     ("short", "has 2000 rows, expected 2001"),
     ("nan", "x_2_m is nan at row 7"),
+    ("ragged", "row 3 has 7 values, expected 8"),
 ])
 def test_each_way_a_program_fails_is_a_failed_run_with_a_one_line_reason_and_exit_1(definitions, capsys, mode, reason):
     # The scenario's folder holds engines.toml: its programs are found without --engines-file.
