@@ -157,7 +157,9 @@ def run(model: Model, config: MujocoSettings) -> Trajectory:
     v0 = np.append(np.diff(model.v0, prepend=0.0), 0.0)  # relative; the occupant at its anchor's speed
     data.qpos[order == 0] = model.gap
     data.qvel[:] = v0[order]
-    c = np.concatenate(([0.0], model.damping, [0.0]))[order] if config.dampers == "applied" else np.zeros(len(order))
+    # The dampers' generalised forces -c q' (none when they are joint damping), per joint.
+    minus_c = -np.concatenate(([0.0], model.damping, [0.0]))[order] if config.dampers == "applied" \
+        else np.zeros(len(order))
     k = np.concatenate(([0.0], model.stiffness))
     crush = pack(model.crush, n - 1) if model.has_crush else None
     springs = np.empty(n - 1)
@@ -171,7 +173,6 @@ def run(model: Model, config: MujocoSettings) -> Trajectory:
     # new view. (The efc_ arrays are laid out anew each step: read through data.)
     qpos, qvel, qacc, qfrc = data.qpos, data.qvel, data.qacc, data.qfrc_applied
     warning = data.warning[bad_acceleration]
-    minus_c = -c
     plastic = np.array([i for i, law in enumerate(model.crush or ()) if law is not None], dtype=int)
     bonded = model.wall_bonded
     for j in range(steps + 1):
@@ -296,34 +297,23 @@ def rk4_held_wall_steps(x, v, dt, n_steps, m, k, c, rest, kw, cw, bonded, X, V, 
     step, as MuJoCo's RK4 takes a generalised force set once a step; A[j] is the step's
     (v_{j+1} - v_j) / dt, as `run` records it."""
     n = x.shape[0]
-    k1, k2, k3, k4, xs, vs = np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n)
+    K, S = np.empty((4, n)), np.empty((4, n))  # each stage's acceleration and velocity
+    xs = np.empty(n)
     for j in range(n_steps + 1):
         X[j] = x
         V[j] = v
-        wall = accelerations(x, v, m, k, c, rest, kw, cw, bonded, None, None, k1)
-        accelerations(x, v, m, k, c, rest, 0.0, 0.0, False, None, None, k1)
-        k1[0] += wall / m[0]
-        for i in range(n):
-            xs[i] = x[i] + 0.5 * dt * v[i]
-            vs[i] = v[i] + 0.5 * dt * k1[i]
-        accelerations(xs, vs, m, k, c, rest, 0.0, 0.0, False, None, None, k2)
-        k2[0] += wall / m[0]
-        v2 = vs.copy()
-        for i in range(n):
-            xs[i] = x[i] + 0.5 * dt * v2[i]
-            vs[i] = v[i] + 0.5 * dt * k2[i]
-        accelerations(xs, vs, m, k, c, rest, 0.0, 0.0, False, None, None, k3)
-        k3[0] += wall / m[0]
-        v3 = vs.copy()
-        for i in range(n):
-            xs[i] = x[i] + dt * v3[i]
-            vs[i] = v[i] + dt * k3[i]
-        accelerations(xs, vs, m, k, c, rest, 0.0, 0.0, False, None, None, k4)
-        k4[0] += wall / m[0]
+        wall = accelerations(x, v, m, k, c, rest, kw, cw, bonded, None, None, K[0])  # its wall in K[0]
+        S[0] = v
+        for s, h in enumerate((0.5 * dt, 0.5 * dt, dt)):
+            for i in range(n):
+                xs[i] = x[i] + h * S[s, i]
+                S[s + 1, i] = v[i] + h * K[s, i]
+            accelerations(xs, S[s + 1], m, k, c, rest, 0.0, 0.0, False, None, None, K[s + 1])
+            K[s + 1, 0] += wall / m[0]
         W[j] = wall
         for i in range(n):
-            step_v = dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
-            x[i] += dt / 6.0 * (v[i] + 2.0 * v2[i] + 2.0 * v3[i] + vs[i])
+            step_v = dt / 6.0 * (K[0, i] + 2.0 * K[1, i] + 2.0 * K[2, i] + K[3, i])
+            x[i] += dt / 6.0 * (S[0, i] + 2.0 * S[1, i] + 2.0 * S[2, i] + S[3, i])
             A[j, i] = step_v / dt
             v[i] += step_v
 
