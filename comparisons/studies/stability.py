@@ -121,12 +121,17 @@ def runs_bounded(model: Model, method: str, h: float, steps: int = OBSERVE_STEPS
     """Whether `steps` steps of h stay finite with energy below DIVERGENCE_FACTOR x the start's."""
     with np.errstate(all="ignore"):  # a diverging run overflows: that is what is being looked for
         X, V, A, W = integrate(model, method, model.x0, model.v0, steps, h)
-        if not (np.isfinite(X).all() and np.isfinite(V).all()):
-            return False
-        traj = Trajectory(t=np.arange(steps + 1) * h, x=X, v=V, a=A, wall_force=W, engine="stability")
-        e = energies(model, traj)
-        mechanical = e.kinetic + e.spring + e.wall
-        return bool(np.max(mechanical) <= DIVERGENCE_FACTOR * mechanical[0])
+        return _bounded(model, Trajectory(t=np.arange(steps + 1) * h, x=X, v=V, a=A, wall_force=W,
+                                          engine="stability"))
+
+
+def _bounded(model: Model, traj: Trajectory) -> bool:
+    """Finite, with mechanical energy below DIVERGENCE_FACTOR x its first sample's."""
+    if not (np.isfinite(traj.x).all() and np.isfinite(traj.v).all()):
+        return False
+    e = energies(model, traj)
+    mechanical = e.kinetic + e.spring + e.wall
+    return bool(np.max(mechanical) <= DIVERGENCE_FACTOR * mechanical[0])
 
 
 def observed_limit(model: Model, method: str, near: float) -> float:
@@ -141,12 +146,7 @@ def engine_bounded(model: Model, run_name: str, h: float, steps: int = OBSERVE_S
     """runs_bounded for an engine's run: `steps` steps of h, the engine's own trajectory."""
     m = dataclasses.replace(model, step=h, duration=steps * h)
     with np.errstate(all="ignore"):
-        traj = engines.run(m, run_name)
-        if not (np.isfinite(traj.x).all() and np.isfinite(traj.v).all()):
-            return False
-        e = energies(m, traj)
-        mechanical = e.kinetic + e.spring + e.wall
-        return bool(np.max(mechanical) <= DIVERGENCE_FACTOR * mechanical[0])
+        return _bounded(m, engines.run(m, run_name))
 
 
 def engine_limit(model: Model, run_name: str, near: float) -> tuple[float | None, str]:
