@@ -87,7 +87,10 @@ def run(model_or_name: str | Path | Model, engines: list[str] | None = None, met
     except ValueError as exc:
         raise ModelError("--method", str(exc)) from None
     if method == "exact" and not model.is_linear:
-        raise ModelError("--method", "exact covers linear models only (no crush laws, no occupant)")
+        raise ModelError("--method", "exact covers linear models only (no crush laws, no occupant, a kelvin-voigt "
+                         f"wall; this one's is {model.wall_law}): --method continuous solves it by event-located DOP853")
+    if method == "continuous" and model.has_crush:
+        raise ModelError("--method", "continuous does not cover elastic-plastic springs (their sets are a history)")
     return run_all(model, names, progress=progress, reference_method=method, command=command,
                    with_extensions=extensions)
 

@@ -23,7 +23,18 @@ import numpy as np
 from numba import njit, prange
 
 from .crush import COUNT_C, COUNT_T, POINTS, SET, curve_force, pack, points, tension_column
-from .integrators.forces import belt_parameters, initial_state, masses_with_occupant
+from .integrators.forces import (
+    CODE,
+    EXPONENT,
+    MIN_FRACTION,
+    STIFF,
+    belt_parameters,
+    contact_force,
+    contact_rows,
+    initial_state,
+    masses_with_occupant,
+    wall_law_force,
+)
 from .metrics import DIVERGENCE_ENERGY_FACTOR as DIVERGED
 from .metrics import filtered_decelerations, occupant_load_criterion
 from .model import STANDARD_GRAVITY, Model
@@ -34,7 +45,7 @@ METRICS = ("peak_contact_force_kN", "peak_contact_force_time_s", "max_front_pene
            "max_shortening_mm", "peak_deceleration_g", "peak_front_deceleration_g", "initial_kinetic_energy_kJ",
            "final_kinetic_energy_kJ", "energy_absorbed_pct", "energy_dissipated_pct", "energy_balance_error_pct",
            "wall_impulse_Ns", "final_com_velocity_m_per_s", "permanent_crush_mm", "energy_plastic_pct",
-           "rebound_velocity_m_per_s", "coefficient_of_restitution", "peak_occupant_deceleration_g",
+           "rebound_velocity_m_per_s", "coefficient_of_restitution", "min_segment_length_mm", "peak_occupant_deceleration_g",
            "occupant_travel_mm", "belt_peak_force_kN")
 OCCUPANT = METRICS[-3:]  # None without an occupant, as compute() gives them
 KEPT_BATCH = 64  # variants per kernel call when histories are kept (23 MB for the seed)
@@ -84,14 +95,17 @@ def _run_shape(models: list[Model], histories: bool) -> list:
         else np.zeros((count, 1, POINTS + 6))
     occupant = models[0].occupant is not None
     belt = np.array([belt_parameters(mo) if occupant else (0.0, 0.0, 0.0, 0.0) for mo in models])
+    contact = np.array([contact_rows(mo) for mo in models])
     out = np.zeros((count, len(METRICS) + 1))
     kept = np.zeros((count, int(steps.max()) + 1 if histories else 1, 3))
-    _kernel(m, x0, v0, k, c, rest, scalars, steps, plastic, crush, occupant, belt, histories, kept, out)
+    _kernel(m, x0, v0, k, c, rest, scalars, steps, plastic, crush, occupant, belt, contact, histories, kept, out)
     results = []
     for model, row, kept_one in zip(models, out, kept):
         metrics = dict(zip(METRICS, (float(value) for value in row[:-1])))
         if not occupant:
             metrics.update(dict.fromkeys(OCCUPANT))
+        if n == 1:
+            metrics["min_segment_length_mm"] = None
         diverged = None if np.isnan(row[-1]) else float(row[-1])
         if histories and diverged is None:
             metrics.update(_from_histories(model, kept_one[:model.n_steps + 1]))
@@ -112,19 +126,21 @@ def _from_histories(model: Model, kept: np.ndarray) -> dict[str, float | None]:
 
 
 @njit(cache=True, parallel=True)
-def _kernel(m, x0, v0, k, c, rest, scalars, steps, plastic, crush, occupant, belt, keep, kept, out):
+def _kernel(m, x0, v0, k, c, rest, scalars, steps, plastic, crush, occupant, belt, contact, keep, kept, out):
     for variant in prange(m.shape[0]):
         _one(m[variant], x0[variant].copy(), v0[variant].copy(), k[variant], c[variant], rest[variant],
-             scalars[variant], steps[variant], plastic, crush[variant].copy(), occupant, belt[variant], keep,
-             kept[variant], out[variant])
+             scalars[variant], steps[variant], plastic, crush[variant].copy(), occupant, belt[variant],
+             contact[variant], keep, kept[variant], out[variant])
 
 
 @njit(cache=True)
-def _one(m, x, v, k, c, rest, scalars, n_steps, plastic, crush, occupant, belt, keep, kept, out):
+def _one(m, x, v, k, c, rest, scalars, n_steps, plastic, crush, occupant, belt, contact, keep, kept, out):
     """Run one variant from (x, v) for n_steps, writing METRICS (then the divergence time,
     NaN if none) into `out`, and with `keep` each sample's front and rear accelerations
     and rear velocity into kept[j]. scalars: (k_w, c_w, dt, length, bonded, chain mass);
-    the occupant, if any, is the last entry of x."""
+    the occupant, if any, is the last entry of x; contact: forces.contact_rows (the wall's
+    law and the stack-up contact, their stored energy K delta^(n+1) / (n+1) and the rest of
+    their work booked as dissipated, as metrics.energies)."""
     kw, cw, dt, length, bonded, total_mass = scalars[0], scalars[1], scalars[2], scalars[3], scalars[4] > 0, scalars[5]
     n_all = x.shape[0]
     n = n_all - 1 if occupant else n_all  # the chain's masses
@@ -137,9 +153,13 @@ def _one(m, x, v, k, c, rest, scalars, n_steps, plastic, crush, occupant, belt, 
     travel0 = x[o] - x[anchor]
     peak, peak_j, max_pen, max_crush, max_short, max_front_a = -np.inf, 0, 0.0, 0.0, 0.0, -np.inf
     ke0, ke, work, plastic_work, impulse, max_error, rebound, com0 = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
-    max_occ_a, max_travel, max_belt, set_sum = -np.inf, 0.0, 0.0, 0.0
+    max_occ_a, max_travel, max_belt, set_sum, stack_energy = -np.inf, 0.0, 0.0, 0.0, 0.0
     prev_power, prev_wall = 0.0, 0.0
     diverged = np.nan
+    wall_law, stack = contact[0], contact[1]
+    law_wall = wall_law[CODE] != 0.0 and not bonded
+    wall_n, stack_n = wall_law[EXPONENT], stack[EXPONENT]
+    shortest = np.inf
     for j in range(n_steps + 1):
         # semi_implicit_euler's forces, with the sample's energies in the same pass.
         ke, com, spring, power, plastic_power = 0.0, 0.0, 0.0, 0.0, 0.0
@@ -172,17 +192,22 @@ def _one(m, x, v, k, c, rest, scalars, n_steps, plastic, crush, occupant, belt, 
             else:
                 f = k[i] * s + c[i] * dv
                 spring += k[i] * s * s
+            length_i = x[i + 1] - x[i]
+            shortest = min(shortest, length_i)
+            delta = stack[MIN_FRACTION] * rest[i] - length_i
+            if delta > 0.0:  # forces.stackup_force
+                push = contact_force(stack, delta, -dv)
+                f -= push
+                elastic = stack[STIFF] * (delta if stack_n == 1.0 else delta ** stack_n)
+                stack_energy += elastic * delta / (stack_n + 1.0)
+                power += (push - elastic) * -dv
             a[i] += f
             a[i + 1] -= f
             power += c[i] * dv * dv
         spring *= 0.5
-        wall = 0.0
-        if bonded:
-            wall = -kw * x[0] - cw * v[0]
-        elif x[0] < 0.0:
-            wall = -kw * x[0] - cw * v[0]
-            if wall < 0.0:
-                wall = 0.0
+        spring += stack_energy
+        stack_energy = 0.0
+        wall = wall_law_force(x[0], v[0], kw, cw, bonded, contact)
         a[0] += wall
         tension_b = 0.0
         if occupant:
@@ -205,7 +230,12 @@ def _one(m, x, v, k, c, rest, scalars, n_steps, plastic, crush, occupant, belt, 
         if keep:
             kept[j, 0], kept[j, 1], kept[j, 2] = a[0], a[n - 1], v[n - 1]
         penetration = -x[0] if bonded or x[0] < 0.0 else 0.0
-        if cw > 0.0:  # the damper's part of the wall force, F - k_w p (metrics.energies)
+        wall_energy = 0.5 * kw * penetration * penetration
+        if law_wall:  # F - K p^n is the law's damper (metrics.energies)
+            elastic = kw * (penetration if wall_n == 1.0 else penetration ** wall_n)
+            wall_energy = elastic * penetration / (wall_n + 1.0)
+            power += -(wall - elastic) * v[0]
+        elif cw > 0.0:  # the damper's part of the wall force, F - k_w p (metrics.energies)
             power += -(wall - kw * penetration) * v[0]
         if j == 0:
             ke0, com0 = ke, com
@@ -214,7 +244,7 @@ def _one(m, x, v, k, c, rest, scalars, n_steps, plastic, crush, occupant, belt, 
             impulse += 0.5 * (prev_wall + wall) * dt
             plastic_work += plastic_power
         prev_power, prev_wall = power, wall
-        stored = ke + spring + 0.5 * kw * penetration * penetration
+        stored = ke + spring + wall_energy
         max_error = max(max_error, abs(stored + work + plastic_work - ke0))
         if not np.isfinite(stored) or stored > DIVERGED * ke0:
             diverged = j * dt
@@ -257,7 +287,8 @@ def _one(m, x, v, k, c, rest, scalars, n_steps, plastic, crush, occupant, belt, 
     out[15] = 100.0 * plastic_work / ke0
     out[16] = rebound
     out[17] = rebound / abs(com0)
-    out[18] = max_occ_a / STANDARD_GRAVITY
-    out[19] = max_travel * 1e3
-    out[20] = max_belt / 1e3
-    out[21] = diverged
+    out[18] = shortest * 1e3
+    out[19] = max_occ_a / STANDARD_GRAVITY
+    out[20] = max_travel * 1e3
+    out[21] = max_belt / 1e3
+    out[22] = diverged

@@ -23,7 +23,7 @@ import numba
 import numpy as np
 
 from .integrators.forces import accelerations, parameters
-from .model import Model, damping_matrix, natural_frequencies, stiffness_matrix
+from .model import Model, ModelError, damping_matrix, natural_frequencies, stiffness_matrix
 from .trajectory import Trajectory
 
 
@@ -112,13 +112,21 @@ def solve_exact(model: Model, times: np.ndarray | None = None) -> Trajectory:
 
     if not model.is_linear:
         raise ValueError("the exact solution covers linear models only; this one has "
-                         + ("elastic-plastic springs" if model.has_crush else "an occupant on a belt"))
+                         + ("elastic-plastic springs" if model.has_crush else "an occupant on a belt"
+                            if model.occupant is not None else f"a {model.wall_law} wall"))
     if times is None:
         times = np.arange(model.n_steps + 1) * model.step
     times = np.asarray(times, dtype=float)
     Z = propagate(model, times)
     n = model.n
     x, v = model.x0 + Z[:, :n], np.ascontiguousarray(Z[:, n:2 * n])
+    if n > 1:
+        short = np.diff(x, axis=1) - model.min_lengths
+        if (short < 0).any():
+            j, i = np.unravel_index(int(np.argmin(short)), short.shape)
+            raise ModelError("--method", f"the exact solution has no stack-up contact, and segment {i} reaches "
+                             f"{(short[j, i] + model.min_lengths[i]) * 1e3:.4g} mm at {times[j]:.4g} s, below its "
+                             f"minimum {model.min_lengths[i] * 1e3:.4g} mm; use --method continuous")
     a = np.empty_like(v)
     force = np.empty(len(times))
     args = parameters(model)

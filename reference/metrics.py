@@ -42,6 +42,9 @@ DEFINITIONS: dict[str, tuple[str, str]] = {
     "rebound_velocity_m_per_s": ("m/s", "largest centre-of-mass velocity away from the wall over the run "
                                  "(0 if the car never moves back)"),
     "coefficient_of_restitution": ("-", "rebound velocity / the centre of mass's initial speed"),
+    "min_segment_length_mm": ("mm", "shortest distance between neighbouring masses over the run (< 0: a pair "
+                              "has passed each other; the stack-up contact acts below stackup.min_length x the "
+                              "rest length); null with one mass"),
     "peak_occupant_deceleration_g": ("g", "largest deceleration of the occupant (acceleration away from "
                                      "the wall) / 9.80665; null without an occupant"),
     "occupant_travel_mm": ("mm", "largest forward travel of the occupant relative to its anchor mass; "
@@ -85,11 +88,19 @@ class Energies:
 
 def wall_force(model: Model, x_front: np.ndarray, v_front: np.ndarray) -> np.ndarray:
     """The wall's force on the front mass, N, at sampled front positions (m) and velocities
-    (m/s): k_w p - c_w v_0 while p = -x_0 > 0, held at >= 0 (the wall only pushes); a bonded
-    wall acts for any x_0, unheld."""
-    penetration = -x_front if model.wall_bonded else np.clip(-x_front, 0.0, None)
-    force = model.wall_stiffness * penetration - model.wall_damping * v_front
-    return force if model.wall_bonded else np.where(penetration > 0, np.maximum(force, 0.0), 0.0)
+    (m/s): its law (reference.contact; k_w p - c_w v_0 for kelvin-voigt) while p = -x_0 > 0,
+    held at >= 0 (the wall only pushes); a bonded wall acts for any x_0, unheld."""
+    if model.wall_bonded:
+        return model.wall_stiffness * -x_front - model.wall_damping * v_front
+    return model.wall_contact.force(-x_front, -v_front, model.speed)
+
+
+def stackup_state(model: Model, x: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The stack-up contacts' penetration delta = l_min - (x_{i+1} - x_i) (m), closing rate
+    (m/s) and force (N, >= 0), shape (samples, n - 1)."""
+    delta = model.min_lengths - np.diff(x, axis=1)
+    rate = -np.diff(v, axis=1)
+    return delta, rate, model.stackup_contact.force(delta, rate, model.speed)
 
 
 def _work(power: np.ndarray, t: np.ndarray) -> np.ndarray:
@@ -114,12 +125,20 @@ def energies(model: Model, traj: Trajectory) -> Energies:
         # The damper's part of the held tension, T - k e: c e' while the belt pulls, -k e once
         # the tension is held at 0 (the spring's energy is then lost, not stored).
         work = work + _work(np.where(e > 0, (tension - o.stiffness * e) * rate, 0.0), traj.t)
-    if model.wall_damping:  # the damper's part of the held wall force, F - k_w p
+    wall = model.wall_contact
+    if wall.dissipates:  # the damper's part of the held wall force, F - k_w p^n
         v0 = traj.v[:, 0]
-        damper = wall_force(model, traj.x[:, 0], v0) - model.wall_stiffness * penetration
+        damper = wall_force(model, traj.x[:, 0], v0) - (model.wall_stiffness * penetration if model.wall_bonded
+                                                         else wall.elastic_force(penetration))
         work = work + _work(-damper * v0, traj.t)
-    return Energies(kinetic=kinetic, spring=spring, wall=0.5 * model.wall_stiffness * penetration**2,
-                    damper_work=work, plastic_work=plastic, sets=sets)
+    if model.n > 1:  # the stack-up contacts: elastic energy stored, the rest of their work lost
+        delta, rate, force = stackup_state(model, traj.x, traj.v)
+        law = model.stackup_contact
+        spring = spring + np.sum(law.elastic_energy(delta), axis=1)
+        if law.dissipates:
+            work = work + _work(np.sum((force - law.elastic_force(delta)) * rate, axis=1), traj.t)
+    stored = 0.5 * model.wall_stiffness * penetration**2 if model.wall_bonded else wall.elastic_energy(penetration)
+    return Energies(kinetic=kinetic, spring=spring, wall=stored, damper_work=work, plastic_work=plastic, sets=sets)
 
 
 def belt_state(model: Model, traj: Trajectory) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -206,6 +225,7 @@ def compute_with_notes(model: Model, traj: Trajectory, names=None) -> tuple[dict
         "final_com_velocity_m_per_s": float(traj.v[-1] @ model.mass) / model.total_mass,
         "rebound_velocity_m_per_s": rebound,
         "coefficient_of_restitution": rebound / abs(float(com[0])),
+        "min_segment_length_mm": float(np.min(np.diff(traj.x, axis=1))) * 1e3 if model.n > 1 else None,
         **occupant_metrics(model, traj),
     }
     if names is None or set(names) & set(_ENERGETIC):  # the energies replay the plastic sets: costly
@@ -232,6 +252,8 @@ def compute_with_notes(model: Model, traj: Trajectory, names=None) -> tuple[dict
     if model.occupant is None:
         for key in ("peak_occupant_deceleration_g", "occupant_travel_mm", "belt_peak_force_kN"):
             notes[key] = "no occupant in this scenario"
+    if model.n == 1:
+        notes["min_segment_length_mm"] = "one mass: no segment"
     keys = [key for key in DEFINITIONS if key in values] if names is None else names
     return ({key: (None if values[key] is None else float(values[key])) for key in keys},
             {key: why for key, why in notes.items() if key in keys})

@@ -10,15 +10,23 @@ Forces (N), for spring i between masses i and i+1 with rest length l_i:
           wall pushes, never pulls; c_w is the scenario's wall.damping, default 0)
     wall_bonded (studies only, never in a scenario file): the wall spring acts both ways,
           F_w = k_w (-x_0) - c_w v_0 for any x_0, which makes the model linear
+    wall_law: the wall's contact law (reference.contact; the line above is kelvin-voigt's),
+          with wall_restitution and wall_exponent (k_w then in N/m^n)
+    stack-up: segment i may not shorten below min_length l_i; past it the stack-up law
+          (reference.contact; by default a linear spring: stackup_contact) pushes its two
+          masses apart
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from functools import lru_cache
 
 import numpy as np
+
+from .contact import KELVIN_VOIGT, MIN_LENGTH_FRACTION, ContactLaw
 
 STANDARD_GRAVITY = 9.80665  # m/s^2, the g of "deceleration in g"
 
@@ -77,6 +85,13 @@ class Model:
     wall_bonded: bool = False
     occupant: Occupant | None = None
     description: str = field(default="", compare=False)
+    wall_law: str = KELVIN_VOIGT
+    wall_restitution: float | None = None
+    wall_exponent: float = 1.0
+    # Of each segment's rest length: the stack-up contact's. None (studies only, never in a
+    # scenario file): no stack-up contact, the chain's linear model for its stability limit.
+    min_length: float | None = MIN_LENGTH_FRACTION
+    stackup: ContactLaw | None = None  # the stack-up contact's law; None: see stackup_contact
 
     def __post_init__(self) -> None:
         n = len(self.masses)
@@ -115,6 +130,18 @@ class Model:
         _stiffness("wall.stiffness", self.wall_stiffness)
         _non_negative("wall.gap", self.gap, "m")
         _damping("wall.damping", self.wall_damping)
+        for where, law in (("wall", self.wall_contact), ("stackup", self.stackup)):
+            problem = None if law is None else law.problem(where)
+            if problem:
+                raise ModelError(*problem)
+        if self.stackup is not None and self.stackup.stiffness is not None:
+            _stiffness("stackup.stiffness", self.stackup.stiffness)
+            _damping("stackup.damping", self.stackup.damping)
+        _check(self.min_length is None or (math.isfinite(self.min_length) and 0 <= self.min_length < 1),
+               "stackup.min_length",
+               f"must be >= 0 and < 1 (a fraction of each segment's rest length), got {self.min_length!r}")
+        _check(not self.wall_bonded or self.wall_law == KELVIN_VOIGT, "wall.law",
+               "a bonded wall is kelvin-voigt's linear spring")
         _positive("time.duration", self.duration, "s")
         _positive("time.step", self.step, "s")
         _check(self.step <= self.duration, "time.step",
@@ -132,9 +159,48 @@ class Model:
 
     @property
     def is_linear(self) -> bool:
-        """No elastic-plastic spring and no occupant: piecewise linear in the wall alone (the
-        exact solution applies)."""
-        return not self.has_crush and self.occupant is None
+        """No elastic-plastic spring, no occupant, a Kelvin-Voigt wall: piecewise linear in the
+        wall alone (the exact solution applies while no segment reaches its stack-up length)."""
+        return not self.has_crush and self.occupant is None and self.wall_law == KELVIN_VOIGT
+
+    @property
+    def wall_contact(self) -> ContactLaw:
+        """The wall's contact law."""
+        return ContactLaw(self.wall_law, self.wall_stiffness, self.wall_damping, self.wall_restitution,
+                          self.wall_exponent)
+
+    @property
+    def stackup_contact(self) -> ContactLaw:
+        """The stack-up contact's law: the scenario's, by default an undamped linear spring,
+        and by default as stiff as holding the whole kinetic energy within the stack-up
+        length d takes, K = (n + 1) KE_0 / d^(n+1) (d: min_length, or if that is 0
+        MIN_LENGTH_FRACTION, x the shortest rest length). So no pair of neighbours can pass
+        each other, whatever the springs."""
+        law = self.stackup if self.stackup is not None else ContactLaw(KELVIN_VOIGT, None)
+        if law.stiffness is not None:
+            return law
+        if self.n < 2:  # no segment: nothing for it to act on
+            return dataclasses.replace(law, stiffness=0.0)
+        d = (self.min_length or MIN_LENGTH_FRACTION) * float(np.min(self.rest_lengths))
+        n = law.exponent
+        return dataclasses.replace(law, stiffness=(n + 1.0) * self.initial_kinetic_energy / d ** (n + 1.0))
+
+    @property
+    def min_lengths(self) -> np.ndarray:
+        """Each segment's stack-up length, m: min_length x its rest length (-inf without one)."""
+        return np.full(self.n - 1, -np.inf) if self.min_length is None else self.min_length * self.rest_lengths
+
+    @property
+    def wall_tangent_stiffness(self) -> float:
+        """The wall's largest tangent stiffness dF/d delta, N/m, without its damping: k_w for
+        n = 1; else n K d^(n-1) at the penetration d that would hold the whole kinetic energy,
+        K d^(n+1) / (n+1) = KE_0 (an upper bound on the penetration, so for n > 1 on the
+        tangent; for n < 1 the tangent is infinite at first touch and this is its value at d)."""
+        n = self.wall_exponent
+        if n == 1.0:
+            return self.wall_stiffness
+        d = ((n + 1.0) * self.initial_kinetic_energy / self.wall_stiffness) ** (1.0 / (n + 1.0))
+        return n * self.wall_stiffness * d ** (n - 1.0)
 
     @property
     def n(self) -> int:
@@ -198,7 +264,7 @@ def stiffness_matrix(model: Model, wall: bool = True) -> np.ndarray:
         K[i, i + 1] -= k
         K[i + 1, i] -= k
     if wall:
-        K[0, 0] += model.wall_stiffness
+        K[0, 0] += model.wall_tangent_stiffness
     return K
 
 
@@ -222,6 +288,11 @@ def natural_frequencies(model: Model, wall: bool = True) -> np.ndarray:
 
 def stable_step(model: Model) -> float:
     """Stability limit of semi-implicit Euler, s: 2 / omega_max, the wall spring included.
+
+    The stack-up contacts are not: they are a guard that acts only once a segment has lost
+    1 - min_length of its length, outside a model's working range. Where one engages in a run
+    at a step near this limit, its stiffness can make the run diverge, which the divergence
+    check after the run reports.
 
     This is the undamped limit; the seed's light damping lowers the true one by under 1 %,
     which the divergence check after a run catches.

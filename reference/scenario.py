@@ -25,6 +25,17 @@ The schema (an interface: extend it, don't rename it):
     damping = 0.0                 # N s/m >= 0, contact damping: F = max(0, k p - c v_front)
                                   #   while in contact; optional, default 0
     gap = 0.0                     # m, >= 0; optional, default 0
+    law = "kelvin-voigt"          # optional: kelvin-voigt (the line above), hertz, hunt-crossley,
+                                  #   lankarani-nikravesh, gonthier, flores (reference.contact)
+    restitution = 0.5             # e: the hunt-crossley family's (and only theirs); [0, 1], (0, 1]
+                                  #   for gonthier and flores
+    exponent = 1.0                # n > 0 (stiffness then N/m^n); default 1, hertz's 1.5;
+                                  #   kelvin-voigt's must be 1
+    [stackup]                     # optional: the contact between neighbouring masses
+    min_length = 0.1              # fraction of each segment's rest length it cannot shorten past, in [0, 1)
+    law = "kelvin-voigt"          # and stiffness, damping, restitution, exponent as in [wall]; left
+                                  #   out: kelvin-voigt, undamped, stiff enough to hold the whole kinetic
+                                  #   energy within the stack-up length (Model.stackup_contact)
     [time]
     duration = 0.15               # s
     step = 1.0e-5                 # s
@@ -40,6 +51,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from .contact import HERTZ, KELVIN_VOIGT, ContactLaw
 from .crush import CrushLaw
 from .model import MAX_CELLS, Model, ModelError, Occupant
 
@@ -60,7 +72,9 @@ _SCHEMA: dict[str, Any] = {
                 "stiffness": "segments", "damping": "segments", "crush": "crush"},
     "impact": {"speed": float, "moving": str},
     "occupant": {"mass": float, "anchor": "index", "slack": float, "stiffness": float, "damping": float},
-    "wall": {"stiffness": float, "damping": float, "gap": float},
+    "wall": {"stiffness": float, "damping": float, "gap": float, "law": str, "restitution": float, "exponent": float},
+    "stackup": {"min_length": float, "law": str, "stiffness": float, "damping": float, "restitution": float,
+                "exponent": float},
     "time": {"duration": float, "step": float},
 }
 _EXPECTED = {
@@ -72,7 +86,10 @@ _EXPECTED = {
     "time.duration": "s > 0",
     "time.step": "s > 0",
 }
+_CONTACT_KEYS = ("law", "stiffness", "damping", "restitution", "exponent")
 _OPTIONAL = {"name", "description", "impact.moving", "wall.gap", "wall.damping", "vehicle.total_mass", "vehicle.length",
+             "wall.law", "wall.restitution", "wall.exponent", "stackup.min_length",
+             *(f"stackup.{key}" for key in _CONTACT_KEYS),
              "vehicle.crush", "occupant.mass", "occupant.anchor", "occupant.slack", "occupant.stiffness",
              "occupant.damping"}
 _CRUSH_KEYS = {"segments", "yield_force", "hardening", "compression", "tension"}
@@ -163,6 +180,11 @@ def from_dict(data: dict[str, Any], default_name: str = "scenario") -> Model:
         wall_stiffness=flat["wall.stiffness"],
         wall_damping=flat.get("wall.damping", 0.0),
         gap=flat.get("wall.gap", 0.0),
+        wall_law=flat.get("wall.law", KELVIN_VOIGT),
+        wall_restitution=flat.get("wall.restitution"),
+        wall_exponent=flat.get("wall.exponent", _default_exponent(flat.get("wall.law", KELVIN_VOIGT))),
+        min_length=flat.get("stackup.min_length", Model.min_length),
+        stackup=_stackup(flat),
         duration=flat["time.duration"],
         step=flat["time.step"],
         name=flat.get("name", default_name),
@@ -209,6 +231,21 @@ def _crush_laws(entries: list[dict[str, Any]], stiffness: list[float], n: int) -
     return tuple(laws)
 
 
+def _default_exponent(law: str) -> float:
+    return 1.5 if law == HERTZ else 1.0
+
+
+def _stackup(flat: dict[str, Any]) -> ContactLaw | None:
+    """[stackup]'s law, or None (Model.stackup_contact's default). Keys left out: the law
+    kelvin-voigt, no damping, the law's own exponent, the stiffness Model.stackup_contact's."""
+    given = {key: flat[f"stackup.{key}"] for key in _CONTACT_KEYS if f"stackup.{key}" in flat}
+    if not given:
+        return None
+    law = given.get("law", KELVIN_VOIGT)
+    return ContactLaw(law=law, stiffness=given.get("stiffness"), damping=given.get("damping", 0.0),
+                      restitution=given.get("restitution"), exponent=given.get("exponent", _default_exponent(law)))
+
+
 def _occupant(flat: dict[str, Any], n: int) -> Occupant | None:
     """[occupant]: mass, slack, stiffness required; anchor (default the rear mass) and damping optional."""
     keys = [k for k in flat if k.startswith("occupant.")]
@@ -253,9 +290,23 @@ def to_dict(model: Model) -> dict[str, Any]:
         **extra,
         "impact": {"speed": model.speed, "moving": model.moving},
         "wall": {"stiffness": model.wall_stiffness, "gap": model.gap,
-                 **({"damping": model.wall_damping} if model.wall_damping else {})},
+                 **({"damping": model.wall_damping} if model.wall_damping else {}),
+                 **({"law": model.wall_law, "exponent": model.wall_exponent} if model.wall_law != KELVIN_VOIGT else {}),
+                 **({"restitution": model.wall_restitution} if model.wall_restitution is not None else {})},
+        **_stackup_table(model),
         "time": {"duration": model.duration, "step": model.step},
     }
+
+
+def _stackup_table(model: Model) -> dict[str, Any]:
+    table: dict[str, Any] = {} if model.min_length in (Model.min_length, None) else {"min_length": model.min_length}
+    law = model.stackup
+    if law is not None:
+        table.update({"law": law.law, "exponent": law.exponent,
+                      **({"stiffness": law.stiffness} if law.stiffness is not None else {}),
+                      **({"damping": law.damping} if law.damping else {}),
+                      **({"restitution": law.restitution} if law.restitution is not None else {})})
+    return {"stackup": table} if table else {}
 
 
 def to_toml(model: Model) -> str:

@@ -149,7 +149,10 @@ def test_installed_command_exits_2_without_traceback(tmp_path):
 
 def test_bounded_run_above_the_limit_is_unstable_not_a_result(capsys, write_scenario, tmp_path):
     # 1.05 x the limit: the one-sided wall keeps the seed bounded, yet its energy passes KE_0.
-    path = write_scenario({"step = 1.0e-5": "step = 0.0083", "duration = 0.15": "duration = 0.5"})
+    # The stack-up contacts as soft as the springs (their default, stiff enough to hold the whole
+    # kinetic energy, engages in the growing mode and the run diverges: tests/test_reference.py).
+    path = write_scenario({"step = 1.0e-5": "step = 0.0083", "duration = 0.15": "duration = 0.5",
+                           "[time]": "[stackup]\nstiffness = 8.0e5\n\n[time]"})
     code, stdout, _ = run(capsys, "run", str(path), "--engines", "reference", "--out", str(tmp_path / "out"),
                           "--allow-unstable")
     entry = json.loads((tmp_path / "out" / "results.json").read_text())["runs"]["reference"]

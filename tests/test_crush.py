@@ -66,7 +66,7 @@ def test_energy_balance_with_plastic_work_within_the_linear_bound():
     power = np.abs(np.einsum("ij,ij,j->i", traj.v, traj.a, m.mass))
     bound = 100 * 1.5 * (m.step / 2) * power.max() / m.initial_kinetic_energy
     assert 0 < got["energy_balance_error_pct"] <= bound
-    assert got["energy_plastic_pct"] > 30 and got["permanent_crush_mm"] > 300  # measured 36.8 %, 447 mm
+    assert got["energy_plastic_pct"] > 30 and got["permanent_crush_mm"] > 300  # measured 38.9 %, 482 mm
 
 
 @pytest.mark.parametrize("method", ["rk4", "newmark", "velocity-verlet"])

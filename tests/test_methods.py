@@ -150,6 +150,10 @@ def test_converge_command_writes_the_study(tmp_path, capsys):
     assert entry["order"] == pytest.approx(1, abs=0.1)  # the seed's method: first order in the peak force
     assert set(doc["contact_free"]["runs"]) == {"reference", "reference:rk4"}
     assert (tmp_path / "methods.html").stat().st_size > 100_000 and (tmp_path / "stability.json").exists()
+    page = (tmp_path / "methods.html").read_text()  # the contact laws: table, restitution, loops at e = 0.5
+    assert '<h2 id="contact-laws">' in page and page.count("<code>gonthier</code>") == 5
+    assert "methods_restitution.png" in page and "methods_contact_loops.png" in page
+    assert (tmp_path / "methods_contact_loops.png").stat().st_size > 10_000
     err = capsys.readouterr().err
     assert "[1/12] reference dt=1e-05 s" in err  # progress while it runs
 
@@ -206,11 +210,15 @@ def _tension_plastic():
     law = reference.crush.CrushLaw(compression=((0.01, 8000.0), (0.05, 12000.0), (0.4, 14000.0)),
                                    tension=((0.01, 8000.0), (1.0, 8000.0)))
     m = model("seed")
-    return dataclasses.replace(m, stiffness=(8e5,) * (m.n - 1), crush=(law,) * (m.n - 1), name="tension-plastic")
+    # No stack-up contact (min_length None): this soft car crushes onto it, and its stiffness
+    # (2.5e8 N/m) amplifies the two paths' rounding past the bound below. The contact's own
+    # code path is held to the bit on a linear chain ("soft-stackup").
+    return dataclasses.replace(m, stiffness=(8e5,) * (m.n - 1), crush=(law,) * (m.n - 1), name="tension-plastic",
+                               min_length=None)
 
 
 @pytest.mark.parametrize("case", ["seed", "damped-wall", "bonded", "seed-occupant", "seed-plastic", "kamal-like",
-                                  "tension-plastic"])
+                                  "tension-plastic", "soft-stackup", "hunt-crossley"])
 def test_seed_method_writes_out_the_shared_forces(case):
     # semi_implicit_euler has the force code written out in its loop; it must be the
     # shared code's step: to the bit on a linear model, and on a plastic one to rounding
@@ -218,7 +226,10 @@ def test_seed_method_writes_out_the_shared_forces(case):
     # k_e (d - p) evaluated again with it): 1e-12 of each history's range.
     seed = model("seed")
     m = {"damped-wall": dataclasses.replace(seed, wall_damping=2e4), "bonded": dataclasses.replace(seed, wall_bonded=True),
-         "tension-plastic": _tension_plastic()}.get(case) or model(case)
+         "tension-plastic": _tension_plastic(),
+         "soft-stackup": dataclasses.replace(seed, stiffness=(8e3,) * (seed.n - 1)),  # engages the stack-up
+         "hunt-crossley": dataclasses.replace(seed, wall_law="hunt-crossley", wall_restitution=0.5,
+                                              wall_exponent=1.5, wall_stiffness=2e7)}.get(case) or model(case)
     traj = reference.solve(m)
     n = m.n
     X, V, A, W = _commit_then_accelerations(m)
@@ -234,3 +245,5 @@ def test_seed_method_writes_out_the_shared_forces(case):
             assert np.array_equal(got[name], want[name]), name
     if m.has_crush:  # the sets moved: the comparison is not of two elastic runs
         assert reference.metrics.permanent_sets(m, traj)[0].max() > 1e-3
+    if case == "soft-stackup":  # and the stack-up contact acted
+        assert reference.compute(m, traj)["min_segment_length_mm"] < 1e3 * m.min_lengths[0]

@@ -8,6 +8,7 @@ import pytest
 from conftest import ONE_MASS, metrics, model, trajectory
 
 from crashval import reference
+from crashval.reference.contact import ContactLaw
 
 
 def test_one_mass_on_the_wall_spring_is_a_half_sine_pulse():
@@ -122,7 +123,9 @@ def test_run_past_the_stability_limit_is_detected_as_divergence():
     # Just past the limit the seed stays bounded: the wall spring that sets omega_max acts
     # only in contact, and the growing mode throws the front mass off the wall. Its energy
     # still rises well above KE_0, which a passive model cannot do.
-    bounded = dataclasses.replace(m, step=1.05 * limit)
+    # (The stack-up contacts are made as soft as the springs: at the default, stiff enough
+    # to hold the whole kinetic energy, they engage in the growing mode and diverge too.)
+    bounded = dataclasses.replace(m, step=1.05 * limit, stackup=ContactLaw("kelvin-voigt", 8e5))
     traj = reference.solve(bounded)
     assert reference.divergence_time(bounded, traj) is None
     assert reference.max_energy_ratio(bounded, traj) > 2

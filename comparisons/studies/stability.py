@@ -71,7 +71,7 @@ def linear_cases(model: Model) -> dict[str, Model]:
     # absolute positions keep their rounding far below the finite differences of G.
     # The occupant's belt is one-sided like the wall and far softer than the chain; the
     # stability limit crashval enforces (reference.stable_step) is the chain's, so is this.
-    model = dataclasses.replace(model, occupant=None)
+    model = dataclasses.replace(model, occupant=None, min_length=None)  # linear: no stack-up contact
     return {"bonded wall": dataclasses.replace(model, wall_bonded=True, gap=0.0),
             "free chain": dataclasses.replace(model, gap=1e3, moving="front")}
 

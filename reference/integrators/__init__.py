@@ -7,7 +7,8 @@ STABILITY_AS. `solve` allocates the histories and wraps them in a Trajectory.
 Method names: semi-implicit-euler (the seed's), forward-euler, velocity-verlet,
 velocity-verlet-half-step (Exudyn's scheme), rk4, newmark, generalized-alpha
 (rho_inf 0.9) and generalized-alpha-rhoR for another rho_inf R in [0, 1]; and "exact", the
-exact solution (reference.exact) sampled at the same times.
+exact solution (reference.exact) sampled at the same times; and "continuous", the
+event-located DOP853 solve (reference.continuous), the truth where no exact solution exists.
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+from ..continuous import solve_continuous
 from ..crush import COUNT_T
 from ..exact import solve_exact
 from ..model import Model
@@ -32,7 +34,7 @@ from . import (
 from .forces import initial_state, parameters
 from .velocity_verlet_half_step import staggered_start
 
-__all__ = ["DEFAULT_METHOD", "EXACT", "METHODS", "ORDERS", "STABILITY", "check_method", "family", "initial_state",
+__all__ = ["CONTINUOUS", "DEFAULT_METHOD", "EXACT", "METHODS", "ORDERS", "STABILITY", "check_method", "family", "initial_state",
            "integrate", "method_names", "parameters", "solve", "stability", "staggered_start"]
 
 METHODS = {"semi-implicit-euler": semi_implicit_euler, "forward-euler": forward_euler,
@@ -43,16 +45,17 @@ ORDERS = {name: module.ORDER for name, module in METHODS.items()}
 STABILITY = {name: module.STABILITY for name, module in METHODS.items()}
 _RHO = "generalized-alpha-rho"
 EXACT = "exact"  # not an integrator: reference.exact, sampled at the model's step
+CONTINUOUS = "continuous"  # not a fixed-step integrator: reference.continuous (DOP853, events located)
 
 
 def method_names() -> list[str]:
     """Every method name `solve` accepts (a generalized-alpha-rhoR stands for any R)."""
-    return list(METHODS) + [f"{_RHO}R", EXACT]
+    return list(METHODS) + [f"{_RHO}R", EXACT, CONTINUOUS]
 
 
 def check_method(method: str) -> str:
     """`method` if `solve` accepts it; ValueError naming the allowed ones otherwise."""
-    if method in METHODS or method == EXACT:
+    if method in METHODS or method in (EXACT, CONTINUOUS):
         return method
     if method.startswith(_RHO):
         try:
@@ -92,6 +95,8 @@ def solve(model: Model, method: str = DEFAULT_METHOD) -> Trajectory:
     `method = "exact"` gives the exact solution sampled at the same times."""
     if method == EXACT:
         return solve_exact(model)
+    if method == CONTINUOUS:
+        return solve_continuous(model)
     X, V, A, W = integrate(model, method, *initial_state(model), model.n_steps, model.step)
     n = model.n
     occupant = {} if model.occupant is None else {"occupant_x": X[:, n], "occupant_v": V[:, n], "occupant_a": A[:, n]}

@@ -8,6 +8,52 @@ from numba import njit
 from ..crush import COUNT_C, COUNT_T, POINTS, SET, curve_force, pack, tension_column
 from ..model import Model
 
+# The contact laws' rows in the kernels (reference.contact.ContactLaw.row): CODE, STIFF,
+# EXPONENT, DAMPING (c for kelvin-voigt, chi for the hunt-crossley family); `contact` holds
+# the wall's (row 0) and the stack-up contact's (row 1, with its MIN_FRACTION).
+CODE, STIFF, EXPONENT, DAMPING, MIN_FRACTION = 0, 1, 2, 3, 4
+
+
+@njit(cache=True)
+def contact_force(law, delta, rate):
+    """F >= 0 (N) of contact law row `law` at penetration delta > 0 (m) closing at rate
+    (m/s): K delta^n + c rate (code 0), K delta^n (1), K delta^n (1 + chi rate) (2 to 5)."""
+    p = delta if law[EXPONENT] == 1.0 else delta ** law[EXPONENT]
+    f = law[STIFF] * p
+    if law[CODE] == 0.0:
+        f += law[DAMPING] * rate
+    elif law[CODE] >= 2.0:
+        f *= 1.0 + law[DAMPING] * rate
+    return f if f > 0.0 else 0.0
+
+
+@njit(cache=True)
+def contact_tangent(law, delta, rate):
+    """(dF/d delta N/m, dF/d rate N s/m) of contact_force, 0 where it is held at 0."""
+    if contact_force(law, delta, rate) <= 0.0:
+        return 0.0, 0.0
+    n = law[EXPONENT]
+    p = delta if n == 1.0 else delta ** n
+    slope = law[STIFF] if n == 1.0 else n * law[STIFF] * delta ** (n - 1.0)
+    if law[CODE] == 0.0:
+        return slope, law[DAMPING]
+    if law[CODE] == 1.0:
+        return slope, 0.0
+    return slope * (1.0 + law[DAMPING] * rate), law[STIFF] * p * law[DAMPING]
+
+
+@njit(cache=True)
+def wall_law_force(x0, v0, kw, cw, bonded, contact):
+    """The wall's force on the front mass at (x0 m, v0 m/s), N (see accelerations)."""
+    if bonded:
+        return -kw * x0 - cw * v0
+    if x0 < 0.0:
+        if contact is None or contact[0, CODE] == 0.0:
+            wall = -kw * x0 - cw * v0
+            return wall if wall > 0.0 else 0.0
+        return contact_force(contact[0], -x0, -v0)
+    return 0.0
+
 
 @njit(cache=True)
 def in_contact(x, bonded):
@@ -15,8 +61,52 @@ def in_contact(x, bonded):
     return bonded or x[0] < 0.0
 
 
+@njit(cache=True)
+def stackup_force(law, rest, length, closing):
+    """The stack-up contact's push (N, >= 0) on a segment of rest length `rest` (m) now
+    `length` long, closing at `closing` (m/s): law row `law` past MIN_FRACTION x rest, else
+    0. It joins the segment's spring force as f - push (mass i pushed forward, i + 1 back)."""
+    delta = law[MIN_FRACTION] * rest - length
+    return contact_force(law, delta, closing) if delta > 0.0 else 0.0
+
+
+@njit(cache=True)
+def stackup(x, v, rest, contact, a):
+    """Add the stack-up contacts' forces (N) alone to `a`: segment i shorter than its minimum
+    MIN_FRACTION x rest_i pushes mass i forward and mass i + 1 back (stackup_force)."""
+    if contact is None:
+        return
+    for i in range(rest.shape[0]):
+        push = stackup_force(contact[1], rest[i], x[i + 1] - x[i], v[i] - v[i + 1])
+        a[i] -= push
+        a[i + 1] += push
+
+
+@njit(cache=True)
+def stackup_stretch_forces(stretch, rate, rest, contact, out):
+    """The stack-up contacts' forces, N (> 0 pushing the two masses apart), from each
+    segment's stretch x_{i+1} - x_i - rest_i (m) and its rate (m/s), into `out`: for engines
+    whose coordinates are the stretches. Returns whether any acts."""
+    law = contact[1]
+    acting = False
+    for i in range(rest.shape[0]):
+        delta = law[MIN_FRACTION] * rest[i] - (rest[i] + stretch[i])
+        out[i] = contact_force(law, delta, -rate[i]) if delta > 0.0 else 0.0
+        acting = acting or out[i] > 0.0
+    return acting
+
+
+def without_wall(contact: np.ndarray) -> np.ndarray:
+    """`contact` with the wall's row set to the Kelvin-Voigt code, so that a call with
+    k_w = c_w = 0 leaves the wall out and keeps the stack-up contacts (engines whose
+    contact is their own)."""
+    rows = contact.copy()
+    rows[0, CODE] = 0.0
+    return rows
+
+
 @njit(cache=True, fastmath=False)
-def accelerations(x, v, m, k, c, rest, kw, cw, bonded, crush, belt, a):
+def accelerations(x, v, m, k, c, rest, kw, cw, bonded, crush, belt, contact, a):
     """Write accelerations (m/s^2) of state (x m, v m/s) into `a`; return the wall force, N.
 
     Spring i joins masses i and i+1: f = k_i (x_{i+1} - x_i - rest_i) + c_i (v_{i+1} - v_i),
@@ -26,12 +116,19 @@ def accelerations(x, v, m, k, c, rest, kw, cw, bonded, crush, belt, a):
     committed set (reference.crush) in place of k_i s. With an occupant (belt =
     (anchor, slack, k_b, c_b), the occupant the last entry of x, after the chain's masses):
     e = x_anchor - x_occupant - slack, T = k_b e + c_b e' when e > 0, held at >= 0, +T on the
-    occupant and -T on the anchor.
+    occupant and -T on the anchor. `contact` (parameters; None: the Kelvin-Voigt wall above
+    and no stack-up) holds the wall's law when it is another (reference.contact) and the
+    stack-up contact between neighbours (`stackup`).
     """
     n = x.shape[0]
     for i in range(n):
         a[i] = 0.0
     springs = rest.shape[0]  # the chain's; an occupant, if any, comes after it
+    if contact is None:  # numba prunes the branch that does not apply to the argument's type
+        stack = np.full(5, -1e300)  # no stack-up contact: it never acts
+    else:
+        stack = contact[1]
+    fraction = stack[MIN_FRACTION]
     if crush is not None:  # some spring is elastic-plastic
         tension = tension_column(crush)
         for i in range(springs):
@@ -51,20 +148,20 @@ def accelerations(x, v, m, k, c, rest, kw, cw, bonded, crush, belt, a):
                 f = -held + c[i] * (v[i + 1] - v[i])
             else:
                 f = k[i] * s + c[i] * (v[i + 1] - v[i])
+            delta = fraction * rest[i] - (x[i + 1] - x[i])  # stackup_force, written out
+            if delta > 0.0:
+                f -= contact_force(stack, delta, v[i] - v[i + 1])
             a[i] += f
             a[i + 1] -= f
     else:  # all linear: crush is None, and numba compiles this branch alone
         for i in range(springs):
             f = k[i] * (x[i + 1] - x[i] - rest[i]) + c[i] * (v[i + 1] - v[i])
+            delta = fraction * rest[i] - (x[i + 1] - x[i])
+            if delta > 0.0:
+                f -= contact_force(stack, delta, v[i] - v[i + 1])
             a[i] += f
             a[i + 1] -= f
-    wall = 0.0
-    if bonded:
-        wall = -kw * x[0] - cw * v[0]
-    elif x[0] < 0.0:
-        wall = -kw * x[0] - cw * v[0]
-        if wall < 0.0:
-            wall = 0.0
+    wall = wall_law_force(x[0], v[0], kw, cw, bonded, contact)
     a[0] += wall
     if belt is not None:
         j, o = int(belt[0]), n - 1
@@ -80,13 +177,13 @@ def accelerations(x, v, m, k, c, rest, kw, cw, bonded, crush, belt, a):
 
 
 @njit(cache=True)
-def record(j, x, v, m, k, c, rest, kw, cw, bonded, crush, belt, X, V, A, W):
+def record(j, x, v, m, k, c, rest, kw, cw, bonded, crush, belt, contact, X, V, A, W):
     """Store state j, (x m, v m/s), with its accelerations A[j] and wall force W[j] (the
     forces of that state); return A[j]. For the first and last samples: inside a step loop
     its call costs more than the step (measured 1.4 -> 3.0 ms a seed run)."""
     X[j] = x
     V[j] = v
-    W[j] = accelerations(x, v, m, k, c, rest, kw, cw, bonded, crush, belt, A[j])
+    W[j] = accelerations(x, v, m, k, c, rest, kw, cw, bonded, crush, belt, contact, A[j])
     return A[j]
 
 
@@ -184,6 +281,17 @@ def masses_with_occupant(model: Model) -> np.ndarray:
     return model.mass if model.occupant is None else np.append(model.mass, model.occupant.mass)
 
 
+def contact_rows(model: Model) -> np.ndarray:
+    """`contact` of `accelerations`: the wall's law (row 0) and the stack-up law with its
+    minimum-length fraction (row 1), each as reference.contact.ContactLaw.row, at the car's
+    speed as the laws' impact speed."""
+    rows = np.zeros((2, 5))
+    rows[0, :4] = model.wall_contact.row(model.speed)
+    rows[1, :4] = model.stackup_contact.row(model.speed)
+    rows[1, MIN_FRACTION] = -1e300 if model.min_length is None else model.min_length  # None: never acts
+    return rows
+
+
 def parameters(model: Model) -> tuple:
     """The arrays and scalars `accelerations` takes after (x, v), in its order. The crush
     state (reference.crush.pack; fresh, zero sets at each call) is None for a linear model:
@@ -192,7 +300,8 @@ def parameters(model: Model) -> tuple:
     return (masses_with_occupant(model), np.asarray(model.stiffness, dtype=float),
             np.asarray(model.damping, dtype=float), model.rest_lengths, float(model.wall_stiffness),
             float(model.wall_damping), bool(model.wall_bonded),
-            pack(model.crush, model.n - 1) if model.has_crush else None, belt_parameters(model))
+            pack(model.crush, model.n - 1) if model.has_crush else None, belt_parameters(model),
+            contact_rows(model))
 
 
 def initial_state(model: Model) -> tuple[np.ndarray, np.ndarray]:

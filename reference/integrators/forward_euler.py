@@ -19,7 +19,7 @@ STABILITY = stability.NONE
 
 
 @njit(cache=True)
-def integrate(x, v, dt, n_steps, m, k, c, rest, kw, cw, bonded, crush, belt, X, V, A, W):
+def integrate(x, v, dt, n_steps, m, k, c, rest, kw, cw, bonded, crush, belt, contact, X, V, A, W):
     """Advance (x m, v m/s) n_steps of dt s in place, filling X, V, A (N+1, n) and W (N+1,)."""
     n = x.shape[0]
     for j in range(n_steps):
@@ -28,8 +28,8 @@ def integrate(x, v, dt, n_steps, m, k, c, rest, kw, cw, bonded, crush, belt, X, 
         X[j] = x
         V[j] = v
         a = A[j]
-        W[j] = accelerations(x, v, m, k, c, rest, kw, cw, bonded, crush, belt, a)
+        W[j] = accelerations(x, v, m, k, c, rest, kw, cw, bonded, crush, belt, contact, a)
         for i in range(n):
             x[i] += v[i] * dt
             v[i] += a[i] * dt
-    record(n_steps, x, v, m, k, c, rest, kw, cw, bonded, crush, belt, X, V, A, W)
+    record(n_steps, x, v, m, k, c, rest, kw, cw, bonded, crush, belt, contact, X, V, A, W)

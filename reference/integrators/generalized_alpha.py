@@ -14,6 +14,8 @@ STABILITY = stability.UNCONDITIONAL
 RHO_INF = 0.9  # the default, as Exudyn's generalized-alpha
 
 
-def integrate(x, v, dt, n_steps, m, k, c, rest, kw, cw, bonded, crush, belt, X, V, A, W, rho_inf: float = RHO_INF):
+def integrate(x, v, dt, n_steps, m, k, c, rest, kw, cw, bonded, crush, belt, contact, X, V, A, W,
+              rho_inf: float = RHO_INF):
     """Advance (x m, v m/s) n_steps of dt s in place, filling X, V, A (N+1, n) and W (N+1,)."""
-    integrate_family(x, v, dt, n_steps, m, k, c, rest, kw, cw, bonded, crush, belt, X, V, A, W, *alpha_parameters(rho_inf))
+    integrate_family(x, v, dt, n_steps, m, k, c, rest, kw, cw, bonded, crush, belt, contact, X, V, A, W,
+                     *alpha_parameters(rho_inf))

@@ -12,6 +12,6 @@ ORDER = 2  # nominal, on smooth damped models
 STABILITY = stability.UNCONDITIONAL
 
 
-def integrate(x, v, dt, n_steps, m, k, c, rest, kw, cw, bonded, crush, belt, X, V, A, W):
+def integrate(x, v, dt, n_steps, m, k, c, rest, kw, cw, bonded, crush, belt, contact, X, V, A, W):
     """Advance (x m, v m/s) n_steps of dt s in place, filling X, V, A (N+1, n) and W (N+1,)."""
-    integrate_family(x, v, dt, n_steps, m, k, c, rest, kw, cw, bonded, crush, belt, X, V, A, W, 0.0, 0.0, 0.25, 0.5)
+    integrate_family(x, v, dt, n_steps, m, k, c, rest, kw, cw, bonded, crush, belt, contact, X, V, A, W, 0.0, 0.0, 0.25, 0.5)

@@ -18,7 +18,7 @@ STABILITY = stability.CONDITIONAL
 
 
 @njit(cache=True)
-def integrate(x, v, dt, n_steps, m, k, c, rest, kw, cw, bonded, crush, belt, X, V, A, W):
+def integrate(x, v, dt, n_steps, m, k, c, rest, kw, cw, bonded, crush, belt, contact, X, V, A, W):
     """Advance (x m, v m/s) n_steps of dt s in place, filling X, V, A (N+1, n) and W (N+1,)."""
     n = x.shape[0]
     xs, vs = np.empty(n), np.empty(n)
@@ -31,22 +31,22 @@ def integrate(x, v, dt, n_steps, m, k, c, rest, kw, cw, bonded, crush, belt, X, 
         X[j] = x
         V[j] = v
         a1 = A[j]
-        W[j] = accelerations(x, v, m, k, c, rest, kw, cw, bonded, crush, belt, a1)
+        W[j] = accelerations(x, v, m, k, c, rest, kw, cw, bonded, crush, belt, contact, a1)
         for i in range(n):
             xs[i] = x[i] + h2 * v[i]
             vs[i] = v[i] + h2 * a1[i]
-        accelerations(xs, vs, m, k, c, rest, kw, cw, bonded, crush, belt, a2)
+        accelerations(xs, vs, m, k, c, rest, kw, cw, bonded, crush, belt, contact, a2)
         v2[:] = vs
         for i in range(n):
             xs[i] = x[i] + h2 * v2[i]
             vs[i] = v[i] + h2 * a2[i]
-        accelerations(xs, vs, m, k, c, rest, kw, cw, bonded, crush, belt, a3)
+        accelerations(xs, vs, m, k, c, rest, kw, cw, bonded, crush, belt, contact, a3)
         v3[:] = vs
         for i in range(n):
             xs[i] = x[i] + dt * v3[i]
             vs[i] = v[i] + dt * a3[i]
-        accelerations(xs, vs, m, k, c, rest, kw, cw, bonded, crush, belt, a4)
+        accelerations(xs, vs, m, k, c, rest, kw, cw, bonded, crush, belt, contact, a4)
         for i in range(n):
             x[i] += dt / 6 * (v[i] + 2 * v2[i] + 2 * v3[i] + vs[i])
             v[i] += dt / 6 * (a1[i] + 2 * a2[i] + 2 * a3[i] + a4[i])
-    record(n_steps, x, v, m, k, c, rest, kw, cw, bonded, crush, belt, X, V, A, W)
+    record(n_steps, x, v, m, k, c, rest, kw, cw, bonded, crush, belt, contact, X, V, A, W)

@@ -11,6 +11,7 @@ from numba import njit
 
 from ..crush import COUNT_C, COUNT_T, POINTS, SET, curve_force, tension_column
 from . import stability
+from .forces import CODE, MIN_FRACTION, contact_force
 
 ORDER = 1  # nominal, on smooth damped models
 STABILITY = stability.CONDITIONAL
@@ -18,7 +19,7 @@ TENSION_SPLIT = True  # integrate takes tension_laws (see there); integrators.in
 
 
 @njit(cache=True, nogil=True)  # nogil: callers may run variants in threads (validation.fit)
-def integrate(x, v, dt, n_steps, m, k, c, rest, kw, cw, bonded, crush, belt, X, V, A, W, tension_laws=None):
+def integrate(x, v, dt, n_steps, m, k, c, rest, kw, cw, bonded, crush, belt, contact, X, V, A, W, tension_laws=None):
     """Advance (x m, v m/s) n_steps of dt s in place, filling X, V, A (N+1, n) and W (N+1,).
 
     The forces are forces.accelerations written out in the step loop, operation for
@@ -41,6 +42,9 @@ def integrate(x, v, dt, n_steps, m, k, c, rest, kw, cw, bonded, crush, belt, X, 
     tension = 0
     if crush is not None:
         tension = tension_column(crush)
+    stack, wall_row = contact[1], contact[0]  # the rows bound once
+    fraction = stack[MIN_FRACTION]
+    law_wall = wall_row[CODE] != 0.0
     for j in range(n_steps + 1):
         X[j] = x
         V[j] = v
@@ -76,20 +80,29 @@ def integrate(x, v, dt, n_steps, m, k, c, rest, kw, cw, bonded, crush, belt, X, 
                     f = -held + c[i] * (v[i + 1] - v[i])
                 else:
                     f = k[i] * s + c[i] * (v[i + 1] - v[i])
+                delta = fraction * rest[i] - (x[i + 1] - x[i])  # forces.stackup_force, written out
+                if delta > 0.0:
+                    f -= contact_force(stack, delta, v[i] - v[i + 1])
                 a[i] += f
                 a[i + 1] -= f
         else:
             for i in range(springs):
                 f = k[i] * (x[i + 1] - x[i] - rest[i]) + c[i] * (v[i + 1] - v[i])
+                delta = fraction * rest[i] - (x[i + 1] - x[i])
+                if delta > 0.0:
+                    f -= contact_force(stack, delta, v[i] - v[i + 1])
                 a[i] += f
                 a[i + 1] -= f
         wall = 0.0
         if bonded:
             wall = -kw * x[0] - cw * v[0]
         elif x[0] < 0.0:
-            wall = -kw * x[0] - cw * v[0]
-            if wall < 0.0:
-                wall = 0.0
+            if law_wall:
+                wall = contact_force(wall_row, -x[0], -v[0])
+            else:
+                wall = -kw * x[0] - cw * v[0]
+                if wall < 0.0:
+                    wall = 0.0
         a[0] += wall
         if belt is not None:
             b, o = int(belt[0]), n - 1

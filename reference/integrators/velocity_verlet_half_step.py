@@ -30,10 +30,10 @@ STABILITY_AS = "semi-implicit-euler"
 
 
 @njit(cache=True)
-def integrate(x, v, dt, n_steps, m, k, c, rest, kw, cw, bonded, crush, belt, X, V, A, W):
+def integrate(x, v, dt, n_steps, m, k, c, rest, kw, cw, bonded, crush, belt, contact, X, V, A, W):
     """Advance (x m, v m/s) n_steps of dt s in place, filling X, V, A (N+1, n) and W (N+1,)."""
     n = x.shape[0]
-    record(0, x, v, m, k, c, rest, kw, cw, bonded, crush, belt, X, V, A, W)
+    record(0, x, v, m, k, c, rest, kw, cw, bonded, crush, belt, contact, X, V, A, W)
     for j in range(n_steps):
         commit(x, k, rest, crush)  # the permanent sets, once a step, from its start
         a = A[j]
@@ -41,7 +41,7 @@ def integrate(x, v, dt, n_steps, m, k, c, rest, kw, cw, bonded, crush, belt, X, 
             v[i] += 0.5 * dt * a[i]
             x[i] += dt * v[i]
         a = A[j + 1]
-        W[j + 1] = accelerations(x, v, m, k, c, rest, kw, cw, bonded, crush, belt, a)
+        W[j + 1] = accelerations(x, v, m, k, c, rest, kw, cw, bonded, crush, belt, contact, a)
         for i in range(n):
             v[i] += 0.5 * dt * a[i]
         X[j + 1] = x
