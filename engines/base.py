@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from crashval.reference import Model, Trajectory, compute, solve
+from crashval.reference.contact import KELVIN_VOIGT, closest_kelvin_voigt
 
 IDENTICAL, MECHANISM, DISCRETISATION = "identical", "mechanism", "discretisation"
 
@@ -136,3 +137,23 @@ SAME_EQUATIONS = Basis(IDENTICAL, "same discrete equations as the reference's se
 ANOTHER_METHOD = Basis(DISCRETISATION, "another method for the same continuous model: may differ by "
                        "the reference's own discretisation error (Richardson estimate from dt and dt/2), x2",
                        _richardson, 2.0)
+
+
+def linear_wall(model: Model, engine: str) -> tuple[Model, str]:
+    """(the model an engine whose native contact is a linear spring-damper runs, and the
+    sentence its settings say): `model` itself for a Kelvin-Voigt wall; for another law the
+    closest Kelvin-Voigt wall (reference.contact.closest_kelvin_voigt, for the front mass at
+    the car's speed), the stack-up law kept as it was."""
+    law = model.wall_contact
+    if law.law == KELVIN_VOIGT or model.wall_bonded:
+        return model, ""
+    k, c = closest_kelvin_voigt(law, float(model.masses[0]), model.speed)
+    m0 = float(model.masses[0])
+    zeta = c / (2.0 * (k * m0) ** 0.5)
+    closest = dataclasses.replace(model, wall_law=KELVIN_VOIGT, wall_stiffness=k, wall_damping=c,
+                                  wall_restitution=None, wall_exponent=1.0, stackup=model.stackup_contact)
+    return closest, (f"{engine}'s contact is a linear spring-damper and cannot express the {law.law} wall "
+                     f"({law.describe()}); it ran the closest: k {k:.6g} N/m (the law's secant stiffness at the "
+                     f"front mass's undamped peak penetration), c {c:.6g} N s/m (damping ratio {zeta:.4g}, the "
+                     f"law's effective restitution for the front mass); the difference is measured against the "
+                     f"reference's {law.law} wall")

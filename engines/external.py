@@ -103,16 +103,30 @@ def scenario_json(model: Model) -> dict[str, Any]:
         "wall_bonded": bool(model.wall_bonded), "gap_m": float(model.gap),
         "step_s": float(model.step), "n_steps": int(model.n_steps), "duration_s": float(model.duration),
         "crush": crush,
+        "wall_law": _law_json(model.wall_contact, model.speed),
+        "stackup": {**_law_json(model.stackup_contact, model.speed),
+                    "min_lengths_m": [max(float(x), -1e300) for x in model.min_lengths]},
         "occupant": None if o is None else {"mass_kg": o.mass, "anchor": o.anchor, "slack_m": o.slack,
                                             "belt_stiffness_N_per_m": o.stiffness, "belt_damping_N_s_per_m": o.damping},
         "forces": ["spring i joins masses i and i+1: f = k_i (x_{i+1} - x_i - rest_i) + c_i (v_{i+1} - v_i), "
                    "+f on mass i, -f on mass i+1 (crush[i], when given, holds k_i s to its curves: README)",
                    "wall on mass 0: F = max(0, k_w p - c_w v_0) for penetration p = -x_0 > 0, else 0 "
-                   "(a bonded wall: F = -k_w x_0 - c_w v_0 always)"],
+                   "(a bonded wall: F = -k_w x_0 - c_w v_0 always); with wall_law's code != 0, the law's F instead",
+                   "a contact law of penetration p > 0 closing at rate r: F = max(0, K p^n + c r) (code 0, "
+                   "kelvin-voigt), K p^n (1, hertz), K p^n (1 + chi r) (2 to 5, the hunt-crossley family); 0 for p <= 0",
+                   "stack-up: segment i with p_i = min_lengths_m[i] - (x_{i+1} - x_i) > 0, r_i = v_i - v_{i+1}: the "
+                   "stackup law's F on mass i forward (-F) and on mass i+1 back (+F), after the springs"],
         "method": "the seed's semi-implicit Euler: a_j = F(x_j, v_j) / m; v_{j+1} = v_j + a_j dt; "
                   "x_{j+1} = x_j + v_{j+1} dt",
         "csv_columns": columns(model),
     }
+
+
+def _law_json(law, impact_speed: float) -> dict[str, Any]:
+    code, k, n, d = (float(x) for x in law.row(impact_speed))
+    return {"law": law.law, "code": int(code), "stiffness_N_per_m_to_the_n": k, "exponent": n,
+            "damping_N_s_per_m": d if code == 0 else 0.0, "chi_s_per_m": d if code >= 2 else 0.0,
+            "restitution": law.restitution, "impact_speed_m_per_s": float(impact_speed)}
 
 
 def run(model: Model, program: Program) -> Trajectory:
@@ -247,12 +261,12 @@ def _step_accelerations(model: Model, x: np.ndarray, v: np.ndarray, occupant: di
         v = np.column_stack([v, occupant["occupant_v"]])
     a = np.empty_like(v)
     a[:-1] = np.diff(v, axis=0) / model.step
-    m, k, c, rest, kw, cw, bonded, crush, belt = parameters(model)
+    m, k, c, rest, kw, cw, bonded, crush, belt, contact = parameters(model)
     if crush is not None:
         chain = x[:, :model.n]
         replay(np.ascontiguousarray(chain), k, rest, crush, np.empty((len(x), model.n - 1)),
                np.empty((len(x), model.n - 1)))
-    accelerations(x[-1].copy(), v[-1].copy(), m, k, c, rest, kw, cw, bonded, crush, belt, a[-1])
+    accelerations(x[-1].copy(), v[-1].copy(), m, k, c, rest, kw, cw, bonded, crush, belt, contact, a[-1])
     return a
 
 

@@ -1,6 +1,10 @@
 """The model in Exudyn: one Node1D + ObjectMass1D per mass, coordinate spring-dampers
 between neighbours, and the wall as a limit stop on the front mass's coordinate.
 
+Another wall law (reference.contact), and a damped wall, are a coordinate spring-damper
+whose force is a symbolic user function of the law (evaluated in C++); so is each
+segment's stack-up contact, one more connector between the two masses.
+
 Exudyn's coordinates are displacements from the reference (rest) positions, so a spring
 offset of 0 means rest length = initial spacing, and the front mass meets the wall when its
 displacement reaches -gap: the limit stop's lower bound.
@@ -18,6 +22,7 @@ from typing import Any
 import numpy as np
 
 from crashval.reference import Model, Trajectory, compute, solve, staggered_start
+from crashval.reference.contact import KELVIN_VOIGT, ContactLaw
 from crashval.reference.crush import commit, pack, sets
 from crashval.reference.metrics import wall_force
 
@@ -100,7 +105,12 @@ def build(model: Model, config: ExudynSettings) -> _System:
         mbs.SetPreStepUserFunction(plastic.commit)
     ground = mbs.AddNode(ii.NodePointGround(referenceCoordinates=[0.0, 0.0, 0.0]))
     ground_marker = mbs.AddMarker(ii.MarkerNodeCoordinate(nodeNumber=ground, coordinate=0))
-    if model.wall_damping:
+    law = model.wall_contact
+    if law.law != KELVIN_VOIGT and not model.wall_bonded:
+        wall = mbs.AddObject(ii.ObjectConnectorCoordinateSpringDamper(
+            markerNumbers=[ground_marker, markers[0]], stiffness=0.0, damping=0.0, offset=0.0))
+        handles.append(_symbolic(mbs, wall, _law_force(law, model.speed, model.gap)))
+    elif model.wall_damping:
         # Exudyn's limit stop is k (q - s) + d v in contact (its documented law), so its
         # damper pulls the mass back as it leaves; the model's wall never pulls. A damped
         # wall is therefore a symbolic user function (evaluated in C++) with the clamped law.
@@ -115,6 +125,13 @@ def build(model: Model, config: ExudynSettings) -> _System:
             markerNumbers=[ground_marker, markers[0]], nodeNumber=data, stiffness=0.0, damping=0.0,
             useLimitStops=True, limitStopsLower=-model.gap, limitStopsUpper=1e10,
             limitStopsStiffness=model.wall_stiffness, limitStopsDamping=0.0))
+
+    stack = model.stackup_contact
+    for i, lmin in enumerate(model.min_lengths if model.min_length is not None else ()):
+        # the stack-up contacts: e = l_min - (l_i + u) > 0
+        connector = mbs.AddObject(ii.ObjectConnectorCoordinateSpringDamper(
+            markerNumbers=[markers[i], markers[i + 1]], stiffness=0.0, damping=0.0, offset=0.0))
+        handles.append(_symbolic(mbs, connector, _law_force(stack, model.speed, model.rest_lengths[i] - lmin)))
 
     occupant = model.occupant
     if occupant is not None:  # one more Node1D at its anchor; the belt a limit stop past the slack
@@ -208,9 +225,14 @@ def run(model: Model, config: ExudynSettings) -> Trajectory:
                                 "dt": model.step, "steps": steps,
                                 "discontinuous.maxIterations": config.iterations,
                                 "adaptiveStep": False, "automaticStepSize": False,
-                                "wall": ("ObjectConnectorCoordinateSpringDamper, symbolic springForceUserFunction "
-                                         "max(0, k p - c v) (Exudyn's limit-stop damper pulls)")
-                                if model.wall_damping else "ObjectConnectorCoordinateSpringDamperExt limit stop",
+                                "wall": (f"ObjectConnectorCoordinateSpringDamper, symbolic springForceUserFunction "
+                                         f"of the law ({model.wall_contact.describe()})"
+                                         if model.wall_law != KELVIN_VOIGT else
+                                         "ObjectConnectorCoordinateSpringDamper, symbolic springForceUserFunction "
+                                         "max(0, k p - c v) (Exudyn's limit-stop damper pulls)"
+                                         if model.wall_damping else "ObjectConnectorCoordinateSpringDamperExt limit stop"),
+                                "stackup": "one ObjectConnectorCoordinateSpringDamper a segment, symbolic "
+                                           f"springForceUserFunction ({model.stackup_contact.describe()})",
                                 "crush": ("symbolic springForceUserFunction (held force) + PreStepUserFunction "
                                           "(commits the sets once a step)") if plastic else "none",
                                 "belt": ("none" if occupant is None else "CoordinateSpringDamper, symbolic "
@@ -247,6 +269,22 @@ def _one_sided(k: float, c: float, start: float):
     def force(mbs, t, itemNumber, displacement, velocity, stiffness, damping, offset):
         e = -displacement - start
         return esym.IfThenElse(e > 0.0, -esym.max(0.0, k * e - c * velocity), esym.Real(0.0))
+    return force
+
+
+def _law_force(law: ContactLaw, impact_speed: float, start: float):
+    """A contact law (reference.contact) in Exudyn's sign: the penetration e = -u - start > 0
+    (u the connector's displacement), its rate -u', and the force F pushing the two markers
+    apart returned as -F (Exudyn's connector force > 0 pulls them together), as _one_sided."""
+    from exudyn import symbolic as esym
+
+    code, k, n, d = (float(value) for value in law.row(impact_speed))
+
+    def force(mbs, t, itemNumber, displacement, velocity, stiffness, damping, offset):
+        e = -displacement - start
+        spring = k * e if n == 1.0 else k * esym.pow(esym.max(e, 0.0), n)
+        f = spring - d * velocity if code == 0 else spring if code == 1 else spring * (1.0 - d * velocity)
+        return esym.IfThenElse(e > 0.0, -esym.max(0.0, f), esym.Real(0.0))
     return force
 
 
@@ -309,7 +347,7 @@ def _force_at_samples(model: Model, traj: Trajectory) -> Trajectory:
     """`traj` with its wall force evaluated at its own sampled (x, v), as Exudyn's Force
     sensor does. Exudyn's step uses the half-step velocity, its sample the full-step one:
     with a wall damper the two differ by c_w dt/2 a_0 (without one they are equal)."""
-    if not model.wall_damping:
+    if not model.wall_contact.dissipates:
         return traj
     return dataclasses.replace(traj, wall_force=wall_force(model, traj.x[:, 0], traj.v[:, 0]))
 

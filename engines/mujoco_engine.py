@@ -26,6 +26,11 @@ Variants:
   wall force (a generalised force, set once a step) held over the step, which makes the
   method first order while in contact (rk4_held_wall_steps).
 
+Another wall law (reference.contact) is a generalised force in every variant but native,
+whose contact is a linear spring-damper: that runs the closest Kelvin-Voigt wall
+(base.linear_wall) and says so in its settings. The stack-up contacts between neighbours are
+generalised forces on the stretch joints from the step's start, in every variant.
+
 Sampling: x, v at the step's start, a the acceleration MuJoCo integrated from there, and
 the wall force that acted over the step, as the reference's F(x_j).
 """
@@ -42,12 +47,17 @@ from crashval.reference.crush import commit, pack, step_forces
 from crashval.reference.integrators.forces import (
     accelerations,
     chain_matrix,
+    contact_rows,
     initial_state,
     parameters,
     solve_tridiagonal,
+    stackup,
+    stackup_stretch_forces,
+    wall_law_force,
+    without_wall,
 )
 
-from .base import MECHANISM, SAME_EQUATIONS, Basis, Engine, Variant, minus, said
+from .base import MECHANISM, SAME_EQUATIONS, Basis, Engine, Variant, linear_wall, minus, said
 
 # MuJoCo clamps a constraint's impedance to [mjMINIMP, mjMAXIMP] = [0.0001, 0.9999]: the
 # native contact takes the stiffest, constant over the penetration (solimp dmin = dmax).
@@ -140,6 +150,9 @@ def run(model: Model, config: MujocoSettings) -> Trajectory:
     import mujoco
 
     _unsupported(model, config)
+    scenario = model
+    native = config.contact == "native"
+    model, closest = linear_wall(model, "MuJoCo") if native else (model, "")
     # MuJoCo's own handler prints a warning and appends it to MUJOCO_LOG.TXT in the current
     # folder: a file outside any output folder. The run keeps its warnings in its settings.
     mujoco.set_mju_user_warning(_WARNINGS.append)
@@ -168,7 +181,10 @@ def run(model: Model, config: MujocoSettings) -> Trajectory:
     q, qd, qa = (np.empty((steps + 1, len(order))) for _ in range(3))
     force = np.zeros(steps + 1)
     kw, cw = model.wall_stiffness, model.wall_damping
-    native = config.contact == "native"
+    rows = contact_rows(model)
+    lengths = model.rest_lengths
+    pushes, stretch, rate = np.empty(n - 1), np.empty(n - 1), np.empty(n - 1)
+    contiguous = slice(1, n) if n > 1 and np.array_equal(chain, np.arange(1, n)) else None
     # MjData's fixed-size arrays as numpy views, bound once: each attribute access makes a
     # new view. (The efc_ arrays are laid out anew each step: read through data.)
     qpos, qvel, qacc, qfrc = data.qpos, data.qvel, data.qacc, data.qfrc_applied
@@ -179,13 +195,17 @@ def run(model: Model, config: MujocoSettings) -> Trajectory:
         q[j], qd[j] = qpos, qvel
         np.multiply(minus_c, qvel, out=qfrc)
         wall = 0.0
-        if not native:
-            x, v = float(qpos[0]), float(qvel[0])
-            if bonded or x < 0.0:  # the reference's law (forces.accelerations)
-                wall = -kw * x - cw * v
-                if not bonded and wall < 0.0:
-                    wall = 0.0
+        if not native:  # the reference's law (forces.accelerations)
+            wall = wall_law_force(float(qpos[0]), float(qvel[0]), kw, cw, bonded, rows)
             qfrc[0] += wall
+        if n > 1:
+            if contiguous is not None:  # views, no copies (the joints in the chain's order, in one run)
+                if stackup_stretch_forces(qpos[contiguous], qvel[contiguous], lengths, rows, pushes):
+                    qfrc[contiguous] += pushes
+            else:
+                stretch[:], rate[:] = qpos[chain], qvel[chain]
+                if stackup_stretch_forces(stretch, rate, lengths, rows, pushes):
+                    qfrc[chain] += pushes
         if crush is not None:
             step_forces(qpos[chain], k[1:], crush, springs)
             qfrc[chain[plastic]] -= springs[plastic]
@@ -227,6 +247,9 @@ def run(model: Model, config: MujocoSettings) -> Trajectory:
                                 "solimp": [IMPEDANCE, IMPEDANCE, 0.001, 0.5, 2] if native else None,
                                 "note": ("MuJoCo's soft contact (a sphere on a plane, condim 1)" if native else
                                          "contact disabled; the wall a generalised force from the step's start"),
+                                "wall": closest or scenario.wall_contact.describe(),
+                                "stackup": "generalised forces on the stretch joints from the step's start ("
+                                           + scenario.stackup_contact.describe() + ")",
                                 "messages": " ".join(_WARNINGS)})
 
 
@@ -239,7 +262,7 @@ def _offsets(model: Model) -> np.ndarray:
 
 
 @njit(cache=True)
-def native_steps(x, v, dt, n_steps, m, k, c, rest, kw, cw, bonded, crush, belt, K, B, imp, R, X, V, A, W):
+def native_steps(x, v, dt, n_steps, m, k, c, rest, kw, cw, bonded, crush, belt, contact, K, B, imp, R, X, V, A, W):
     """MuJoCo's native contact on the chain, as its solver computes it, filling X, V, A, W.
     Springs, dampers and belt act from the step's start, as `run` applies them; with the
     front mass's free acceleration a_free and its penetration p = -x_0 > 0, the contact row
@@ -254,7 +277,7 @@ def native_steps(x, v, dt, n_steps, m, k, c, rest, kw, cw, bonded, crush, belt, 
         X[j] = x
         V[j] = v
         a = A[j]
-        accelerations(x, v, m, k, c, rest, 0.0, 0.0, False, crush, belt, a)
+        accelerations(x, v, m, k, c, rest, 0.0, 0.0, False, crush, belt, contact, a)
         force = 0.0
         if x[0] < 0.0:
             force = max((K * imp * -x[0] - B * v[0] - a[0]) / (1.0 / m[0] + R), 0.0)
@@ -267,7 +290,7 @@ def native_steps(x, v, dt, n_steps, m, k, c, rest, kw, cw, bonded, crush, belt, 
 
 
 @njit(cache=True)
-def implicit_damping_steps(x, v, dt, n_steps, m, k, c, rest, kw, cw, bonded, crush, belt, X, V, A, W):
+def implicit_damping_steps(x, v, dt, n_steps, m, k, c, rest, kw, cw, bonded, crush, belt, contact, X, V, A, W):
     """Semi-implicit Euler with the chain's dampers taken implicitly, as MuJoCo's Euler
     takes joint damping: (M + dt C) a = F(x, v), F the forces at the step's start with the
     chain's dampers -C v in them (C their tridiagonal matrix; the occupant's row, if any, uncoupled: its belt is a generalised
@@ -281,7 +304,7 @@ def implicit_damping_steps(x, v, dt, n_steps, m, k, c, rest, kw, cw, bonded, cru
         X[j] = x
         V[j] = v
         a = A[j]
-        W[j] = accelerations(x, v, m, k, c, rest, kw, cw, bonded, crush, belt, a)  # F(x, v) / m, dampers in
+        W[j] = accelerations(x, v, m, k, c, rest, kw, cw, bonded, crush, belt, contact, a)  # F(x, v) / m, dampers in
         for i in range(n):
             rhs[i] = a[i] * m[i]
         solve_tridiagonal(off, diag, off, rhs, a)
@@ -292,24 +315,29 @@ def implicit_damping_steps(x, v, dt, n_steps, m, k, c, rest, kw, cw, bonded, cru
 
 
 @njit(cache=True)
-def rk4_held_wall_steps(x, v, dt, n_steps, m, k, c, rest, kw, cw, bonded, X, V, A, W):
-    """Classical RK4 on the chain with the wall force W_j of the step's start held over the
-    step, as MuJoCo's RK4 takes a generalised force set once a step; A[j] is the step's
-    (v_{j+1} - v_j) / dt, as `run` records it."""
+def rk4_held_wall_steps(x, v, dt, n_steps, m, k, c, rest, kw, cw, bonded, contact, X, V, A, W):
+    """Classical RK4 on the chain with the wall force W_j and the stack-up forces of the
+    step's start held over the step, as MuJoCo's RK4 takes a generalised force set once a
+    step; A[j] is the step's (v_{j+1} - v_j) / dt, as `run` records it."""
     n = x.shape[0]
     K, S = np.empty((4, n)), np.empty((4, n))  # each stage's acceleration and velocity
-    xs = np.empty(n)
+    xs, held = np.empty(n), np.empty(n)
     for j in range(n_steps + 1):
         X[j] = x
         V[j] = v
-        wall = accelerations(x, v, m, k, c, rest, kw, cw, bonded, None, None, K[0])  # its wall in K[0]
+        wall = accelerations(x, v, m, k, c, rest, kw, cw, bonded, None, None, contact, K[0])  # wall, stack-up in K[0]
+        for i in range(n):
+            held[i] = 0.0
+        stackup(x, v, rest, contact, held)
+        held[0] += wall
         S[0] = v
         for s, h in enumerate((0.5 * dt, 0.5 * dt, dt)):
             for i in range(n):
                 xs[i] = x[i] + h * S[s, i]
                 S[s + 1, i] = v[i] + h * K[s, i]
-            accelerations(xs, S[s + 1], m, k, c, rest, 0.0, 0.0, False, None, None, K[s + 1])
-            K[s + 1, 0] += wall / m[0]
+            accelerations(xs, S[s + 1], m, k, c, rest, 0.0, 0.0, False, None, None, None, K[s + 1])
+            for i in range(n):
+                K[s + 1, i] += held[i] / m[i]
         W[j] = wall
         for i in range(n):
             step_v = dt / 6.0 * (K[0, i] + 2.0 * K[1, i] + 2.0 * K[2, i] + K[3, i])
@@ -323,23 +351,24 @@ def _steps_trajectory(model: Model, native: bool, rk4: bool = False) -> Trajecto
     steps, n = model.n_steps, model.n
     X, V, A = (np.empty((steps + 1, x.shape[0])) for _ in range(3))
     W = np.empty(steps + 1)
-    m, k, c, rest, kw, cw, bonded, crush, belt = parameters(model)
+    m, k, c, rest, kw, cw, bonded, crush, belt, contact = parameters(model)
     if native:
         native_steps(x.copy(), v.copy(), model.step, steps, m, k, c, rest, kw, cw, bonded, crush, belt,
-                     *contact_parameters(model), X, V, A, W)
+                     without_wall(contact), *contact_parameters(model), X, V, A, W)
     elif rk4:
-        rk4_held_wall_steps(x.copy(), v.copy(), model.step, steps, m, k, c, rest, kw, cw, bonded, X, V, A, W)
+        rk4_held_wall_steps(x.copy(), v.copy(), model.step, steps, m, k, c, rest, kw, cw, bonded, contact, X, V, A, W)
     else:
         implicit_damping_steps(x.copy(), v.copy(), model.step, steps, m, k, c, rest, kw, cw, bonded, crush, belt,
-                               X, V, A, W)
+                               contact, X, V, A, W)
     occupant = {} if model.occupant is None else {"occupant_x": X[:, n], "occupant_v": V[:, n], "occupant_a": A[:, n]}
     return Trajectory(t=np.arange(steps + 1) * model.step, x=X[:, :n], v=V[:, :n], a=A[:, :n], wall_force=W,
                       engine="mujoco-model", **occupant)
 
 
 def native_prediction(model: Model) -> dict[str, float | None]:
-    """The metrics of MuJoCo's native contact reproduced with the reference's forces."""
-    return compute(model, _steps_trajectory(model, native=True))
+    """The metrics of MuJoCo's native contact reproduced with the reference's forces (for
+    another wall law, on the closest Kelvin-Voigt wall it runs: base.linear_wall)."""
+    return compute(model, _steps_trajectory(linear_wall(model, "MuJoCo")[0], native=True))
 
 
 def implicit_damping_prediction(model: Model) -> dict[str, float | None]:
@@ -353,6 +382,13 @@ def rk4_prediction(model: Model) -> dict[str, float | None]:
 
 
 def _native(model: Model, comparison: dict, settings: dict) -> tuple[str, str]:
+    if model.wall_law != "kelvin-voigt":  # it ran the closest linear wall: that is the difference
+        f = comparison["peak_contact_force_kN"]
+        return (f"MuJoCo's contact cannot express the {model.wall_law} wall: it ran the closest Kelvin-Voigt wall.",
+                f"{settings.get('wall', '')}. Peak force {said(minus(f.value, f.reference), '+.4g')} kN "
+                f"({said(f.value / f.reference - 1 if f.reference else None, '+.3g', 100)} %); that contact, "
+                "reproduced with the reference's forces, "
+                f"predicts {said(minus(f.predicted, f.reference), '+.4g')} kN.")
     f, p = comparison["peak_contact_force_kN"], comparison["max_front_penetration_mm"]
     relative = f.value / f.reference - 1 if f.reference else None
     return ("MuJoCo's contact solves for a reference acceleration, so its force also holds back what pushes the "

@@ -18,6 +18,12 @@ Contact variants:
   output. A wall damper c_w (the scenario's wall.damping) is then a joint force on the
   front link from the step's start, max(-c_w v_0, -k_w p) while p > 0: the wall never pulls.
 
+Another wall law (reference.contact): the exact variant turns the contact off and applies
+the reference's law as a joint force on the front link from the step's start; the native
+variant's contact is a linear spring-damper, so it runs the closest Kelvin-Voigt wall
+(base.linear_wall) and says so in its settings. The stack-up contacts between neighbours are
+joint forces on the stretch joints from the step's start, in both variants.
+
 Sampling: the contact force solved in the step from t_j to t_j+1 is the force that acted
 over that step, so it is sample j, as the reference's F(x_j).
 """
@@ -32,10 +38,19 @@ import numpy as np
 from numba import njit
 
 from crashval.reference import Model, Trajectory, compute
+from crashval.reference.contact import KELVIN_VOIGT
 from crashval.reference.crush import commit, pack, step_forces
-from crashval.reference.integrators.forces import accelerations, initial_state, parameters
+from crashval.reference.integrators.forces import (
+    accelerations,
+    contact_rows,
+    initial_state,
+    parameters,
+    stackup_stretch_forces,
+    wall_law_force,
+    without_wall,
+)
 
-from .base import MECHANISM, SAME_EQUATIONS, Basis, Engine, Variant, minus, said
+from .base import MECHANISM, SAME_EQUATIONS, Basis, Engine, Variant, linear_wall, minus, said
 
 CONTACTS = ("native", "exact")
 
@@ -158,11 +173,17 @@ def run(model: Model, config: PyBulletSettings) -> Trajectory:
     if links > MAX_JOINTS:
         raise NotImplementedError(f"a chain of {links} links (masses and occupant): PyBullet reports the state of at "
                                   f"most {MAX_JOINTS} joints of one body (its API's MAX_DEGREE_OF_FREEDOM is 128)")
+    scenario = model
+    model, closest = linear_wall(model, "Bullet") if config.contact == "native" else (model, "")
+    applied = config.contact == "exact" and model.wall_law != KELVIN_VOIGT  # the law as a joint force
     contact_damping = exact_contact_damping(model) if config.contact == "exact" else 0.0
     cid = p.connect(p.DIRECT)
     try:
         car, wall, joints = load(model, config, cid)
+        if applied:
+            p.setCollisionFilterPair(car, wall, 0, -1, 0, physicsClientId=cid)
         occupant = model.occupant
+        rows, lengths, pushes = contact_rows(model), model.rest_lengths, np.empty(n - 1)
 
         k = np.concatenate(([0.0], model.stiffness, [0.0] * (occupant is not None)))
         c = np.concatenate(([0.0], model.damping, [0.0] * (occupant is not None)))
@@ -184,8 +205,13 @@ def run(model: Model, config: PyBulletSettings) -> Trajectory:
             if crush is not None:
                 step_forces(q[j, 1:n], k[1:n], crush, springs)
                 torques[1:n] = -springs - c[1:n] * qd[j, 1:n]
+            if n > 1 and stackup_stretch_forces(q[j, 1:n], qd[j, 1:n], lengths, rows, pushes):
+                torques[1:n] += pushes
             damper = 0.0
-            if model.wall_damping and q[j, 0] < -model.gap:
+            if applied:
+                damper = wall_law_force(float(q[j, 0] + model.gap), float(qd[j, 0]), 0.0, 0.0, False, rows)
+                torques[0] += damper
+            elif model.wall_damping and q[j, 0] < -model.gap:
                 penetration = -(q[j, 0] + model.gap)
                 damper = max(-model.wall_damping * qd[j, 0], -model.wall_stiffness * penetration)
                 torques[0] += damper
@@ -215,9 +241,13 @@ def run(model: Model, config: PyBulletSettings) -> Trajectory:
                                 "contactDamping": contact_damping, "wallBodyContactDamping": WALL_BODY_CONTACT_DAMPING,
                                 "wallDamping": model.wall_damping,
                                 "sphereRadius": sphere_radius(model),
-                                "note": (f"URDF contact damping {contact_damping:g} (below -k_w dt) makes Bullet "
+                                "note": ("contact off; the wall's law a joint force from the step's start" if applied
+                                         else f"URDF contact damping {contact_damping:g} (below -k_w dt) makes Bullet "
                                          "apply the explicit penalty force: an implementation detail, not physics")
-                                if config.contact == "exact" else "Bullet's own soft contact (ERP/CFM)"})
+                                if config.contact == "exact" else "Bullet's own soft contact (ERP/CFM)",
+                                "wall": closest or scenario.wall_contact.describe(),
+                                "stackup": "joint forces on the stretch joints from the step's start ("
+                                           + scenario.stackup_contact.describe() + ")"})
 
 
 def _version() -> str:
@@ -232,7 +262,7 @@ WALL_BODY_CONTACT_DAMPING = 0.1
 
 
 @njit(cache=True)
-def native_steps(x, v, dt, n_steps, m, k, c, rest, kw, cw, bonded, crush, belt, d, X, V, A, W):
+def native_steps(x, v, dt, n_steps, m, k, c, rest, kw, cw, bonded, crush, belt, contact, d, X, V, A, W):
     """Bullet's native contact on the chain, as its solver computes it, filling X, V, A, W.
     Springs, belt and wall damper act from the step's start, as `run` applies them; the
     contact impulse makes the end-of-step velocity v' and penetration p' = -(x_0 + v' dt)
@@ -249,7 +279,7 @@ def native_steps(x, v, dt, n_steps, m, k, c, rest, kw, cw, bonded, crush, belt, 
         X[j] = x
         V[j] = v
         a = A[j]
-        accelerations(x, v, m, k, c, rest, 0.0, 0.0, False, crush, belt, a)
+        accelerations(x, v, m, k, c, rest, 0.0, 0.0, False, crush, belt, contact, a)
         damper = 0.0
         if cw > 0.0 and x[0] < 0.0:
             damper = max(-cw * v[0], kw * x[0])
@@ -267,12 +297,16 @@ def native_steps(x, v, dt, n_steps, m, k, c, rest, kw, cw, bonded, crush, belt, 
 
 
 def native_trajectory(model: Model) -> Trajectory:
-    """Bullet's native contact on `model`, reproduced with the reference's forces (native_steps)."""
+    """Bullet's native contact on `model`, reproduced with the reference's forces
+    (native_steps; for another wall law, on the closest Kelvin-Voigt wall it runs)."""
+    model = linear_wall(model, "Bullet")[0]
     x, v = initial_state(model)
     steps, n = model.n_steps, model.n
     X, V, A = (np.empty((steps + 1, x.shape[0])) for _ in range(3))
     W = np.empty(steps + 1)
-    native_steps(x.copy(), v.copy(), model.step, steps, *parameters(model), WALL_BODY_CONTACT_DAMPING, X, V, A, W)
+    *forces, contact = parameters(model)
+    native_steps(x.copy(), v.copy(), model.step, steps, *forces, without_wall(contact), WALL_BODY_CONTACT_DAMPING,
+                 X, V, A, W)
     occupant = {} if model.occupant is None else {"occupant_x": X[:, n], "occupant_v": V[:, n], "occupant_a": A[:, n]}
     return Trajectory(t=np.arange(steps + 1) * model.step, x=X[:, :n], v=V[:, :n], a=A[:, :n], wall_force=W,
                       engine="pybullet-native-model", **occupant)
@@ -284,6 +318,13 @@ def native_prediction(model: Model) -> dict[str, float | None]:
 
 
 def _native(model: Model, comparison: dict, settings: dict) -> tuple[str, str]:
+    if model.wall_law != "kelvin-voigt":  # it ran the closest linear wall: that is the difference
+        f = comparison["peak_contact_force_kN"]
+        return (f"Bullet's contact cannot express the {model.wall_law} wall: it ran the closest Kelvin-Voigt wall.",
+                f"{settings.get('wall', '')}. Peak force {said(minus(f.value, f.reference), '+.4g')} kN "
+                f"({said(f.value / f.reference - 1 if f.reference else None, '+.3g', 100)} %); that contact, "
+                "reproduced with the reference's forces, "
+                f"predicts {said(minus(f.predicted, f.reference), '+.4g')} kN.")
     f, bal = comparison["peak_contact_force_kN"], comparison["energy_balance_error_pct"]
     relative = f.value / f.reference - 1 if f.reference else None
     return (f"Bullet solves its contact implicitly: about an extra wall damper k_w dt = "

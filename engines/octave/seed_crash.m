@@ -34,17 +34,33 @@ N = s.n_steps;
 x = s.initial_positions_m(:);
 v = s.initial_velocities_m_per_s(:);
 
+wl = s.wall_law;                    % the wall's contact law (code 0: k_w, c_w above)
+su = s.stackup;                      % the stack-up contact between neighbours
+lmin = su.min_lengths_m(:);
+
 X = zeros(N + 1, n); V = zeros(N + 1, n); A = zeros(N + 1, n); W = zeros(N + 1, 1);
 for j = 1:N + 1
   % spring and damper forces between neighbours: +f on the front one, -f on the rear one
   f = k .* (x(2:n) - x(1:n-1) - rest) + c .* (v(2:n) - v(1:n-1));
   F = [f; 0] - [0; f];
+  % stack-up: a segment shorter than its minimum pushes its two masses apart
+  if n > 1
+    p = lmin - (x(2:n) - x(1:n-1));
+    if any(p > 0)
+      fs = law_force(su, max(p, 0), v(1:n-1) - v(2:n)) .* (p > 0);
+      F = F - [fs; 0] + [0; fs];
+    end
+  end
   % contact: the wall at x = 0 pushes the front mass while it penetrates
   wall = 0;
   if s.wall_bonded || x(1) < 0
-    wall = -kw * x(1) - cw * v(1);
-    if ~s.wall_bonded && wall < 0
-      wall = 0;
+    if wl.code == 0 || s.wall_bonded
+      wall = -kw * x(1) - cw * v(1);
+      if ~s.wall_bonded && wall < 0
+        wall = 0;
+      end
+    else
+      wall = law_force(wl, -x(1), -v(1));
     end
   end
   F(1) = F(1) + wall;
@@ -63,4 +79,15 @@ fprintf(fid, '%s\n', strjoin(header, ','));
 row = [repmat('%.17g,', 1, 3 * n + 1) '%.17g\n'];
 fprintf(fid, row, [(0:N)' * dt, X, V, W, A]');
 fclose(fid);
+end
+
+function f = law_force(L, p, r)
+% A contact law at penetration p > 0 closing at rate r (engines/external.py's "forces").
+f = L.stiffness_N_per_m_to_the_n * p .^ L.exponent;
+if L.code == 0
+  f = f + L.damping_N_s_per_m * r;
+elseif L.code >= 2
+  f = f .* (1 + L.chi_s_per_m * r);
+end
+f = max(f, 0);
 end
