@@ -31,7 +31,8 @@ def test_seed_report_holds_every_section_figure_and_claim(seed_report, expected)
     assert len(_images(page)) == len(FIGURES) + len(SEED_FIGURES) and all(len(b) > 10_000 for b in _images(page))
     for filename in [f for f, _ in FIGURES] + SEED_FIGURES:
         assert (seed_report / filename).stat().st_size > 10_000
-    assert "So front-soft is not safer here" in page and "it rises, not falls" in page
+    assert "So front-soft trades a lower peak for more crush" in page and "it rises, not falls" in page
+    assert "And without the first-touch jump?" in page and "needs the jump, by whatever name" in page
     # Every engine named in the figures' legends, the claims checked under both readings.
     results = json.loads((seed_report / "results.json").read_text())
     claims = results["seed_claims"]

@@ -237,15 +237,28 @@ def test_the_seed_parameter_claims_are_answered_with_numbers():
     from crashval.comparisons.seed import parameter_claims
 
     data = parameter_claims.evaluate(SEED)
-    grad, damp, speed = (data[k] for k in data)
+    grad, damp, speed = (data[k] for k in data if k != "stackup_mm")
     # A piecewise-linear chain from rest lengths is homogeneous in the speed: every length and
-    # force scales with it, so 12 -> 20 m/s multiplies them by 5/3 to rounding.
+    # force scales with it, to rounding, while no segment reaches its stack-up length (a
+    # contact at a fixed length, which does not scale); past that speed the crush grows less.
+    stackup = data["stackup_mm"]
+    free = [i for i, x in enumerate(speed["metrics"]["min_segment_length_mm"]) if x > stackup]
+    last = free[-1]
+    assert 0 < last < len(speed["values"]) - 1  # the sweep crosses it (at 16 m/s)
     for key in ("peak_deceleration_g", "max_crush_mm"):
-        assert speed["metrics"][key][-1] / speed["metrics"][key][0] == pytest.approx(20 / 12, rel=1e-9)
+        ratio = speed["metrics"][key][last] / speed["metrics"][key][0]
+        assert ratio == pytest.approx(speed["values"][last] / 12, rel=1e-9)
+    crush = speed["metrics"]["max_crush_mm"]
+    assert crush[-1] / crush[0] < 20 / 12 * (1 - 1e-3)  # the stack-up holds it back
+    assert min(speed["metrics"]["min_segment_length_mm"]) > 0  # and no pair of masses passes
     assert np.all(np.diff(damp["metrics"]["energy_dissipated_pct"]) > 0)
-    assert grad["metrics"]["peak_deceleration_g"][-1] > grad["metrics"]["peak_deceleration_g"][4]
+    # Front-soft (g = +0.8): more crush, a lower peak, the front segments on their stack-up contact.
+    assert grad["metrics"]["max_crush_mm"][-1] > grad["metrics"]["max_crush_mm"][4]
+    assert grad["metrics"]["peak_deceleration_g"][-1] < grad["metrics"]["peak_deceleration_g"][4]
+    assert grad["metrics"]["min_segment_length_mm"][-1] < stackup
     text = " ".join(parameter_claims.findings(data))
-    assert "not safer here" in text and "it rises, not falls" in text
+    assert "trades a lower peak for more crush" in text and "it rises, not falls" in text
+    assert "In proportion to the speed up to 16 m/s" in text
     from crashval.comparisons.extensions import EXTENSIONS
 
     seed_material = EXTENSIONS[0]

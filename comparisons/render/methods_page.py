@@ -15,6 +15,8 @@ from crashval import engines
 from crashval.reference import Model, Trajectory, energies
 
 from .. import forked
+from ..studies import restitution
+from . import contact_laws
 from .figures import DPI, fixed_layout, keep, plt
 from .html import bullets, escape, figure_html, html_table, page
 from .numbers import number
@@ -270,6 +272,7 @@ def build(model: Model, seed: dict[str, Any], smooth: dict[str, Any], stability:
          + "<p>Exudyn's velocity Verlet (velocity-verlet-half-step) is predicted as semi-implicit Euler: it is "
          "that method on a shifted grid, and carries a state that a one-step matrix of (x, v) does not see.</p>"),
     ]
+    sections.append(contact_laws.section(restitution.table(), folder))
     text = page(f"crashval: what the method and step do ({model.name})", sections, lead=intro,
                 heading=f"What the method and step do: {model.name}")
     path = folder / "methods.html"

@@ -122,11 +122,32 @@ CALIBRATED_METRICS = ("max_crush_mm", "peak_deceleration_g", "max_front_penetrat
                       "coefficient_of_restitution", "peak_contact_force_time_s")
 
 
+# The same question with a wall whose force starts from zero (reference.contact): the
+# presets crashval calibrate wrote with a Hunt-Crossley wall, linear and with a free exponent.
+WITHOUT_JUMP = ("seed-claims-hunt-crossley", "seed-claims-hunt-crossley-n")
+
+
+def _first_force_ratio(traj) -> float:
+    """The wall force at the first sample in contact over the peak."""
+    w = traj.wall_force
+    return float(w[int(np.argmax(w > 0))] / w.max())
+
+
 def calibrated() -> dict[str, Any]:
     """What the seed's car calibrated to the claimed crush and deceleration gives: the
-    seed-claims preset's parameters and metrics (reference)."""
+    seed-claims preset's parameters and metrics (reference), its first-touch force over its
+    peak, and the same for the Hunt-Crossley presets (WITHOUT_JUMP)."""
     m = load_preset(CALIBRATED)
     law = m.crush[0]
-    return {"preset": CALIBRATED, "stiffness": m.stiffness[0], "crush_force": law.compression[0][1],
-            "wall_stiffness": m.wall_stiffness, "wall_damping": m.wall_damping,
-            "metrics": compute(m, solve(m), names=list(CALIBRATED_METRICS))}
+    traj = solve(m)
+    out = {"preset": CALIBRATED, "stiffness": m.stiffness[0], "crush_force": law.compression[0][1],
+           "wall_stiffness": m.wall_stiffness, "wall_damping": m.wall_damping,
+           "metrics": compute(m, traj, names=list(CALIBRATED_METRICS)), "first_force_ratio": _first_force_ratio(traj)}
+    out["without_jump"] = []
+    for name in WITHOUT_JUMP:
+        m = load_preset(name)
+        traj = solve(m)
+        out["without_jump"].append({"preset": name, "law": m.wall_law, "exponent": m.wall_exponent,
+                                    "restitution": m.wall_restitution, "first_force_ratio": _first_force_ratio(traj),
+                                    "metrics": compute(m, traj, names=list(CALIBRATED_METRICS))})
+    return out

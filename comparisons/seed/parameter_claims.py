@@ -23,7 +23,7 @@ from crashval.reference import Model, batch
 from .claims import readings
 
 METRICS = ("peak_deceleration_g", "max_crush_mm", "max_shortening_mm", "coefficient_of_restitution",
-           "energy_dissipated_pct", "energy_absorbed_pct")
+           "energy_dissipated_pct", "energy_absorbed_pct", "min_segment_length_mm")
 POINTS = 9
 
 
@@ -43,18 +43,53 @@ def evaluate(model: Model) -> dict[str, Any]:
                            lambda c: dataclasses.replace(seed, damping=(c,) * (seed.n - 1))),
         "impact speed, m/s": (np.linspace(12.0, 20.0, POINTS), lambda v: dataclasses.replace(seed, speed=v)),
     }
-    out = {}
+    out: dict[str, Any] = {}
     for name, (values, make) in sweeps.items():
         results = batch.run([make(float(x)) for x in values])
         out[name] = {"values": [float(x) for x in values],
                      "metrics": {m: [r[0][m] for r in results] for m in METRICS},
                      "diverged": [r[1] for r in results]}
+    out["stackup_mm"] = float(np.min(seed.min_lengths)) * 1e3
     return out
+
+
+def model_stackup(data: dict[str, Any]) -> float:
+    """The stack-up length, mm, of the swept segments (the sweeps keep the seed's lengths)."""
+    return data["stackup_mm"]
+
+
+def _gradient_verdict(stackup_mm: float, g: dict[str, list[float]]) -> str:
+    mid = POINTS // 2
+    peak_up = g["peak_deceleration_g"][-1] > g["peak_deceleration_g"][mid]
+    crush_up = g["max_crush_mm"][-1] > g["max_crush_mm"][mid]
+    shortest = g["min_segment_length_mm"][-1]
+    held = (f" At g = +0.8 the soft front segments crush to their stack-up length ({stackup_mm:.3g} mm; the "
+            f"shortest reaches {shortest:.3g} mm), and that contact, not the spring, then stops the front."
+            if shortest < stackup_mm else "")
+    if peak_up and crush_up:
+        return ("So front-soft is not safer here, against the seed's claim: the peak is the front mass striking "
+                "the wall spring, which the springs behind it change by a few per cent." + held)
+    if crush_up:
+        return ("So front-soft trades a lower peak for more crush: not the plain gain the seed claims." + held)
+    return "The peak is the front mass striking the wall spring, which the springs behind it change by a few per cent." + held
+
+
+def _speed_verdict(stackup_mm: float, speed: dict[str, Any]) -> str:
+    v, m = speed["values"], speed["metrics"]
+    free = [i for i, x in enumerate(m["min_segment_length_mm"]) if x > stackup_mm]
+    last = free[-1] if free else 0
+    if last == len(v) - 1:
+        return ("Exactly in proportion to the speed (20 / 12 = 1.67), as a piecewise-linear model must be: every "
+                "length and force scales with it.")
+    return (f"In proportion to the speed up to {v[last]:.3g} m/s (crush x {m['max_crush_mm'][last] / m['max_crush_mm'][0]:.4g}"
+            f" for x {v[last] / v[0]:.4g}), as a piecewise-linear model must be; past it the front segments reach "
+            f"their stack-up length ({stackup_mm:.3g} mm), a contact that does not scale with the speed, and at "
+            f"{v[-1]:.3g} m/s the crush is x {m['max_crush_mm'][-1] / m['max_crush_mm'][0]:.3g} for x {v[-1] / v[0]:.3g}.")
 
 
 def findings(data: dict[str, Any]) -> list[str]:
     """What the model does, claim by claim, in numbers, and whether that is what the seed says."""
-    grad, damp, speed = (data[k] for k in data)
+    grad, damp, speed = (data[k] for k in data if k != "stackup_mm")
     g, d, s = grad["metrics"], damp["metrics"], speed["metrics"]
     mid = POINTS // 2
     way = lambda a, b: "rises" if b > a else "falls"  # noqa: E731
@@ -65,10 +100,7 @@ def findings(data: dict[str, Any]) -> list[str]:
         f"to {g['peak_deceleration_g'][-1]:.3g} g and the crush {way(g['max_crush_mm'][mid], g['max_crush_mm'][-1])} "
         f"from {g['max_crush_mm'][mid]:.4g} to {g['max_crush_mm'][-1]:.4g} mm (front stiffer, g = -0.8: "
         f"{g['peak_deceleration_g'][0]:.3g} g, {g['max_crush_mm'][0]:.4g} mm). "
-        + ("So front-soft is not safer here, against the seed's claim: "
-           if g["peak_deceleration_g"][-1] > g["peak_deceleration_g"][mid] and g["max_crush_mm"][-1] > g["max_crush_mm"][mid]
-           else "")
-        + "the peak is the front mass striking the wall spring, which the springs behind it change by a few per cent.",
+        + _gradient_verdict(model_stackup(data), g),
         f"Damping 400 to 20,000 N s/m: damper work {d['energy_dissipated_pct'][0]:.3g} to "
         f"{d['energy_dissipated_pct'][-1]:.3g} % of KE_0 and the seed's 'absorbed' {d['energy_absorbed_pct'][0]:.4g} "
         f"to {d['energy_absorbed_pct'][-1]:.4g} %, as the seed says; crush {d['max_crush_mm'][0]:.4g} to "
@@ -79,8 +111,7 @@ def findings(data: dict[str, Any]) -> list[str]:
         f"12 to 20 m/s: peak deceleration {s['peak_deceleration_g'][0]:.3g} to {s['peak_deceleration_g'][-1]:.3g} g "
         f"(x {s['peak_deceleration_g'][-1] / s['peak_deceleration_g'][0]:.3g}), crush {s['max_crush_mm'][0]:.4g} to "
         f"{s['max_crush_mm'][-1]:.4g} mm (x {s['max_crush_mm'][-1] / s['max_crush_mm'][0]:.3g}): more severe, as the "
-        "seed says, and exactly in proportion to the speed (20 / 12 = 1.67), as a linear model must be; the "
-        "kinetic energy grows x 2.78.",
+        "seed says; the kinetic energy grows x 2.78. " + _speed_verdict(model_stackup(data), speed),
     ]
 
 

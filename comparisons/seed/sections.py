@@ -70,7 +70,30 @@ def calibrated_html(cal: dict[str, Any]) -> str:
             f"{k['coefficient_of_restitution']:.2f}). The wall damper takes {k['energy_dissipated_pct']:.3g} % of the "
             f"energy, and the peak comes at t = {k['peak_contact_force_time_s']:.2g} s"
             + (", the damper's jump at first touch" if k["peak_contact_force_time_s"] < 1e-3 else "")
-            + ". So the claims do not follow from a car whose structure crushes (README: Calibration).</p>")
+            + ". So the claims do not follow from a car whose structure crushes (README: Calibration).</p>"
+            + without_jump_html(cal))
+
+
+def without_jump_html(cal: dict[str, Any]) -> str:
+    """The same question with a wall whose force starts from zero (claims.WITHOUT_JUMP)."""
+    rows = cal.get("without_jump")  # absent from results an older crashval wrote
+    if not rows or "first_force_ratio" not in cal:
+        return ""
+    linear, free = rows
+    lk, fk = linear["metrics"], free["metrics"]
+    return ("<h3>And without the first-touch jump?</h3><p>The damped wall's force jumps to c v at first touch: "
+            f"{cal['first_force_ratio']:.0%} of <code>{escape(cal['preset'])}</code>'s peak is there at the first "
+            "sample in contact. A Hunt-Crossley wall, K p<sup>n</sup> (1 + chi p'), starts from zero. With the same "
+            f"four keys (its restitution for the damping) and n = 1, <code>crashval calibrate</code> gets no closer "
+            f"than {lk['max_crush_mm']:.4g} mm at {lk['peak_deceleration_g']:.4g} g "
+            f"({lk['max_crush_mm'] / 400 - 1:+.1%} and {lk['peak_deceleration_g'] / 20 - 1:+.1%}; preset "
+            f"<code>{escape(linear['preset'])}</code>, e = {linear['restitution']:.3g}, its first sample "
+            f"{linear['first_force_ratio']:.1e} of its peak). A pulse that rises from zero is less square, so the "
+            "same crush costs more deceleration. With the exponent free as well it meets both "
+            f"({fk['max_crush_mm']:.4g} mm at {fk['peak_deceleration_g']:.4g} g, preset "
+            f"<code>{escape(free['preset'])}</code>), but at n = {free['exponent']:.3g}: p<sup>{free['exponent']:.2g}</sup> "
+            f"rises to most of its force within a fraction of a millimetre, and its first sample already carries "
+            f"{free['first_force_ratio']:.0%} of the peak. So 400 mm at 20 g needs the jump, by whatever name.</p>")
 
 
 def parameter_claims_html(data: dict[str, Any], folder: Path) -> str:

@@ -21,7 +21,9 @@ from crashval.reference import DEFINITIONS, Model, ModelError, batch, compute, c
 from crashval.reference.crush import scaled
 
 KEYS = ("vehicle.stiffness", "vehicle.damping", "wall.stiffness", "wall.damping", "impact.speed",
-        "vehicle.crush.yield_force", "vehicle.crush.hardening")
+        "vehicle.crush.yield_force", "vehicle.crush.hardening", "wall.restitution", "wall.exponent")
+# The keys whose values have a range of their own: their factors' upper bound keeps them in it.
+CEILINGS = {"wall.restitution": 1.0, "wall.exponent": 10.0}
 TOLERANCE = 0.01  # each target within 1 %
 BOUNDS = (1e-3, 1e3)  # the factors searched
 SOBOL_STARTS = 16
@@ -77,9 +79,23 @@ def changes(model: Model, factors: dict[str, float]) -> dict:
     return dict(stiffness=tuple(float(v) for v in np.asarray(model.stiffness) * k),
                 damping=tuple(float(v) for v in np.asarray(model.damping) * c),
                 wall_stiffness=model.wall_stiffness * f("wall.stiffness"),
+                **({"wall_restitution": model.wall_restitution * factors["wall.restitution"]}
+                   if "wall.restitution" in factors else {}),
+                wall_exponent=model.wall_exponent * f("wall.exponent"),
                 wall_damping=wall_damping_scale(model) * factors["wall.damping"]
                 if "wall.damping" in factors else model.wall_damping,
                 speed=model.speed * f("impact.speed"), crush=crush)
+
+
+def key_bounds(model: Model, keys: list[str]) -> tuple[np.ndarray, np.ndarray]:
+    """The log factors' bounds per key: BOUNDS, and for a key with a range of its own
+    (CEILINGS) an upper bound that keeps its value in it (e <= 1, n <= 10)."""
+    lower, upper = np.full(len(keys), np.log(BOUNDS[0])), np.full(len(keys), np.log(BOUNDS[1]))
+    values = {"wall.restitution": model.wall_restitution, "wall.exponent": model.wall_exponent}
+    for i, key in enumerate(keys):
+        if key in CEILINGS:
+            upper[i] = min(upper[i], np.log(CEILINGS[key] / values[key]))
+    return lower, upper
 
 
 def parse_targets(texts: list[str]) -> dict[str, float]:
@@ -112,6 +128,12 @@ def check_request(model: Model, targets: dict[str, float], keys: list[str]) -> N
                              f"{model.n - 2}")
         if key.startswith("vehicle.crush") and not model.has_crush:
             raise ModelError("--vary", f"{key}: this scenario has no [[vehicle.crush]] law to vary")
+        if key == "wall.restitution" and not model.wall_restitution:
+            raise ModelError("--vary", f"wall.restitution: this scenario's {model.wall_law} wall has no restitution "
+                             "above 0 to vary (the hunt-crossley family's laws take one)")
+        if key == "wall.exponent" and model.wall_law == "kelvin-voigt":
+            raise ModelError("--vary", "wall.exponent: a kelvin-voigt wall is linear; set [wall] law to hertz or "
+                             "the hunt-crossley family to vary its exponent")
     if len(set(keys)) != len(keys) or not keys:
         raise ModelError("--vary", "give each key once, at least one")
     got, why = compute_with_notes(model, solve(model), names=list(targets))
@@ -168,7 +190,7 @@ def calibrate(model: Model, targets: dict[str, float], keys: list[str]) -> Calib
     check_request(model, targets, keys)
     evaluations = []
     histories = not set(targets) <= set(batch.METRICS)  # only a CFC or OLC target needs them kept
-    lower, upper = np.log(BOUNDS)
+    lower, upper = key_bounds(model, keys)
 
     def evaluate(points: list[np.ndarray]) -> list[np.ndarray]:
         """Residuals metric / target - 1 at each point (log factors), in one call of the
@@ -205,9 +227,10 @@ def calibrate(model: Model, targets: dict[str, float], keys: list[str]) -> Calib
     from scipy.stats import qmc
 
     n = len(keys)
-    starts = [np.zeros(n)] + [np.log(3.0) * sign * np.eye(n)[i] for i in range(n) for sign in (1, -1)]
+    starts = [np.zeros(n)] + [np.clip(np.log(3.0) * sign * np.eye(n)[i], lower, upper)
+                              for i in range(n) for sign in (1, -1)]
     sobol = qmc.Sobol(n, seed=0).random(SOBOL_STARTS)
-    starts += list(np.log(BOUNDS[0]) + sobol * (np.log(BOUNDS[1]) - np.log(BOUNDS[0])))
+    starts += list(lower + sobol * (upper - lower))
     def worst(log_factors: np.ndarray) -> float:
         return float(np.max(np.abs(residuals(np.clip(log_factors, lower, upper)))))
 

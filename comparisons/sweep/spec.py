@@ -3,7 +3,8 @@
 A --vary spec is KEY=START:STOP:COUNT (the key set to each value; a per-segment list set
 uniformly) or KEY*=START:STOP:COUNT (a factor on the scenario's value, lists scaled as a
 whole). Keys: any number in the scenario file (vehicle.stiffness, impact.speed,
-wall.gap, time.step, occupant.mass, ...), vehicle.total_mass (the masses scaled), and for
+wall.gap, wall.restitution, wall.exponent, time.step, occupant.mass, ...),
+vehicle.total_mass (the masses scaled), stackup.min_length, and for
 a scenario with crush laws vehicle.crush.yield_force and vehicle.crush.hardening, as
 factors only (KEY*=; the laws scaled as crashval calibrate scales them).
 Sampling: a full grid, or lhs:N, a Latin hypercube of N points over the same ranges (COUNT
@@ -71,13 +72,13 @@ def parse_vary(text: str, model: Model) -> Vary:
 
 def numeric_keys(model: Model) -> list[str]:
     """The scenario keys a sweep can vary (numbers and lists of numbers in its file)."""
-    keys = ["vehicle.total_mass"] + (list(CRUSH_KEYS) if model.has_crush else [])
+    keys = ["vehicle.total_mass", "stackup.min_length"] + (list(CRUSH_KEYS) if model.has_crush else [])
     for section, items in to_dict(model).items():
         if isinstance(items, dict):
             keys += [f"{section}.{k}" for k, v in items.items()
                      if isinstance(v, (int, float, list)) and not isinstance(v, bool) and k not in ("crush", "anchor")
                      and not (isinstance(v, list) and v and isinstance(v[0], dict))]
-    return keys
+    return list(dict.fromkeys(keys))
 
 
 def size(varies: list[Vary], how: str) -> int:
@@ -148,7 +149,8 @@ def _from_table(base: dict[str, Any], varies: list[Vary], params: dict[str, floa
             factor = value if v.scale else value / sum(masses)
             table["vehicle"]["masses"] = [m * factor for m in masses]
             continue
-        old = table[section][key]
+        table.setdefault(section, {})
+        old = table[section].get(key, Model.min_length if v.key == "stackup.min_length" else None)
         if isinstance(old, list):
             table[section][key] = [x * value for x in old] if v.scale else [value] * len(old)
         else:
