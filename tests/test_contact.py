@@ -129,7 +129,7 @@ def test_a_100_fold_softer_seed_keeps_every_pair_of_neighbours_apart(tmp_path):
     stackup_mm = float(seed.min_lengths[0]) * 1e3
     assert min(shortest) > 0  # no pair passes
     # The stack-up law is stiff enough to hold the whole kinetic energy within its length:
-    # it yields at most that length (measured: the shortest, 0.01 x, at 16 mm of 28.6).
+    # it yields at most that length (measured: the shortest, 0.01 x, at 19.1 mm of 28.6).
     assert min(shortest) > 0.5 * stackup_mm
 
 

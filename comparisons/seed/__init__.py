@@ -18,7 +18,8 @@ from crashval.reference import Model
 
 from . import against_test, claims, parameter_claims, sections
 
-SAME = ("masses", "length", "stiffness", "damping", "speed", "wall_stiffness", "gap", "wall_damping")
+SAME = ("masses", "length", "stiffness", "damping", "speed", "wall_stiffness", "gap", "wall_damping", "wall_law",
+        "wall_restitution", "wall_exponent", "min_length", "stackup")
 KEYS = ("seed_claims", "seed_calibrated", "seed_parameter_claims", "seed_against_test")
 
 

@@ -103,10 +103,12 @@ def evaluate(model: Model) -> list[dict[str, Any]]:
     runs = {}
     for reading, m in readings(model).items():
         traj = solve(m)
-        runs[reading] = (m, traj, compute(m, traj))
+        with np.errstate(over="ignore", invalid="ignore"):  # a step past the limit (--allow-unstable) diverges
+            runs[reading] = (m, traj, compute(m, traj))
     rows = []
     for c in CLAIMS:
-        values = {r: float(c.value(*runs[r])) for r in runs}
+        with np.errstate(over="ignore", invalid="ignore"):
+            values = {r: float(c.value(*runs[r])) for r in runs}
         inside = {r: bool((c.low is None or v >= c.low) and (c.high is None or v <= c.high)) for r, v in values.items()}
         # A maximum on the last sample was still growing: the run ended before it peaked.
         remarks = {r: "the last sample: still rising when the run ends" for r, v in values.items()
