@@ -157,3 +157,13 @@ def linear_wall(model: Model, engine: str) -> tuple[Model, str]:
                      f"front mass's undamped peak penetration), c {c:.6g} N s/m (damping ratio {zeta:.4g}, the "
                      f"law's effective restitution for the front mass); the difference is measured against the "
                      f"reference's {law.law} wall")
+
+
+def closest_wall_cause(engine: str, model: Model, comparison: dict[str, Any], settings: dict[str, Any]) -> tuple[str, str]:
+    """The cause of a native variant that ran the closest Kelvin-Voigt wall (linear_wall)
+    for another law: that wall is the difference, its reproduction the prediction."""
+    f = comparison["peak_contact_force_kN"]
+    return (f"{engine}'s contact cannot express the {model.wall_law} wall: it ran the closest Kelvin-Voigt wall.",
+            f"{settings.get('wall', '')}. Peak force {said(minus(f.value, f.reference), '+.4g')} kN "
+            f"({said(f.value / f.reference - 1 if f.reference else None, '+.3g', 100)} %); that contact, "
+            f"reproduced with the reference's forces, predicts {said(minus(f.predicted, f.reference), '+.4g')} kN.")

@@ -43,6 +43,7 @@ import numpy as np
 from numba import njit
 
 from crashval.reference import Model, Trajectory, compute
+from crashval.reference.contact import KELVIN_VOIGT
 from crashval.reference.crush import commit, pack, step_forces
 from crashval.reference.integrators.forces import (
     accelerations,
@@ -57,7 +58,17 @@ from crashval.reference.integrators.forces import (
     without_wall,
 )
 
-from .base import MECHANISM, SAME_EQUATIONS, Basis, Engine, Variant, linear_wall, minus, said
+from .base import (
+    MECHANISM,
+    SAME_EQUATIONS,
+    Basis,
+    Engine,
+    Variant,
+    closest_wall_cause,
+    linear_wall,
+    minus,
+    said,
+)
 
 # MuJoCo clamps a constraint's impedance to [mjMINIMP, mjMAXIMP] = [0.0001, 0.9999]: the
 # native contact takes the stiffest, constant over the penetration (solimp dmin = dmax).
@@ -382,13 +393,8 @@ def rk4_prediction(model: Model) -> dict[str, float | None]:
 
 
 def _native(model: Model, comparison: dict, settings: dict) -> tuple[str, str]:
-    if model.wall_law != "kelvin-voigt":  # it ran the closest linear wall: that is the difference
-        f = comparison["peak_contact_force_kN"]
-        return (f"MuJoCo's contact cannot express the {model.wall_law} wall: it ran the closest Kelvin-Voigt wall.",
-                f"{settings.get('wall', '')}. Peak force {said(minus(f.value, f.reference), '+.4g')} kN "
-                f"({said(f.value / f.reference - 1 if f.reference else None, '+.3g', 100)} %); that contact, "
-                "reproduced with the reference's forces, "
-                f"predicts {said(minus(f.predicted, f.reference), '+.4g')} kN.")
+    if model.wall_law != KELVIN_VOIGT:  # it ran the closest linear wall: that is the difference
+        return closest_wall_cause("MuJoCo", model, comparison, settings)
     f, p = comparison["peak_contact_force_kN"], comparison["max_front_penetration_mm"]
     relative = f.value / f.reference - 1 if f.reference else None
     return ("MuJoCo's contact solves for a reference acceleration, so its force also holds back what pushes the "

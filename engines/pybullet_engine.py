@@ -50,7 +50,17 @@ from crashval.reference.integrators.forces import (
     without_wall,
 )
 
-from .base import MECHANISM, SAME_EQUATIONS, Basis, Engine, Variant, linear_wall, minus, said
+from .base import (
+    MECHANISM,
+    SAME_EQUATIONS,
+    Basis,
+    Engine,
+    Variant,
+    closest_wall_cause,
+    linear_wall,
+    minus,
+    said,
+)
 
 CONTACTS = ("native", "exact")
 
@@ -318,13 +328,8 @@ def native_prediction(model: Model) -> dict[str, float | None]:
 
 
 def _native(model: Model, comparison: dict, settings: dict) -> tuple[str, str]:
-    if model.wall_law != "kelvin-voigt":  # it ran the closest linear wall: that is the difference
-        f = comparison["peak_contact_force_kN"]
-        return (f"Bullet's contact cannot express the {model.wall_law} wall: it ran the closest Kelvin-Voigt wall.",
-                f"{settings.get('wall', '')}. Peak force {said(minus(f.value, f.reference), '+.4g')} kN "
-                f"({said(f.value / f.reference - 1 if f.reference else None, '+.3g', 100)} %); that contact, "
-                "reproduced with the reference's forces, "
-                f"predicts {said(minus(f.predicted, f.reference), '+.4g')} kN.")
+    if model.wall_law != KELVIN_VOIGT:  # it ran the closest linear wall: that is the difference
+        return closest_wall_cause("Bullet", model, comparison, settings)
     f, bal = comparison["peak_contact_force_kN"], comparison["energy_balance_error_pct"]
     relative = f.value / f.reference - 1 if f.reference else None
     return (f"Bullet solves its contact implicitly: about an extra wall damper k_w dt = "

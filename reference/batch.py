@@ -27,12 +27,12 @@ from .integrators.forces import (
     CODE,
     EXPONENT,
     MIN_FRACTION,
-    STIFF,
     belt_parameters,
     contact_force,
     contact_rows,
     initial_state,
     masses_with_occupant,
+    spring_part,
     wall_law_force,
 )
 from .metrics import DIVERGENCE_ENERGY_FACTOR as DIVERGED
@@ -158,7 +158,6 @@ def _one(m, x, v, k, c, rest, scalars, n_steps, plastic, crush, occupant, belt, 
     diverged = np.nan
     wall_law, stack = contact[0], contact[1]
     law_wall = wall_law[CODE] != 0.0 and not bonded
-    wall_n, stack_n = wall_law[EXPONENT], stack[EXPONENT]
     shortest = np.inf
     for j in range(n_steps + 1):
         # semi_implicit_euler's forces, with the sample's energies in the same pass.
@@ -198,8 +197,8 @@ def _one(m, x, v, k, c, rest, scalars, n_steps, plastic, crush, occupant, belt, 
             if delta > 0.0:  # forces.stackup_force
                 push = contact_force(stack, delta, -dv)
                 f -= push
-                elastic = stack[STIFF] * (delta if stack_n == 1.0 else delta ** stack_n)
-                stack_energy += elastic * delta / (stack_n + 1.0)
+                elastic = spring_part(stack, delta)
+                stack_energy += elastic * delta / (stack[EXPONENT] + 1.0)
                 power += (push - elastic) * -dv
             a[i] += f
             a[i + 1] -= f
@@ -232,8 +231,8 @@ def _one(m, x, v, k, c, rest, scalars, n_steps, plastic, crush, occupant, belt, 
         penetration = -x[0] if bonded or x[0] < 0.0 else 0.0
         wall_energy = 0.5 * kw * penetration * penetration
         if law_wall:  # F - K p^n is the law's damper (metrics.energies)
-            elastic = kw * (penetration if wall_n == 1.0 else penetration ** wall_n)
-            wall_energy = elastic * penetration / (wall_n + 1.0)
+            elastic = spring_part(wall_law, penetration)
+            wall_energy = elastic * penetration / (wall_law[EXPONENT] + 1.0)
             power += -(wall - elastic) * v[0]
         elif cw > 0.0:  # the damper's part of the wall force, F - k_w p (metrics.energies)
             power += -(wall - kw * penetration) * v[0]

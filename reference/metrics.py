@@ -95,6 +95,13 @@ def wall_force(model: Model, x_front: np.ndarray, v_front: np.ndarray) -> np.nda
     return model.wall_contact.force(-x_front, -v_front, model.speed)
 
 
+def first_contact_force_ratio(traj: Trajectory) -> float:
+    """The wall force at the first sample in contact over the peak wall force: Kelvin-Voigt's
+    jump to c v shows here, a law that starts from zero force gives ~0 (reference.contact)."""
+    w = traj.wall_force
+    return float(w[int(np.argmax(w > 0))] / w.max())
+
+
 def stackup_state(model: Model, x: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The stack-up contacts' penetration delta = l_min - (x_{i+1} - x_i) (m), closing rate
     (m/s) and force (N, >= 0), shape (samples, n - 1)."""

@@ -13,6 +13,16 @@ from .numbers import number
 LOOP_E = 0.5
 
 
+def _save(fig, ax, path: Path) -> None:
+    """Both figures' finish: a small title and legend, a grid, fixed margins, the file."""
+    ax.title.set_fontsize(9)
+    ax.legend(fontsize=7)
+    ax.grid(True, alpha=0.3)
+    fixed_layout(fig, 1, 1, left=0.9, bottom=0.6, top=0.4)
+    fig.savefig(path)
+    plt.close(fig)
+
+
 def restitution_figure(rows: list[RestitutionRow], path: Path) -> None:
     """e_eff against nominal e per law: closed form (line), reference (markers)."""
     fig, ax = plt.subplots(figsize=(7, 5), dpi=DPI)
@@ -25,12 +35,7 @@ def restitution_figure(rows: list[RestitutionRow], path: Path) -> None:
                 markersize=4)
     ax.set(xlabel="nominal restitution e", ylabel="effective restitution -v_out / v_in", xlim=(0, 1), ylim=(0, 1.05),
            title="One mass on the wall: line the closed form, dots the reference")
-    ax.title.set_fontsize(9)
-    ax.legend(fontsize=7)
-    ax.grid(True, alpha=0.3)
-    fixed_layout(fig, 1, 1, left=0.9, bottom=0.6, top=0.4)
-    fig.savefig(path)
-    plt.close(fig)
+    _save(fig, ax, path)
 
 
 def loops_figure(path: Path, e: float = LOOP_E) -> None:
@@ -40,12 +45,7 @@ def loops_figure(path: Path, e: float = LOOP_E) -> None:
         ax.plot(p * 1e3, f / 1e3, color=plt.get_cmap("tab10")(i), linewidth=1.3, label=law)
     ax.set(xlabel="penetration (mm)", ylabel="wall force (kN)",
            title=f"Force-penetration loops at e = {e:g}: the area is the energy lost")
-    ax.title.set_fontsize(9)
-    ax.legend(fontsize=7)
-    ax.grid(True, alpha=0.3)
-    fixed_layout(fig, 1, 1, left=0.9, bottom=0.6, top=0.4)
-    fig.savefig(path)
-    plt.close(fig)
+    _save(fig, ax, path)
 
 
 def section(rows: list[RestitutionRow], folder: Path) -> tuple[str, str, str]:

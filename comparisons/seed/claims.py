@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from crashval.reference import Model, Trajectory, compute, energies, load_preset, solve
+from crashval.reference.metrics import first_contact_force_ratio
 
 PULSE_ARRIVAL = 0.01  # a mass "begins to decelerate" when its velocity has changed by 1 % of the speed
 
@@ -129,12 +130,6 @@ CALIBRATED_METRICS = ("max_crush_mm", "peak_deceleration_g", "max_front_penetrat
 WITHOUT_JUMP = ("seed-claims-hunt-crossley", "seed-claims-hunt-crossley-n")
 
 
-def _first_force_ratio(traj) -> float:
-    """The wall force at the first sample in contact over the peak."""
-    w = traj.wall_force
-    return float(w[int(np.argmax(w > 0))] / w.max())
-
-
 def calibrated() -> dict[str, Any]:
     """What the seed's car calibrated to the claimed crush and deceleration gives: the
     seed-claims preset's parameters and metrics (reference), its first-touch force over its
@@ -144,12 +139,12 @@ def calibrated() -> dict[str, Any]:
     traj = solve(m)
     out = {"preset": CALIBRATED, "stiffness": m.stiffness[0], "crush_force": law.compression[0][1],
            "wall_stiffness": m.wall_stiffness, "wall_damping": m.wall_damping,
-           "metrics": compute(m, traj, names=list(CALIBRATED_METRICS)), "first_force_ratio": _first_force_ratio(traj)}
+           "metrics": compute(m, traj, names=list(CALIBRATED_METRICS)), "first_force_ratio": first_contact_force_ratio(traj)}
     out["without_jump"] = []
     for name in WITHOUT_JUMP:
         m = load_preset(name)
         traj = solve(m)
         out["without_jump"].append({"preset": name, "law": m.wall_law, "exponent": m.wall_exponent,
-                                    "restitution": m.wall_restitution, "first_force_ratio": _first_force_ratio(traj),
+                                    "restitution": m.wall_restitution, "first_force_ratio": first_contact_force_ratio(traj),
                                     "metrics": compute(m, traj, names=list(CALIBRATED_METRICS))})
     return out

@@ -49,13 +49,8 @@ def evaluate(model: Model) -> dict[str, Any]:
         out[name] = {"values": [float(x) for x in values],
                      "metrics": {m: [r[0][m] for r in results] for m in METRICS},
                      "diverged": [r[1] for r in results]}
-    out["stackup_mm"] = float(np.min(seed.min_lengths)) * 1e3
+    out["stackup_mm"] = float(np.min(seed.min_lengths)) * 1e3  # the stack-up length, mm (the sweeps keep it)
     return out
-
-
-def model_stackup(data: dict[str, Any]) -> float:
-    """The stack-up length, mm, of the swept segments (the sweeps keep the seed's lengths)."""
-    return data["stackup_mm"]
 
 
 def _gradient_verdict(stackup_mm: float, g: dict[str, list[float]]) -> str:
@@ -100,7 +95,7 @@ def findings(data: dict[str, Any]) -> list[str]:
         f"to {g['peak_deceleration_g'][-1]:.3g} g and the crush {way(g['max_crush_mm'][mid], g['max_crush_mm'][-1])} "
         f"from {g['max_crush_mm'][mid]:.4g} to {g['max_crush_mm'][-1]:.4g} mm (front stiffer, g = -0.8: "
         f"{g['peak_deceleration_g'][0]:.3g} g, {g['max_crush_mm'][0]:.4g} mm). "
-        + _gradient_verdict(model_stackup(data), g),
+        + _gradient_verdict(data["stackup_mm"], g),
         f"Damping 400 to 20,000 N s/m: damper work {d['energy_dissipated_pct'][0]:.3g} to "
         f"{d['energy_dissipated_pct'][-1]:.3g} % of KE_0 and the seed's 'absorbed' {d['energy_absorbed_pct'][0]:.4g} "
         f"to {d['energy_absorbed_pct'][-1]:.4g} %, as the seed says; crush {d['max_crush_mm'][0]:.4g} to "
@@ -111,7 +106,7 @@ def findings(data: dict[str, Any]) -> list[str]:
         f"12 to 20 m/s: peak deceleration {s['peak_deceleration_g'][0]:.3g} to {s['peak_deceleration_g'][-1]:.3g} g "
         f"(x {s['peak_deceleration_g'][-1] / s['peak_deceleration_g'][0]:.3g}), crush {s['max_crush_mm'][0]:.4g} to "
         f"{s['max_crush_mm'][-1]:.4g} mm (x {s['max_crush_mm'][-1] / s['max_crush_mm'][0]:.3g}): more severe, as the "
-        "seed says; the kinetic energy grows x 2.78. " + _speed_verdict(model_stackup(data), speed),
+        "seed says; the kinetic energy grows x 2.78. " + _speed_verdict(data["stackup_mm"], speed),
     ]
 
 

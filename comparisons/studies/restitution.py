@@ -31,13 +31,13 @@ import numpy as np
 from crashval.reference import Model, compute, solve
 from crashval.reference.contact import (
     DISSIPATIVE,
-    HERTZ,
     KELVIN_VOIGT,
     LAWS,
     ContactLaw,
     effective_restitution,
     kelvin_voigt_damping,
 )
+from crashval.reference.metrics import first_contact_force_ratio
 
 NOMINAL = (0.1, 0.3, 0.5, 0.7, 0.9)
 MASS, SPEED = 1400.0 / 15, 12.0  # the seed's front mass, at the seed's speed
@@ -107,14 +107,13 @@ def row(law_name: str, e: float) -> RestitutionRow:
     fine, exact = solve(model), solve(model, "continuous")
     halved = dataclasses.replace(model, step=STEP / 2)
     half = solve(halved)
-    first = int(np.argmax(fine.wall_force > 0))
     r, h = _released(fine), _released(half)
     return RestitutionRow(law=law_name, nominal=e, closed_form=effective_restitution(law, MASS),
                           continuous=_released(exact), reference=r, reference_half=h, tolerance=2 * 2 * abs(r - h),
                           energy_balance_error_pct=compute(model, fine, BALANCE)["energy_balance_error_pct"],
                           energy_balance_error_half_pct=compute(halved, half, BALANCE)["energy_balance_error_pct"],
                           continuous_balance_error_pct=compute(model, exact, BALANCE)["energy_balance_error_pct"],
-                          first_force_ratio=float(fine.wall_force[first] / fine.wall_force.max()))
+                          first_force_ratio=first_contact_force_ratio(fine))
 
 
 def table(laws=tuple(LAWS), nominal=NOMINAL) -> list[RestitutionRow]:
@@ -135,4 +134,4 @@ def loops(e: float = 0.5) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     return out
 
 
-__all__ = ["HERTZ", "NOMINAL", "RestitutionRow", "law_at", "loops", "row", "single_mass", "table"]
+__all__ = ["NOMINAL", "RestitutionRow", "law_at", "loops", "row", "single_mass", "table"]

@@ -15,11 +15,16 @@ CODE, STIFF, EXPONENT, DAMPING, MIN_FRACTION = 0, 1, 2, 3, 4
 
 
 @njit(cache=True)
+def spring_part(law, delta):
+    """K delta^n (N) of contact law row `law` at penetration delta >= 0 (m): its elastic part."""
+    return law[STIFF] * (delta if law[EXPONENT] == 1.0 else delta ** law[EXPONENT])
+
+
+@njit(cache=True)
 def contact_force(law, delta, rate):
     """F >= 0 (N) of contact law row `law` at penetration delta > 0 (m) closing at rate
     (m/s): K delta^n + c rate (code 0), K delta^n (1), K delta^n (1 + chi rate) (2 to 5)."""
-    p = delta if law[EXPONENT] == 1.0 else delta ** law[EXPONENT]
-    f = law[STIFF] * p
+    f = spring_part(law, delta)
     if law[CODE] == 0.0:
         f += law[DAMPING] * rate
     elif law[CODE] >= 2.0:
@@ -33,13 +38,12 @@ def contact_tangent(law, delta, rate):
     if contact_force(law, delta, rate) <= 0.0:
         return 0.0, 0.0
     n = law[EXPONENT]
-    p = delta if n == 1.0 else delta ** n
     slope = law[STIFF] if n == 1.0 else n * law[STIFF] * delta ** (n - 1.0)
     if law[CODE] == 0.0:
         return slope, law[DAMPING]
     if law[CODE] == 1.0:
         return slope, 0.0
-    return slope * (1.0 + law[DAMPING] * rate), law[STIFF] * p * law[DAMPING]
+    return slope * (1.0 + law[DAMPING] * rate), spring_part(law, delta) * law[DAMPING]
 
 
 @njit(cache=True)
@@ -87,11 +91,9 @@ def stackup_stretch_forces(stretch, rate, rest, contact, out):
     """The stack-up contacts' forces, N (> 0 pushing the two masses apart), from each
     segment's stretch x_{i+1} - x_i - rest_i (m) and its rate (m/s), into `out`: for engines
     whose coordinates are the stretches. Returns whether any acts."""
-    law = contact[1]
     acting = False
     for i in range(rest.shape[0]):
-        delta = law[MIN_FRACTION] * rest[i] - (rest[i] + stretch[i])
-        out[i] = contact_force(law, delta, -rate[i]) if delta > 0.0 else 0.0
+        out[i] = stackup_force(contact[1], rest[i], rest[i] + stretch[i], -rate[i])
         acting = acting or out[i] > 0.0
     return acting
 
