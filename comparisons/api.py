@@ -27,6 +27,7 @@ from crashval.reference import (
     load_text,
     preset_names,
 )
+from crashval.reference.integrators import adaptive, with_tolerances
 from crashval.reference.scenario import to_toml
 
 from . import regression, studies
@@ -70,13 +71,14 @@ def _runs(requested: list[str] | None, option: str = "--engines") -> list[str]:
 
 def run(model_or_name: str | Path | Model, engines: list[str] | None = None, method: str = DEFAULT_METHOD,
         step: float | None = None, allow_unstable: bool = False, progress: Progress = _quiet,
-        command: str = "", extensions: bool = True) -> Results:
+        command: str = "", extensions: bool = True, rtol: float | None = None, atol: float | None = None) -> Results:
     """Run a model (see `load`) on the reference (with `method`) and `engines` (default:
     every engine's default runs), at its own step or `step` s, and compare every run with
     the reference under its derived tolerance. A run that diverges or goes unstable (only
     with `allow_unstable`) is reported with its stability limit, never as a result.
     `extensions`: add scenario-specific material (the seed's claims for the seed's car:
-    comparisons.extensions); leave it out of a study that runs the seed many times."""
+    comparisons.extensions); leave it out of a study that runs the seed many times.
+    `rtol`, `atol` (m, m/s): an adaptive method's tolerances (method dopri5 or bs32)."""
     model = load(model_or_name)
     if step is not None:
         model = dataclasses.replace(model, step=step)
@@ -86,6 +88,13 @@ def run(model_or_name: str | Path | Model, engines: list[str] | None = None, met
         check_method(method)
     except ValueError as exc:
         raise ModelError("--method", str(exc)) from None
+    try:
+        method = with_tolerances(method, rtol, atol)
+    except ValueError as exc:
+        raise ModelError("--rtol", str(exc)) from None
+    if adaptive(method) is not None and model.has_crush:
+        raise ModelError("--method", f"{method} cannot keep elastic-plastic springs' sets (a rejected step would have "
+                         "committed them): use a fixed-step method")
     if method == "exact" and not model.is_linear:
         raise ModelError("--method", "exact covers linear models only (no crush laws, no occupant, a kelvin-voigt "
                          f"wall; this one's is {model.wall_law}): --method continuous solves it by event-located DOP853")

@@ -1,6 +1,7 @@
 """The `crashval` command: parses, calls crashval's API, prints what it returned.
 
-    crashval run [SCENARIO.toml | --preset NAME] [--engines NAME,...] [--method NAME] [--out DIR] [--allow-unstable]
+    crashval run [SCENARIO.toml | --preset NAME] [--engines NAME,...] [--method NAME [--rtol R] [--atol A]] [--out DIR]
+                 [--allow-unstable]
     crashval converge [SCENARIO.toml | --preset NAME] [--runs NAME,...] [--steps DT,...] [--out DIR]
     crashval stability [SCENARIO.toml | --preset NAME] [--out DIR]    crashval report RESULTS_DIR    crashval presets
     crashval baseline [SCENARIO.toml | --preset NAME] [--engines NAME,...] [--out DIR]
@@ -74,6 +75,8 @@ def _parser() -> argparse.ArgumentParser:
                                                     "the reference always runs")
     run.add_argument("--method", default=DEFAULT_METHOD,
                      help=f"the reference's method: {', '.join(method_names())} (default {DEFAULT_METHOD})")
+    run.add_argument("--rtol", type=float, help="an adaptive method's relative tolerance (dopri5, bs32; default 1e-6)")
+    run.add_argument("--atol", type=float, help="its absolute tolerance, m and m/s (default 1e-3 x rtol)")
     run.add_argument("--allow-unstable", action="store_true", help="run a step above the stability limit anyway "
                      "(for teaching): the divergence is detected and reported")
     converge = command("converge", "step sweep against the exact solution: orders, GCI, work-precision, energy; "
@@ -136,7 +139,7 @@ def cmd_run(args: argparse.Namespace, command: str) -> int:
     model = crashval.check_step(_model(args), args.allow_unstable)
     out = _out(args, default_out(model.name))
     results = crashval.run(model, args.engines, args.method, allow_unstable=args.allow_unstable, progress=_progress,
-                           command=command)
+                           command=command, rtol=args.rtol, atol=args.atol)
     _progress("writing the report ...")
     index = results.write(out, force=args.force)
     print(f"# crashval: {model.name}\n\n{scenario_line(results)}\n\n{tables(results)}")
@@ -154,9 +157,7 @@ def cmd_converge(args: argparse.Namespace, command: str) -> int:
 
 def cmd_stability(args: argparse.Namespace, command: str) -> int:
     result = crashval.stability(model := _model(args), _out(args, default_out(model.name)), args.force)
-    print(result.table())
-    print(f"Wrote {result.path}")
-    return 0
+    return print(f"{result.table()}\nWrote {result.path}") or 0
 
 
 def cmd_baseline(args: argparse.Namespace, command: str) -> int:
@@ -210,8 +211,7 @@ def cmd_sweep(args: argparse.Namespace, command: str) -> int:
 def cmd_report(args: argparse.Namespace, command: str) -> int:
     results = crashval.Results.read(args.results_dir)
     _progress(f"rendering the report of {args.results_dir} ...")  # after the read: a bad folder is one line
-    print(f"Wrote {results.report(args.results_dir)}")
-    return 0
+    return print(f"Wrote {results.report(args.results_dir)}") or 0
 
 
 def cmd_presets(args: argparse.Namespace, command: str) -> int:

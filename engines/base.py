@@ -22,7 +22,7 @@ IDENTICAL, MECHANISM, DISCRETISATION = "identical", "mechanism", "discretisation
 class Basis:
     """How one variant's tolerances are derived from a stated cause:
 
-        tolerance = safety x |predicted - reference| + 1e-6 |reference| + floor
+        tolerance = safety x |predicted - reference| + (1e-6 + own(settings)) |reference| + floor
 
     kind: IDENTICAL (the engine computes the reference's discrete sequence: only rounding
     differs; predict None), MECHANISM (one identified mechanism, which `predict`
@@ -30,12 +30,15 @@ class Basis:
     first-order model of the engine) or DISCRETISATION (another method for the same
     continuous model: it may differ by the reference's own discretisation error);
     reason: one line said in every report; predict: model -> the reference's metrics
-    under that cause; safety: the factor on the predicted difference."""
+    under that cause; safety: the factor on the predicted difference; own: the relative
+    error a run's own settings (its trajectory's) allow it, as an adaptive method's rtol
+    (None: none beyond its prediction)."""
 
     kind: str
     reason: str
     predict: Callable[[Model], dict[str, float | None]] | None = None
     safety: float = 1.0
+    own: Callable[[dict[str, Any]], float] | None = None
 
 
 @dataclass(frozen=True)
@@ -137,6 +140,13 @@ SAME_EQUATIONS = Basis(IDENTICAL, "same discrete equations as the reference's se
 ANOTHER_METHOD = Basis(DISCRETISATION, "another method for the same continuous model: may differ by "
                        "the reference's own discretisation error (Richardson estimate from dt and dt/2), x2",
                        _richardson, 2.0)
+
+
+ADAPTIVE_FACTOR = 10.0  # a metric of an error-controlled run within 10 rtol (the located seed: 1.25-1.51 rtol)
+UNDER_CONTROL = Basis(DISCRETISATION, "another method for the same continuous model under error control: may "
+                      "differ by the reference's own discretisation error (Richardson estimate from dt and dt/2), x2, "
+                      f"and by {ADAPTIVE_FACTOR:g} x its rtol", _richardson, 2.0,
+                      lambda settings: ADAPTIVE_FACTOR * settings["rtol"])
 
 
 def linear_wall(model: Model, engine: str) -> tuple[Model, str]:

@@ -56,7 +56,7 @@ def compare(model: Model, run_name: str, ref: dict[str, float | None], value: di
     under the tolerance its variant's basis derives (tolerances)."""
     basis = engines.variant_of(run_name).basis
     guess = predicted(model, basis, reference_method)
-    tol = tolerances(model, basis, ref, guess)
+    tol = tolerances(model, basis, ref, guess, run_traj.settings)
     out = {}
     for key, r in ref.items():
         v = value[key]

@@ -4,10 +4,11 @@ Every engine variant carries its Basis (crashval.engines.Basis): the kind of dif
 has from the reference, and a prediction of the reference's metrics under that cause,
 computed by the reference itself. Then per metric
 
-    tolerance = safety x |predicted - reference| + FLOOR_REL x |reference| + floor
+    tolerance = safety x |predicted - reference| + (FLOOR_REL + own) x |reference| + floor
 
 with the floor 1e-9 in the metric's unit, dt/2 for times (the peak must fall on the same
-sample). An IDENTICAL basis predicts the reference's semi-implicit Euler itself: nothing
+sample), and own the relative error the run's settings allow it (Basis.own: an adaptive
+method's 10 rtol; 0 for a fixed step). An IDENTICAL basis predicts the reference's semi-implicit Euler itself: nothing
 when the reference runs that method, and when it runs another, that method's difference
 from the seed's (which the engine, computing the seed's sequence, must show).
 """
@@ -34,13 +35,15 @@ def predicted(model: Model, basis: engines.Basis, reference_method: str = DEFAUL
 
 
 def tolerances(model: Model, basis: engines.Basis, ref: dict[str, float | None],
-               prediction: dict | None) -> dict[str, float]:
-    """Absolute tolerance per metric (in its unit) for a run of `basis` against metrics `ref`."""
+               prediction: dict | None, settings: dict | None = None) -> dict[str, float]:
+    """Absolute tolerance per metric (in its unit) for a run of `basis` with trajectory
+    settings `settings` against metrics `ref`."""
+    own = basis.own(settings or {}) if basis.own else 0.0
     tol = {}
     for key, value in ref.items():
         if value is None:  # not defined for this run: nothing to bound
             continue
         floor = model.step / 2 if key in TIME_METRICS else FLOOR_ABS
         spread = basis.safety * abs(prediction[key] - value) if prediction and prediction[key] is not None else 0.0
-        tol[key] = spread + FLOOR_REL * abs(value) + floor
+        tol[key] = spread + (FLOOR_REL + own) * abs(value) + floor
     return tol
