@@ -126,7 +126,7 @@ def another_method(model: Model, comparison: dict[str, Any], settings: dict[str,
             f"(reference {said(bal.reference, '.3g')} %).")
 
 
-def _richardson(model: Model) -> dict[str, float | None]:
+def richardson(model: Model) -> dict[str, float | None]:
     """Reference metrics moved by twice the estimated error of the reference at its dt:
     first order, err(dt) ~ 2 |m(dt) - m(dt/2)| (Richardson extrapolation)."""
     fine = dataclasses.replace(model, step=model.step / 2)
@@ -139,13 +139,13 @@ SAME_EQUATIONS = Basis(IDENTICAL, "same discrete equations as the reference's se
                        "agreement to rounding (1e-6 relative)")
 ANOTHER_METHOD = Basis(DISCRETISATION, "another method for the same continuous model: may differ by "
                        "the reference's own discretisation error (Richardson estimate from dt and dt/2), x2",
-                       _richardson, 2.0)
+                       richardson, 2.0)
 
 
 ADAPTIVE_FACTOR = 10.0  # a metric of an error-controlled run within 10 rtol (the located seed: 1.25-1.51 rtol)
 UNDER_CONTROL = Basis(DISCRETISATION, "another method for the same continuous model under error control: may "
                       "differ by the reference's own discretisation error (Richardson estimate from dt and dt/2), x2, "
-                      f"and by {ADAPTIVE_FACTOR:g} x its rtol", _richardson, 2.0,
+                      f"and by {ADAPTIVE_FACTOR:g} x its rtol", richardson, 2.0,
                       lambda settings: ADAPTIVE_FACTOR * settings["rtol"])
 
 

@@ -24,14 +24,31 @@ import numpy as np
 from crashval.reference import Model, Trajectory, compute, solve, staggered_start
 from crashval.reference.contact import KELVIN_VOIGT, ContactLaw
 from crashval.reference.crush import commit, pack, sets
+from crashval.reference.integrators import ATOL_PER_RTOL, DEFAULT_RTOL, RTOL_RANGE, parameters
+from crashval.reference.integrators.embedded import sampled_forces
 from crashval.reference.metrics import wall_force
 
-from .base import ANOTHER_METHOD, MECHANISM, Basis, Engine, Variant, another_method, minus, said
+from .base import (
+    ANOTHER_METHOD,
+    DISCRETISATION,
+    MECHANISM,
+    Basis,
+    Engine,
+    Variant,
+    another_method,
+    minus,
+    richardson,
+    said,
+)
 
 # Exudyn solver names accepted as variants (lower case) -> exudyn.DynamicSolverType name.
 SOLVERS = {s.lower(): s for s in ("VelocityVerlet", "ExplicitEuler", "ExplicitMidpoint", "RK33", "RK44",
                                   "RK67", "GeneralizedAlpha", "TrapezoidalIndex2")}
 DEFAULT_SOLVER = "velocityverlet"
+# Exudyn's error-controlled solvers, run with timeIntegration.automaticStepSize; a variant
+# dopri5-rtolR (ode23-rtolR) sets relativeTolerance R, absoluteTolerance 1e-3 R (as the
+# reference's pairs, reference.integrators.ATOL_PER_RTOL).
+AUTOMATIC = {"dopri5": "DOPRI5", "ode23": "ODE23"}
 # Variant `se-start`: VelocityVerlet started from the velocity that puts it on semi-implicit
 # Euler's staggered grid (reference.staggered_start), so its positions are the reference's
 # exactly even when a_0 != 0. It tests that Exudyn's model is the reference's model, apart
@@ -41,13 +58,14 @@ SE_START = "se-start"
 
 @dataclass(frozen=True)
 class ExudynSettings:
-    """solver: a key of SOLVERS; start: "state" (the scenario's initial velocities) or
+    """solver: a key of SOLVERS or AUTOMATIC (with rtol); start: "state" (the scenario's initial velocities) or
     "staggered" (see SE_START); discontinuous_iterations: contact-switch iterations per step
     (1 for ExplicitEuler, 2 otherwise: the wrong value costs newtons of peak force)."""
 
     solver: str = DEFAULT_SOLVER
     start: str = "state"
     discontinuous_iterations: int | None = None
+    rtol: float | None = None  # an AUTOMATIC solver's relativeTolerance
 
     @property
     def iterations(self) -> int:
@@ -57,9 +75,20 @@ class ExudynSettings:
 
 
 def settings(variant: str) -> ExudynSettings:
-    """Settings of run `exudyn` (""), `exudyn:SOLVER` or `exudyn:se-start`."""
+    """Settings of run `exudyn` (""), `exudyn:SOLVER`, `exudyn:dopri5[-rtolR]`,
+    `exudyn:ode23[-rtolR]` or `exudyn:se-start`."""
     if variant == SE_START:
         return ExudynSettings(start="staggered")
+    automatic, _, tolerance = variant.partition("-rtol")
+    if automatic in AUTOMATIC:
+        try:
+            rtol = float(tolerance) if tolerance else DEFAULT_RTOL
+        except ValueError:
+            rtol = -1.0
+        low, high = RTOL_RANGE
+        if not low <= rtol <= high:
+            raise ValueError(f"Exudyn solver {variant!r}: rtol must be a number in [{low:g}, {high:g}]")
+        return ExudynSettings(solver=automatic, rtol=rtol)
     solver = variant or DEFAULT_SOLVER
     if solver not in SOLVERS:
         raise ValueError(f"unknown Exudyn solver {variant!r}; allowed: {', '.join(SOLVERS)}, {SE_START}")
@@ -110,10 +139,13 @@ def build(model: Model, config: ExudynSettings) -> _System:
         wall = mbs.AddObject(ii.ObjectConnectorCoordinateSpringDamper(
             markerNumbers=[ground_marker, markers[0]], stiffness=0.0, damping=0.0, offset=0.0))
         handles.append(_symbolic(mbs, wall, _law_force(law, model.speed, model.gap)))
-    elif model.wall_damping:
+    elif model.wall_damping or config.rtol is not None:
         # Exudyn's limit stop is k (q - s) + d v in contact (its documented law), so its
         # damper pulls the mass back as it leaves; the model's wall never pulls. A damped
         # wall is therefore a symbolic user function (evaluated in C++) with the clamped law.
+        # So is the wall of an automatic step size: the stop's contact state is data, set
+        # between steps, so a step across the touch ran with the state of its start, a kink
+        # its error estimate cannot see (seed, DOPRI5 at rtol 1e-6: peak force +0.4 %).
         wall = mbs.AddObject(ii.ObjectConnectorCoordinateSpringDamper(
             markerNumbers=[ground_marker, markers[0]], stiffness=model.wall_stiffness,
             damping=model.wall_damping, offset=0.0))
@@ -140,7 +172,7 @@ def build(model: Model, config: ExudynSettings) -> _System:
                                          initialVelocities=[v0[j]]))
         mbs.AddObject(ii.ObjectMass1D(nodeNumber=occ_node, mass=occupant.mass))
         occ_marker = mbs.AddMarker(ii.MarkerNodeCoordinate(nodeNumber=occ_node, coordinate=0))
-        if occupant.damping:  # held at >= 0 tension: Exudyn's limit-stop damper would push (as at the wall)
+        if occupant.damping or config.rtol is not None:  # held at >= 0: the limit-stop damper would push
             belt = mbs.AddObject(ii.ObjectConnectorCoordinateSpringDamper(
                 markerNumbers=[markers[j], occ_marker], stiffness=occupant.stiffness, damping=occupant.damping,
                 offset=0.0))
@@ -164,13 +196,20 @@ def simulation_settings(model: Model, config: ExudynSettings):
     ti.endTime = model.end_time
     ti.verboseMode = 0
     ti.adaptiveStep = False
-    ti.automaticStepSize = False
+    ti.automaticStepSize = config.rtol is not None
     ti.discontinuous.useRecommendedStepSize = False
     ti.discontinuous.maxIterations = config.iterations
     s.solution.file.write = False  # else solution/coordinatesSolution.txt lands in the cwd
     s.solution.sensors.writePeriod = model.step  # the default, 0.01 s, misses the peak
     s.show.statistics = False
     s.show.computationTime = False
+    if config.rtol is not None:
+        # numberOfSteps caps the step at endTime / numberOfSteps: 1 leaves it to the controller.
+        # The sensors then record each step's end (no dense output): see _on_grid.
+        ti.numberOfSteps = 1
+        ti.relativeTolerance = config.rtol
+        ti.absoluteTolerance = ATOL_PER_RTOL * config.rtol
+        return s, getattr(exu.DynamicSolverType, AUTOMATIC[config.solver])
     return s, getattr(exu.DynamicSolverType, SOLVERS[config.solver])
 
 
@@ -201,27 +240,43 @@ def run(model: Model, config: ExudynSettings) -> Trajectory:
     s, solver_type = simulation_settings(model, config)
     # Exudyn prints its warnings on stdout; keep them off the caller's output, and with the run.
     printed = io.StringIO()
+    solver = exu.MainSolverExplicit() if config.rtol is not None else None  # its counts are the run's
     with contextlib.redirect_stdout(printed):
-        finished = mbs.SolveDynamic(s, solverType=solver_type)
+        if solver is None:
+            finished = mbs.SolveDynamic(s, solverType=solver_type)
+        else:
+            s.timeIntegration.solverType = solver_type
+            finished = solver.SolveSystem(mbs, s)
     sys.stderr.write(printed.getvalue())
     if not finished:
-        raise RuntimeError(f"Exudyn SolveDynamic ({SOLVERS[config.solver]}) did not finish")
+        raise RuntimeError(f"Exudyn SolveDynamic ({config.solver}) did not finish")
 
     def stored(sensors):
         return np.column_stack([mbs.GetSensorStoredData(q)[:, 1] for q in sensors])
 
     t = mbs.GetSensorStoredData(s_f)[:, 0]
-    if t.shape[0] != steps + 1:
-        raise RuntimeError(f"Exudyn recorded {t.shape[0]} samples, expected {steps + 1}")
     force = -mbs.GetSensorStoredData(s_f)[:, 1]  # Exudyn's Force is negative in compression
+    x, v, a = x0 + stored(s_x), stored(s_v), stored(s_a)
     extra = {}
     if occupant is not None:
         xo, vo, ao = (mbs.GetSensorStoredData(q)[:, 1] for q in s_o)
         extra = {"occupant_x": x0[occupant.anchor] + xo, "occupant_v": vo, "occupant_a": ao}
-    return Trajectory(t=t, x=x0 + stored(s_x), v=stored(s_v), a=stored(s_a), wall_force=force, **extra,
+    automatic = {}
+    if solver is not None:
+        t, x, v, a, force, extra = _on_grid(model, t, x, v, a, extra)
+        automatic = {"automaticStepSize": True, "relativeTolerance": config.rtol,
+                     "absoluteTolerance": ATOL_PER_RTOL * config.rtol, "steps": solver.it.currentStepIndex,
+                     "rejected_steps": solver.it.rejectedAutomaticStepSizeSteps,
+                     "function_evaluations": (solver.GetNumberOfStages() - 1)
+                     * (solver.it.currentStepIndex + solver.it.rejectedAutomaticStepSizeSteps),
+                     "on the grid": "quintic Hermite interpolation of each step's x, v, a (no dense output); "
+                                    "a and the wall force: the model's forces at the interpolated state"}
+    if t.shape[0] != steps + 1:
+        raise RuntimeError(f"Exudyn recorded {t.shape[0]} samples, expected {steps + 1}")
+    return Trajectory(t=t, x=x, v=v, a=a, wall_force=force, **extra,
                       engine="exudyn", variant=_variant(config),
                       versions={"exudyn": exu.__version__},
-                      settings={"solver": SOLVERS[config.solver], "start": config.start,
+                      settings={"solver": {**SOLVERS, **AUTOMATIC}[config.solver], "start": config.start,
                                 "dt": model.step, "steps": steps,
                                 "discontinuous.maxIterations": config.iterations,
                                 "adaptiveStep": False, "automaticStepSize": False,
@@ -239,12 +294,38 @@ def run(model: Model, config: ExudynSettings) -> Trajectory:
                                          "springForceUserFunction max(0, k e + c e') (Exudyn's limit-stop damper "
                                          "pushes)" if occupant.damping else "CoordinateSpringDamperExt limit stop "
                                          "at -slack"),
-                                "messages": printed.getvalue().strip()})
+                                "messages": printed.getvalue().strip(), **automatic})
+
+
+def _on_grid(model: Model, t: np.ndarray, x: np.ndarray, v: np.ndarray, a: np.ndarray, extra: dict):
+    """The step ends Exudyn recorded (times t), put on the model's grid (Exudyn has no dense
+    output): positions by the quintic Hermite interpolant of each coordinate's x, v, a at the
+    step ends (scipy BPoly.from_derivatives, error O(h^6), above DOPRI5's O(h^5) steps),
+    velocities by its derivative; accelerations and the wall force by the model's forces at
+    that interpolated state, as the reference's adaptive pairs sample theirs (Exudyn computed
+    none at the grid's times)."""
+    from scipy.interpolate import BPoly
+
+    keep = np.concatenate(([True], np.diff(t) > 0))  # a repeated final time, if Exudyn wrote one
+    grid = np.arange(model.n_steps + 1) * model.step
+    if extra:
+        x, v, a = (np.column_stack((q, extra[f"occupant_{k}"])) for q, k in ((x, "x"), (v, "v"), (a, "a")))
+    X, V = np.empty((len(grid), x.shape[1])), np.empty((len(grid), x.shape[1]))
+    for i in range(x.shape[1]):
+        curve = BPoly.from_derivatives(t[keep], np.column_stack((x[keep, i], v[keep, i], a[keep, i])))
+        X[:, i], V[:, i] = curve(grid), curve.derivative()(grid)
+    A, W = np.empty_like(X), np.empty(len(grid))
+    sampled_forces(X, V, *parameters(model), A, W)
+    n = model.n
+    extra = {"occupant_x": X[:, n], "occupant_v": V[:, n], "occupant_a": A[:, n]} if extra else {}
+    return grid, X[:, :n], V[:, :n], A[:, :n], W, extra
 
 
 def _variant(config: ExudynSettings) -> str:
     if config.start == "staggered":
         return SE_START
+    if config.rtol is not None:
+        return config.solver + ("" if config.rtol == DEFAULT_RTOL else f"-rtol{config.rtol:g}")
     return "" if config.solver == DEFAULT_SOLVER else config.solver
 
 
@@ -388,6 +469,25 @@ def _forward_euler(model: Model, comparison: dict, settings: dict) -> tuple[str,
 
 ORDERS = {"velocityverlet": 1, "expliciteuler": 1, "explicitmidpoint": 2, "rk33": 3, "rk44": 4, "rk67": 6,
           "generalizedalpha": 2, "trapezoidalindex2": 2}  # nominal; VelocityVerlet first order with dampers
+# A step across an unlocated kink: Exudyn's controller sees the wall and the belt only through
+# its error estimate. The reference's own pairs without location (tests/test_adaptive) land
+# 6.9-57 rtol from the exact peak force on the seed, so these variants are held to 100 rtol.
+KINK_FACTOR = 100.0
+AUTOMATIC_BASIS = Basis(DISCRETISATION, "another method for the same continuous model under Exudyn's error control, "
+                        "its contact kinks not located: may differ by the reference's own discretisation error "
+                        f"(Richardson estimate from dt and dt/2), x2, and by {KINK_FACTOR:g} x its relativeTolerance",
+                        richardson, 2.0, lambda settings: KINK_FACTOR * settings["relativeTolerance"])
+
+
+def _automatic(model: Model, comparison: dict, settings: dict) -> tuple[str, str]:
+    f = comparison["peak_contact_force_kN"]
+    return (f"Exudyn's {settings['solver']} chose its own steps (relativeTolerance {settings['relativeTolerance']:g}).",
+            f"{settings['steps']} steps, {settings['rejected_steps']} rejected, {settings['function_evaluations']} "
+            f"evaluations; the wall's and the belt's kinks are not located, and its step ends are put on the grid "
+            f"by quintic Hermite interpolation: peak force {said(minus(f.value, f.reference), '+.4g')} kN "
+            f"({said(f.rel_diff, '+.3g', 100)} %) from the reference.")
+
+
 STUDIED = ("velocityverlet", "expliciteuler", "rk44", "generalizedalpha", "trapezoidalindex2")
 
 ENGINE = Engine(
@@ -399,7 +499,8 @@ ENGINE = Engine(
         _velocity_verlet, default=True),)
     + tuple(Variant(s, ORDERS[s], ANOTHER_METHOD, _forward_euler if s == "expliciteuler" else another_method,
                     study=s in STUDIED) for s in SOLVERS if s != DEFAULT_SOLVER)
+    + tuple(Variant(name, order, AUTOMATIC_BASIS, _automatic, study=False) for name, order in (("dopri5", 5), ("ode23", 3)))
     + (Variant(SE_START, ORDERS[DEFAULT_SOLVER], Basis(
         MECHANISM, "VelocityVerlet started on semi-implicit Euler's staggered grid: the reference's positions "
         "exactly, velocities v + dt/2 a", _half_step_velocities, 1.0), _velocity_verlet, study=False),),
-    settings, run, lambda name: "" if name == DEFAULT_SOLVER else name)
+    settings, run, lambda name: "" if name == DEFAULT_SOLVER else name.partition("-rtol")[0])

@@ -147,3 +147,40 @@ def test_the_model_step_only_samples(seed):
     traj = reference.solve(coarse, "dopri5-rtol1e-08")
     assert traj.settings["steps"] == runs[1e-8, True].settings["steps"]
     assert np.abs(traj.x - runs[1e-8, True].x[::10]).max() < 1e-13
+
+
+@pytest.fixture(scope="module")
+def exudyn_runs():
+    """Exudyn's DOPRI5 and ODE23 and the reference's pairs on the seed and its contact-free
+    case, at rtol 1e-6 and 1e-8."""
+    from crashval import engines
+
+    out = {}
+    for name in ("seed", "contact-free"):
+        m = model("seed") if name == "seed" else contact_free(model("seed"))
+        exact = reference.solve(m, "exact")
+        for solver, pair in (("dopri5", "dopri5"), ("ode23", "bs32")):
+            for r in (1e-6, 1e-8):
+                out[name, solver, r] = (m, exact, engines.run(m, f"exudyn:{solver}-rtol{r:g}"),
+                                        reference.solve(m, f"{pair}-rtol{r:g}"))
+    return out
+
+
+@pytest.mark.slow
+def test_exudyns_automatic_step_size_against_the_references_pairs(exudyn_runs):
+    # Contact-free (no kink): Exudyn's DOPRI5 and ODE23 within 10 rtol of the exact solution,
+    # the reference's pairs' bound (measured 0.05-0.6 rtol). The seed: the wall's kink is not
+    # located in Exudyn, held to its variant's KINK_FACTOR (100) rtol on the peak force
+    # (measured 6-19 rtol). Their step counts within a factor 3 of the reference's pair at the
+    # same tolerance (measured 0.9-1.2).
+    from crashval.engines.exudyn_engine import KINK_FACTOR
+
+    for (name, solver, r), (m, exact, theirs, ours) in exudyn_runs.items():
+        assert theirs.settings["automaticStepSize"] and theirs.settings["relativeTolerance"] == r
+        if name == "contact-free":
+            assert history_errors(m, theirs, exact)["displacement_max"] <= 10 * r, (solver, r)
+        else:
+            truth = exact.wall_force.max()
+            assert abs(reference.compute(m, theirs)["peak_contact_force_kN"] * 1e3 / truth - 1) <= KINK_FACTOR * r
+        ratio = theirs.settings["steps"] / ours.settings["steps"]
+        assert 1 / 3 < ratio < 3, (name, solver, r, ratio)

@@ -252,7 +252,8 @@ def integrate(C, A, B, E, P, order, error_order, beta, x0, v0, times, rtol, atol
 
 
 @njit(cache=True)
-def _sampled_forces(X, V, m, k, c, rest, kw, cw, bonded, crush, belt, contact, A, W):
+def sampled_forces(X, V, m, k, c, rest, kw, cw, bonded, crush, belt, contact, A, W):
+    """A (m/s^2) and the wall force W (N) at each sampled state (X[j], V[j])."""
     for j in range(X.shape[0]):
         W[j] = accelerations(X[j], V[j], m, k, c, rest, kw, cw, bonded, crush, belt, contact, A[j])
 
@@ -289,6 +290,6 @@ def run(module, args: tuple, x0: np.ndarray, v0: np.ndarray, times: np.ndarray, 
         raise RuntimeError(f"the adaptive solve stopped: {STATUS[status]} after {accepted} steps "
                            f"(rtol {rtol:g}, atol {atol:g})")
     A, W = np.empty_like(V), np.empty(len(times))
-    _sampled_forces(X, V, *args, A, W)
+    sampled_forces(X, V, *args, A, W)
     kept = min(accepted, RECORDED_STEPS)
     return AdaptiveRun(X, V, A, W, accepted, rejected, evaluations, located, step_t[:kept].copy(), step_h[:kept].copy())
