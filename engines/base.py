@@ -53,7 +53,9 @@ class Variant:
     `crashval run`'s default runs; study: in `crashval converge`'s default runs; smooth:
     also swept on the study's contact-free case (where a method shows its nominal order);
     stability_as: the reference method whose predicted stability limit the variant's method
-    is held to in the stability study, which observes the variant's own (None: not in it)."""
+    is held to in the stability study, which observes the variant's own (None: not in it);
+    rtols: an error-controlled variant's relative tolerances that the work-precision study
+    (comparisons.studies.adaptive) runs it at, as NAME-rtolR (() for a fixed step)."""
 
     name: str
     order: int | None
@@ -63,6 +65,7 @@ class Variant:
     study: bool = True
     smooth: bool = False
     stability_as: str | None = None
+    rtols: tuple[float, ...] = ()
 
 
 @dataclass(frozen=True)

@@ -20,6 +20,11 @@ class ReferenceSettings:
     method: str = DEFAULT_METHOD
 
 
+# The work-precision study's tolerances: down to where each pair's error meets rounding on the
+# seed (dopri5 near 1e-11), bs32 stopped sooner (1e5 steps at 1e-10).
+RTOLS = {"dopri5": (1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9, 1e-10), "bs32": (1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8)}
+
+
 def settings(variant: str) -> ReferenceSettings:
     return ReferenceSettings(method=check_method(variant or DEFAULT_METHOD))
 
@@ -38,6 +43,7 @@ ENGINE = Engine(
     + tuple(Variant(m, ORDERS[m], ANOTHER_METHOD, another_method, smooth=True) for m in METHODS if m != DEFAULT_METHOD)
     # Adaptive: their error is rtol's, not the step's, so the step sweep leaves them out
     # (study False); the work-precision study (comparisons.studies.adaptive) sweeps rtol.
-    + tuple(Variant(p, module.ORDER, UNDER_CONTROL, another_method, study=False) for p, module in ADAPTIVE.items())
+    + tuple(Variant(p, module.ORDER, UNDER_CONTROL, another_method, study=False, rtols=RTOLS[p])
+            for p, module in ADAPTIVE.items())
     + (Variant("exact", None, ANOTHER_METHOD, another_method, study=False),),
     settings, run, _lookup)

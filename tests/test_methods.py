@@ -154,6 +154,18 @@ def test_converge_command_writes_the_study(tmp_path, capsys):
     assert '<h2 id="contact-laws">' in page and page.count("<code>gonthier</code>") == 5
     assert "methods_restitution.png" in page and "methods_contact_loops.png" in page
     assert (tmp_path / "methods_contact_loops.png").stat().st_size > 10_000
+    # Error control: the adaptive curves of the engines asked for (reference, exudyn), with
+    # and without located kinks, on the scenario and the contact-free case.
+    work = doc["adaptive"]["cases"]
+    assert set(work["scenario"]) == set(work["contact-free"]) == {
+        "reference:dopri5", "reference:dopri5-noevents", "reference:bs32", "reference:bs32-noevents",
+        "exudyn:dopri5", "exudyn:ode23"}
+    located, straddled = work["scenario"]["reference:dopri5"], work["scenario"]["reference:dopri5-noevents"]
+    assert all(a < b for a, b in zip(located["peak_force_error"], straddled["peak_force_error"]))
+    assert np.all(np.diff(located["peak_force_error"]) < 0) and np.all(np.diff(located["evaluations"]) > 0)
+    assert '<h2 id="adaptive">' in page and "times fewer" in page
+    assert (tmp_path / "methods_adaptive_work.png").stat().st_size > 50_000
+    assert (tmp_path / "methods_adaptive_steps.png").stat().st_size > 10_000
     err = capsys.readouterr().err
     assert "[1/12] reference dt=1e-05 s" in err  # progress while it runs
 
@@ -170,7 +182,7 @@ def test_bad_study_input_is_exit_2(refused, tmp_path, argv, field):
     refused(argv + ["--out", str(tmp_path / "o")], field, tmp_path / "o")
 
 
-@pytest.mark.parametrize("method", ["exact", "rk4", "newmark"])
+@pytest.mark.parametrize("method", ["exact", "rk4", "newmark", "dopri5"])
 def test_run_with_another_reference_method(tmp_path, capsys, method, expected):
     # pybullet:exact computes semi-implicit Euler's sequence; against another reference
     # method its tolerance absorbs that method's difference from the seed's (the identical

@@ -16,7 +16,7 @@ from crashval.reference import Model, Trajectory, energies
 
 from .. import forked
 from ..studies import restitution
-from . import contact_laws
+from . import contact_laws, work_precision
 from .figures import DPI, fixed_layout, keep, plt
 from .html import bullets, escape, figure_html, html_table, page
 from .numbers import number
@@ -152,9 +152,10 @@ def _table(header: list[str], rows: list[list[str]]) -> str:
 
 
 def build(model: Model, seed: dict[str, Any], smooth: dict[str, Any], stability: dict[str, Any],
-          trajs: dict[str, Trajectory], folder: Path, unsupported: dict[str, str] | None = None) -> Path:
+          trajs: dict[str, Trajectory], folder: Path, unsupported: dict[str, str] | None = None,
+          adaptive: dict[str, Any] | None = None) -> Path:
     """Write methods.html and its figures into `folder`; return its path. `unsupported`:
-    the runs left out, each with why."""
+    the runs left out, each with why; `adaptive`: studies.adaptive's document (its section)."""
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     def two() -> None:
@@ -272,6 +273,9 @@ def build(model: Model, seed: dict[str, Any], smooth: dict[str, Any], stability:
          + "<p>Exudyn's velocity Verlet (velocity-verlet-half-step) is predicted as semi-implicit Euler: it is "
          "that method on a shifted grid, and carries a state that a one-step matrix of (x, v) does not see.</p>"),
     ]
+    if adaptive and any(adaptive["cases"].values()):
+        sections.insert(3, work_precision.section({"scenario": seed, "contact-free": smooth}, adaptive,
+                                                  model.duration, folder))
     sections.append(contact_laws.section(restitution.table(), folder))
     text = page(f"crashval: what the method and step do ({model.name})", sections, lead=intro,
                 heading=f"What the method and step do: {model.name}")

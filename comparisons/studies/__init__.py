@@ -22,7 +22,7 @@ from ..publish import publish
 from ..render.numbers import number
 from ..render.summary import table
 from ..verify.runs import crashval_version
-from . import convergence, stability
+from . import adaptive, convergence, stability
 
 __all__ = ["ConvergenceResult", "StabilityResult", "converge", "stability_study"]
 
@@ -164,17 +164,20 @@ def converge(model: Model, runs: list[str] | None = None, steps: list[float] | s
     smooth = convergence.sweep(free_model, free_runs, free_steps, progress)
     progress("stability study ...")
     stab = stability.study(model)
+    progress("error-controlled runs over their tolerances ...")
+    work = adaptive.study(model, progress, runs)
     document = {"crashval_version": crashval_version(), "scenario": to_dict(model), "steps": steps,
                 "truth": convergence.truth_of(model), "runs": seed, "unsupported": unsupported,
                 "contact_free": {"scenario": to_dict(free_model), "steps": free_steps,
-                                 "truth": convergence.truth_of(free_model), "runs": smooth}}
+                                 "truth": convergence.truth_of(free_model), "runs": smooth},
+                "adaptive": work}
 
     def fill(folder: Path) -> None:
         from ..render import methods_page  # matplotlib on use: the study alone needs no figure
 
         (folder / "convergence.json").write_text(json.dumps(document, indent=2) + "\n")
         (folder / "stability.json").write_text(json.dumps(stab, indent=2) + "\n")
-        methods_page.build(model, seed, smooth, stab, finest, folder, unsupported)
+        methods_page.build(model, seed, smooth, stab, finest, folder, unsupported, work)
 
     publish(out, {"converge": fill}, force)
     return ConvergenceResult(document, StabilityResult(stab, out / "stability.json"), out / "methods.html",

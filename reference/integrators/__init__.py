@@ -48,7 +48,7 @@ from .forces import initial_state, parameters
 from .velocity_verlet_half_step import staggered_start
 
 __all__ = ["ADAPTIVE", "AdaptiveMethod", "CONTINUOUS", "adaptive", "adaptive_run", "with_tolerances",
-           "DEFAULT_METHOD", "EXACT", "METHODS", "ORDERS", "STABILITY", "check_method", "family", "initial_state",
+           "DEFAULT_METHOD", "EVALUATIONS", "EXACT", "METHODS", "ORDERS", "STABILITY", "check_method", "family", "initial_state",
            "integrate", "method_names", "parameters", "solve", "stability", "staggered_start"]
 
 METHODS = {"semi-implicit-euler": semi_implicit_euler, "forward-euler": forward_euler,
@@ -56,6 +56,7 @@ METHODS = {"semi-implicit-euler": semi_implicit_euler, "forward-euler": forward_
            "rk4": rk4, "newmark": newmark, "generalized-alpha": generalized_alpha}
 DEFAULT_METHOD = "semi-implicit-euler"
 ORDERS = {name: module.ORDER for name, module in METHODS.items()}
+EVALUATIONS = {name: module.EVALUATIONS for name, module in METHODS.items()}  # force evaluations a step (None: implicit)
 STABILITY = {name: module.STABILITY for name, module in METHODS.items()}
 ADAPTIVE = {"dopri5": dopri5, "bs32": bs32}
 DEFAULT_RTOL = 1e-6

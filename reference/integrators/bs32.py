@@ -15,6 +15,7 @@ from . import stability
 ORDER = 3
 ERROR_ORDER = 2
 STABILITY = stability.ADAPTIVE
+EVALUATIONS = 3  # a step tried: 4 stages, the first the last step's
 BETA = 0.2 / (ERROR_ORDER + 1)  # the PI gain scaled as DOPRI5's 0.04 = 0.2 / 5 (Hairer, Solving ODEs I, IV.2)
 
 C = np.array([0, 1 / 2, 3 / 4])

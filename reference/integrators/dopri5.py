@@ -16,6 +16,7 @@ from . import stability
 ORDER = 5
 ERROR_ORDER = 4  # of the embedded solution: the local error estimate is O(h^5)
 STABILITY = stability.ADAPTIVE
+EVALUATIONS = 6  # a step tried: 7 stages, the first the last step's (first same as last)
 BETA = 0.04  # Hairer's PI gain for DOPRI5 (Solving ODEs I, IV.2: beta = 0.04)
 
 C = np.array([0, 1 / 5, 3 / 10, 4 / 5, 8 / 9, 1])

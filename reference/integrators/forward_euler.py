@@ -16,6 +16,7 @@ from .forces import accelerations, record
 
 ORDER = 1  # nominal, on smooth damped models
 STABILITY = stability.NONE
+EVALUATIONS = 1  # one force evaluation a step
 
 
 @njit(cache=True)

@@ -10,6 +10,7 @@ from .implicit import alpha_parameters, integrate_family
 
 ORDER = 2  # nominal, on smooth damped models
 STABILITY = stability.UNCONDITIONAL
+EVALUATIONS = None  # implicit: its cost is a tridiagonal solve per Newton iteration, not evaluations
 
 RHO_INF = 0.9  # the default, as Exudyn's generalized-alpha
 

@@ -10,6 +10,7 @@ from .implicit import integrate_family
 
 ORDER = 2  # nominal, on smooth damped models
 STABILITY = stability.UNCONDITIONAL
+EVALUATIONS = None  # implicit: its cost is a tridiagonal solve per Newton iteration, not evaluations
 
 
 def integrate(x, v, dt, n_steps, m, k, c, rest, kw, cw, bonded, crush, belt, contact, X, V, A, W):

@@ -15,6 +15,7 @@ from .forces import accelerations, record
 
 ORDER = 4  # nominal, on smooth damped models
 STABILITY = stability.CONDITIONAL
+EVALUATIONS = 4  # four force evaluations a step
 
 
 @njit(cache=True)

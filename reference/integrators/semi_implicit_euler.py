@@ -15,6 +15,7 @@ from .forces import CODE, MIN_FRACTION, contact_force
 
 ORDER = 1  # nominal, on smooth damped models
 STABILITY = stability.CONDITIONAL
+EVALUATIONS = 1  # one force evaluation a step
 TENSION_SPLIT = True  # integrate takes tension_laws (see there); integrators.integrate passes it
 
 

@@ -38,6 +38,7 @@ from .forces import (
 
 ORDER = 2  # nominal, on smooth damped models
 STABILITY = stability.CONDITIONAL
+EVALUATIONS = 1  # one force evaluation a step (the end's, reused as the next start's)
 
 
 @njit(cache=True)

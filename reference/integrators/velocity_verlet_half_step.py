@@ -24,6 +24,7 @@ from .forces import accelerations, parameters, record
 
 ORDER = 1  # nominal, on smooth damped models
 STABILITY = stability.CONDITIONAL
+EVALUATIONS = 1  # one force evaluation a step
 # Its limit is predicted as semi-implicit-euler's: it carries its last acceleration from step to step,
 # so the one-step map of (x, v) read off it is not its amplification matrix.
 STABILITY_AS = "semi-implicit-euler"
