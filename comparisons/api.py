@@ -241,3 +241,30 @@ def car_from_test(test, out: str | Path | None = None) -> Model:
         output_folder(str(out.parent), out.parent)
         write_text(out, to_toml(model))
     return model
+
+
+def teach(model_or_name: str | Path | Model = "seed", host: str = "127.0.0.1", port: int = 8765,
+          browser: bool = True, progress: Progress = _quiet) -> None:
+    """Serve the teaching page (comparisons.teach) for a model on host:port (port 0: a free
+    one) until Ctrl-C, which stops it (KeyboardInterrupt, the socket closed); `browser` opens
+    it. ModelError naming --port or --host if it cannot listen there."""
+    from .teach import TeachServer
+
+    model = load(model_or_name)
+    if not 0 <= port <= 65535:
+        raise ModelError("--port", f"{port}: allowed 0 (a free one) to 65535")
+    try:
+        server = TeachServer(model, host, port)
+    except OSError as exc:
+        field = "--port" if getattr(exc, "errno", None) in (98, 13) else "--host"
+        raise ModelError(field, f"cannot listen on {host}:{port} ({exc.strerror or exc}); allowed: a free port "
+                         "(0 picks one) on an address of this machine") from None
+    progress(f"crashval teach: {server.url} (Ctrl-C stops it)")
+    if browser:
+        import webbrowser
+
+        webbrowser.open(server.url)
+    try:
+        server.serve()
+    finally:
+        server.stop()

@@ -9,6 +9,7 @@ tolerance derived from its stated cause. The API (crashval.comparisons.api):
     define_engines(engines.toml): any program as the engine external:NAME
     converge, stability, calibrate, sweep, baseline, check: the studies, typed results
     read_test, validate, fit: the model held against a physical crash test
+    teach: a local page whose controls rerun the model (the step, the method, the engine)
 
 Subpackages: crashval.reference (the model, integrators, exact solution, metrics),
 crashval.engines (the engine registry and its contract), crashval.comparisons (runs,
@@ -30,6 +31,7 @@ from .comparisons.api import (
     run,
     stability,
     sweep,
+    teach,
     validate,
 )
 from .comparisons.regression import CheckResult
@@ -44,4 +46,4 @@ __all__ = ["DEFINITIONS", "Basis", "Calibration", "CheckResult", "ConvergenceRes
            "Model", "ModelError", "Rating", "Results", "Run", "StabilityResult", "Status", "SweepResult",
            "ToleranceBasis", "Trajectory", "Variant", "baseline", "calibrate", "car_from_test", "check", "check_step", "converge",
            "define_engines",
-           "fit", "load", "preset_names", "read_test", "register", "run", "stability", "sweep", "unregister", "validate"]
+           "fit", "load", "preset_names", "read_test", "register", "run", "stability", "sweep", "teach", "unregister", "validate"]

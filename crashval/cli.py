@@ -1,9 +1,9 @@
 """The `crashval` command: parses, calls crashval's API, prints what it returned.
 
-    crashval run [SCENARIO.toml | --preset NAME] [--engines NAME,...] [--method NAME [--rtol R] [--atol A]] [--out DIR]
-                 [--allow-unstable]
+    crashval run [SCENARIO.toml | --preset NAME] [--engines NAME,...] [--method NAME [--rtol R]] [--out DIR] [--allow-unstable]
     crashval converge [SCENARIO.toml | --preset NAME] [--runs NAME,...] [--steps DT,...] [--out DIR]
     crashval stability [SCENARIO.toml | --preset NAME] [--out DIR]    crashval report RESULTS_DIR    crashval presets
+    crashval teach [SCENARIO.toml | --preset NAME] [--port PORT] [--host HOST] [--no-browser]
     crashval baseline [SCENARIO.toml | --preset NAME] [--engines NAME,...] [--out DIR]
     crashval check BASELINE [--scenario FILE] [--tolerances FILE] [--junit FILE] [--summary FILE] [--out DIR]
     crashval calibrate [SCENARIO.toml | --preset NAME] --target METRIC=VALUE [...] --vary KEY [...] [--out FILE]
@@ -23,7 +23,7 @@ import sys
 from pathlib import Path
 
 import crashval
-from crashval import cli_validation
+from crashval import cli_teach, cli_validation
 from crashval.comparisons import interrupts
 from crashval.comparisons.files import REPORTS, check_out, default_out, output_file, output_folder
 from crashval.comparisons.regression import BaselineError, NotFinished
@@ -116,7 +116,7 @@ def _parser() -> argparse.ArgumentParser:
     sw.add_argument("--chunk", type=int, default=500, help="variants per batch call and per transaction (default 500)")
     sw.add_argument("--all-metrics", action="store_true", help="also the CFC-filtered peaks and the OLC in the batch "
                     "kernel (keeps three histories; about 20 ms more a variant)")
-    cli_validation.add(command)
+    cli_validation.add(command), cli_teach.add(command)
     sub.add_parser("report", help="rebuild index.html and its figures from a finished run").add_argument("results_dir")
     sub.add_parser("presets", help="list the shipped scenarios")
     return p
@@ -222,7 +222,7 @@ def cmd_presets(args: argparse.Namespace, command: str) -> int:
 
 COMMANDS = {"run": cmd_run, "report": cmd_report, "presets": cmd_presets, "converge": cmd_converge, "sweep": cmd_sweep,
             "stability": cmd_stability, "baseline": cmd_baseline, "check": cmd_check, "calibrate": cmd_calibrate,
-            **cli_validation.commands(_model, _progress)}
+            **cli_validation.commands(_model, _progress), **cli_teach.commands(_model, _progress)}
 
 
 def main(argv: list[str] | None = None) -> int:

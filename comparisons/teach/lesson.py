@@ -1,0 +1,183 @@
+"""One change on the teaching page: its controls, the model they make, the run and what the
+page shows of it (metrics, energy balance, the figures' columns), as plain JSON.
+
+A run that diverges is reported as "diverged at t = ... (limit ...)" and nothing else: no
+metric, no figure of a run that is not a result.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from crashval import engines
+from crashval.reference import (
+    METHODS,
+    Model,
+    ModelError,
+    compute,
+    divergence,
+    energies,
+    natural_frequencies,
+    stable_step,
+)
+from crashval.reference.contact import KELVIN_VOIGT, LAWS
+from crashval.reference.integrators import ADAPTIVE, adaptive
+from crashval.reference.integrators import stability as classes
+
+from ..render.figures import keep
+from ..studies.stability import linear_cases, predicted_limit
+
+STEP_RANGE = (1e-7, 1e-1)  # s: the slider's ends (a run over 0.15 s at 1e-7 s is 1.5e6 steps)
+FACTOR_RANGE = (0.01, 100.0)  # on the scenario's stiffness and damping
+SPEED_RANGE = (0.5, 40.0)  # m/s
+EXPONENT = 1.5  # the non-linear laws' n on the page (Hertz's)
+SHOWN = ("peak_contact_force_kN", "peak_contact_force_time_s", "max_front_penetration_mm", "max_crush_mm",
+         "peak_deceleration_g", "energy_absorbed_pct", "energy_balance_error_pct", "coefficient_of_restitution")
+POINTS = 600  # bins per figure line (each keeps its extremes: no peak is lost)
+
+
+def methods() -> list[str]:
+    """The reference's methods on the page: every fixed-step one, and the adaptive pairs."""
+    return [*METHODS, *ADAPTIVE]
+
+
+def runs() -> list[str]:
+    """The engines on the page: the reference (with the page's method) and each engine's
+    default run."""
+    return ["reference", *(n for n in engines.default_runs() if n != "reference")]
+
+
+@dataclass(frozen=True)
+class Controls:
+    """The page's controls: step (s), method (the reference's), engine (a run name),
+    stiffness and damping (factors on the scenario's), speed (m/s), law (the wall's) and
+    restitution (of a damped law)."""
+
+    step: float
+    method: str = "semi-implicit-euler"
+    engine: str = "reference"
+    stiffness: float = 1.0
+    damping: float = 1.0
+    speed: float | None = None
+    law: str = KELVIN_VOIGT
+    restitution: float = 0.5
+
+
+def _number(query: dict[str, str], key: str, low: float, high: float, default: float | None) -> float | None:
+    if key not in query or query[key] == "":
+        return default
+    try:
+        value = float(query[key])
+    except ValueError:
+        value = math.nan
+    if not low <= value <= high:
+        raise ModelError(key, f"{query[key]!r}: allowed {low:g} to {high:g}")
+    return value
+
+
+def parse(query: dict[str, str], model: Model) -> Controls:
+    """Controls from the page's query (one value per key); ModelError naming the field and
+    its allowed range for a value outside it."""
+    method, engine, law = query.get("method", "semi-implicit-euler"), query.get("engine", "reference"), \
+        query.get("law", KELVIN_VOIGT)
+    if method not in methods():
+        raise ModelError("method", f"{method!r}: allowed {', '.join(methods())}")
+    if engine not in runs():
+        raise ModelError("engine", f"{engine!r}: allowed {', '.join(runs())}")
+    if law not in LAWS:
+        raise ModelError("law", f"{law!r}: allowed {', '.join(LAWS)}")
+    return Controls(step=_number(query, "step", *STEP_RANGE, model.step), method=method, engine=engine,
+                    stiffness=_number(query, "stiffness", *FACTOR_RANGE, 1.0),
+                    damping=_number(query, "damping", 0.0, FACTOR_RANGE[1], 1.0),
+                    speed=_number(query, "speed", *SPEED_RANGE, model.speed), law=law,
+                    restitution=_number(query, "restitution", 0.05, 1.0, 0.5))
+
+
+def variant(model: Model, c: Controls) -> Model:
+    """The scenario with the page's changes. A wall law other than Kelvin-Voigt has n = 1.5 and
+    K = k_w p_ref^(1 - n), p_ref = v sqrt(m_0 / k_w) (the front mass's undamped penetration on
+    the linear wall), so both give the same force at that penetration."""
+    speed = model.speed if c.speed is None else c.speed
+    changed = dataclasses.replace(model, step=c.step, speed=speed,
+                                  stiffness=tuple(k * c.stiffness for k in model.stiffness),
+                                  damping=tuple(d * c.damping for d in model.damping))
+    if c.law == KELVIN_VOIGT:
+        return changed
+    n = EXPONENT
+    p_ref = speed * math.sqrt(model.masses[0] / model.wall_stiffness)
+    return dataclasses.replace(changed, wall_law=c.law, wall_exponent=n, wall_damping=0.0,
+                               wall_stiffness=model.wall_stiffness * p_ref ** (1 - n),
+                               wall_restitution=None if c.law == "hertz" else c.restitution)
+
+
+def limit(model: Model, method: str) -> tuple[float | None, str]:
+    """(the method's step limit on the model with its wall bonded, s, or None; a sentence)."""
+    if adaptive(method) is not None:
+        return None, "none: error control chooses the step (the slider sets the output's sampling)"
+    kind = METHODS[method].STABILITY
+    if kind == classes.UNCONDITIONAL:
+        return None, "none: unconditionally stable"
+    if kind == classes.NONE:
+        return None, "none: grows at every step on an undamped mode"
+    if method == "semi-implicit-euler":
+        return stable_step(model), "2 / omega_max"
+    bonded = linear_cases(model)["bonded wall"]
+    omega = float(natural_frequencies(bonded).max())
+    return predicted_limit(bonded, method, omega), "rho(G(h)) = 1 on the bonded-wall model"
+
+
+def columns(model: Model, traj, e) -> dict[str, dict[str, list[float]]]:
+    """Each figure's source columns (figures.SOURCES), thinned to POINTS bins a line."""
+    u = traj.x - model.x0
+    idx = keep(u[:, 0], u[:, -1], traj.v[:, 0], traj.wall_force, bins=POINTS)
+    t = traj.t[idx]
+
+    def per_mass(values):
+        return {"t": t, **{f"m{i}": values[idx, i] for i in range(model.n)}}
+
+    ke0 = e.kinetic[0]
+    out = {"displacement": per_mass(1e3 * u), "velocity": per_mass(traj.v), "position": per_mass(traj.x),
+           "energy": {"t": t, "kinetic": 1e-3 * e.kinetic[idx], "stored": 1e-3 * (e.spring + e.wall)[idx],
+                      "dissipated": 1e-3 * (e.damper_work + e.plastic_work)[idx],
+                      "error": 100 * (e.total[idx] - ke0) / ke0},
+           "force": {"t": t, "force": 1e-3 * traj.wall_force[idx], "crush": 1e3 * (model.length
+                                                                               - (traj.x[idx, -1] - traj.x[idx, 0]))},
+           "phase": {"p": -1e3 * traj.x[idx, 0], "v": traj.v[idx, 0]}}
+    return {name: {k: np.asarray(v, dtype=float).tolist() for k, v in cols.items()} for name, cols in out.items()}
+
+
+def lesson(model: Model, c: Controls) -> dict[str, Any]:
+    """Run the page's controls on `model`: status "ok" with metrics, energy balance and the
+    figures' columns; "diverged" with its time and the step limit only; "failed" with why."""
+    m = variant(model, c)
+    bound, how = limit(m, c.method)
+    said_limit = "none" if bound is None else f"{bound:.4g} s"
+    out: dict[str, Any] = {"step": c.step, "limit": bound, "limit_how": how, "engine": c.engine, "method": c.method}
+    name = f"reference:{c.method}" if c.engine == "reference" else c.engine
+    start = time.perf_counter()
+    try:
+        traj = engines.run(m, name)
+    except (NotImplementedError, RuntimeError, ValueError, FloatingPointError) as exc:
+        return {**out, "status": "failed", "message": f"{name} could not run this: {exc}"}
+    out["seconds"] = time.perf_counter() - start
+    with np.errstate(all="ignore"):
+        when, _ = divergence(m, traj)
+    if when is not None:
+        return {**out, "status": "diverged", "message": f"diverged at t = {when:.4g} s (limit {said_limit})"}
+    metrics = compute(m, traj)
+    e = energies(m, traj)
+    ke0 = e.kinetic[0]
+    balance = {"initial kinetic energy (kJ)": 1e-3 * ke0, "final kinetic energy (kJ)": 1e-3 * e.kinetic[-1],
+               "stored at the end (kJ)": 1e-3 * (e.spring[-1] + e.wall[-1]),
+               "dissipated (kJ)": 1e-3 * (e.damper_work[-1] + e.plastic_work[-1]),
+               "largest balance error (% of KE_0)": float(np.max(np.abs(e.total - ke0)) / ke0 * 100)}
+    return {**out, "status": "ok", "message": f"{name} at dt = {c.step:.4g} s (limit {said_limit}): "
+            f"{out['seconds'] * 1e3:.0f} ms", "metrics": {k: metrics[k] for k in SHOWN},
+            "balance": balance, "columns": columns(m, traj, e), "settings": {k: v for k, v in traj.settings.items()
+                                                                            if isinstance(v, (int, float, str, bool))}}

@@ -1,0 +1,32 @@
+"""The `crashval teach` command: serve the live teaching page (crashval.teach).
+
+    crashval teach [SCENARIO.toml | --preset NAME] [--port PORT] [--host HOST] [--no-browser]
+
+Binds to 127.0.0.1 unless --host says otherwise; Ctrl-C stops it (exit 130, like every
+command's Ctrl-C). A port in use or an address not of this machine: one line, exit 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Callable
+
+import crashval
+from crashval.comparisons.api import teach
+from crashval.comparisons.teach import HOST, PORT
+
+
+def add(command: Callable[..., argparse.ArgumentParser]) -> None:
+    c = command("teach", "serve a local page whose sliders rerun the model (step, method, engine, stiffness, "
+                         "damping, speed, wall law)", "not used: the page writes nothing")
+    c.add_argument("--port", type=int, default=PORT, help=f"port to listen on (default {PORT}; 0 picks a free one)")
+    c.add_argument("--host", default=HOST, help=f"address to listen on (default {HOST}: this machine only)")
+    c.add_argument("--no-browser", action="store_true", help="do not open a browser on the page")
+
+
+def commands(model: Callable, progress: Callable) -> dict[str, Callable[[argparse.Namespace, str], int]]:
+    def cmd_teach(args: argparse.Namespace, command: str) -> int:
+        chosen: crashval.Model = model(args)
+        teach(chosen, args.host, args.port, not args.no_browser, progress)
+        return 0
+    return {"teach": cmd_teach}

@@ -1,0 +1,158 @@
+"""`crashval teach`: the page in headless Chromium, its JSON endpoint, bad input, Ctrl-C."""
+
+import json
+import signal
+import subprocess
+import sys
+import threading
+import time
+import urllib.error
+import urllib.request
+
+import pytest
+from conftest import model
+from test_browser import ARTIFACTS, CHROMIUM, FLAGS, _browser
+
+from crashval import reference
+from crashval.comparisons.teach import TeachServer
+
+
+@pytest.fixture(scope="module")
+def server():
+    s = TeachServer(model("seed"), port=0)
+    thread = threading.Thread(target=s.serve, daemon=True)
+    thread.start()
+    yield s
+    s.stop()
+    thread.join(5)
+
+
+def _get(url: str) -> tuple[int, dict]:
+    try:
+        with urllib.request.urlopen(url, timeout=60) as r:
+            return r.status, json.loads(r.read())
+    except urllib.error.HTTPError as exc:
+        return exc.code, json.loads(exc.read())
+
+
+def test_the_endpoint_answers_a_change_with_numbers_or_the_divergence(server):
+    seed = model("seed")
+    limit = reference.stable_step(seed)
+    code, ok = _get(server.url + "api/run?step=1e-5")
+    assert code == 200 and ok["status"] == "ok"
+    assert ok["metrics"]["peak_contact_force_kN"] == pytest.approx(
+        reference.compute(seed, reference.solve(seed))["peak_contact_force_kN"], rel=1e-12)
+    assert set(ok["columns"]) == {"displacement", "velocity", "energy", "force", "position", "phase"}
+    code, bad = _get(server.url + f"api/run?step={2 * limit}")
+    assert code == 200 and bad["status"] == "diverged" and bad["limit"] == pytest.approx(limit)
+    assert bad["message"].startswith("diverged at t = ") and f"(limit {limit:.4g} s)" in bad["message"]
+    assert "metrics" not in bad and "columns" not in bad  # never numbers of a run that is not a result
+    code, held = _get(server.url + f"api/run?step={2 * limit}&method=newmark")
+    assert held["status"] == "ok" and held["limit"] is None
+
+
+@pytest.mark.parametrize("query, field", [("step=-1", "step"), ("step=abc", "step"), ("method=leapfrog", "method"),
+                                          ("engine=nope", "engine"), ("stiffness=1000", "stiffness"),
+                                          ("law=glue", "law"), ("speed=0", "speed")])
+def test_bad_controls_are_one_line_naming_the_field(server, query, field):
+    code, answer = _get(server.url + "api/run?" + query)
+    assert code == 400 and answer["status"] == "bad" and answer["message"].startswith(f"{field}: ")
+    assert "allowed" in answer["message"] and "\n" not in answer["message"]
+
+
+def test_only_the_page_its_api_and_bokehjs_are_served(server):
+    with urllib.request.urlopen(server.url + "static/js/bokeh.min.js") as r:
+        assert r.status == 200 and len(r.read()) > 100_000
+    for path in ("static/js/../../../../etc/passwd", "nothing", "static/js/nothing.js"):
+        with pytest.raises(urllib.error.HTTPError):
+            urllib.request.urlopen(server.url + path)
+    assert server.url.startswith("http://127.0.0.1:")
+
+
+@pytest.mark.slow
+def test_the_page_in_a_browser(server):
+    # The acceptance's walk: load; 2 x the stability limit with semi-implicit Euler shows
+    # "diverged" and the limit; Newmark shows numbers; back at 1e-5 s with the seed's method
+    # the peak force shown is the reference's (264.383 kN). Screenshots kept as artifacts.
+    sync_api = _browser()
+    ARTIFACTS.mkdir(parents=True, exist_ok=True)
+    seed = model("seed")
+    peak = reference.compute(seed, reference.solve(seed))["peak_contact_force_kN"]
+    problems, outside = [], []
+    with sync_api.sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=CHROMIUM, args=FLAGS)
+        page = browser.new_page(viewport={"width": 1280, "height": 1000})
+        page.on("console", lambda m: problems.append(f"console {m.type}: {m.text}") if m.type == "error" else None)
+        page.on("pageerror", lambda e: problems.append(f"page error: {e}"))
+        page.on("request", lambda r: outside.append(r.url) if not r.url.startswith(server.url) else None)
+
+        def after(change) -> tuple[str, float]:
+            before = page.evaluate("sequence")
+            start = time.perf_counter()
+            change()
+            page.wait_for_function(f"sequence > {before} && !document.getElementById('status').classList"
+                                   ".contains('running')", timeout=60_000)
+            return page.inner_text("#status"), time.perf_counter() - start
+
+        def peak_shown() -> str:
+            return page.inner_text("#metrics tbody tr:first-child td.num")
+
+        page.goto(server.url, wait_until="load")
+        page.wait_for_selector("#metrics tbody tr", timeout=60_000)
+        assert page.inner_text("#status").startswith("reference:semi-implicit-euler at dt = 1e-05 s")
+        assert peak_shown() == f"{peak:.6g}"
+        page.wait_for_selector(".bk-Canvas, canvas", timeout=30_000)
+        page.screenshot(path=str(ARTIFACTS / "teach-loaded.png"), full_page=True)
+
+        limit = float(page.get_attribute("#limit", "data-seconds"))
+        assert limit == pytest.approx(reference.stable_step(seed), rel=1e-9)
+        status, _ = after(lambda: (page.fill("#step", f"{2 * limit:.6g}"), page.press("#step", "Enter")))
+        assert "diverged at t = " in status and f"limit {limit:.4g} s" in status, status
+        assert page.locator("#metrics tbody tr").count() == 0  # no numbers
+        page.screenshot(path=str(ARTIFACTS / "teach-diverged.png"), full_page=True)
+
+        status, _ = after(lambda: page.select_option("#method", "newmark"))
+        assert status.startswith("reference:newmark"), status
+        assert float(peak_shown()) > 0 and page.locator("#metrics tbody tr").count() > 5
+        page.screenshot(path=str(ARTIFACTS / "teach-newmark.png"), full_page=True)
+
+        after(lambda: (page.fill("#step", "1e-5"), page.press("#step", "Enter")))
+        newmark = reference.compute(seed, reference.solve(seed, "newmark"))["peak_contact_force_kN"]
+        assert peak_shown() == f"{newmark:.6g}"
+        status, seconds = after(lambda: page.select_option("#method", "semi-implicit-euler"))
+        assert peak_shown() == f"{peak:.6g}" and peak_shown().startswith("264.38"), peak_shown()
+        assert seconds < 1.0, seconds  # the page updates well under a second after a change (seed, reference)
+        page.screenshot(path=str(ARTIFACTS / "teach-seed.png"), full_page=True)
+        browser.close()
+    assert problems == [] and outside == []
+
+
+@pytest.mark.slow
+def test_the_command_serves_until_ctrl_c(tmp_path):
+    proc = subprocess.Popen([sys.executable, "-m", "crashval", "teach", "--port", "0", "--no-browser"],
+                            stderr=subprocess.PIPE, stdout=subprocess.PIPE, text=True, cwd=tmp_path)
+    try:
+        url = None
+        deadline = time.time() + 120
+        while url is None and time.time() < deadline:
+            line = proc.stderr.readline()
+            if "http://" in line:
+                url = line.split()[2]
+        assert url and url.startswith("http://127.0.0.1:")
+        with urllib.request.urlopen(url) as r:
+            assert b"crashval teach" in r.read()
+        proc.send_signal(signal.SIGINT)
+        code = proc.wait(timeout=20)
+        err = proc.stderr.read()
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert code == 130 and "Traceback" not in err and err.strip().endswith("crashval: interrupted"), err
+    with pytest.raises(OSError):
+        urllib.request.urlopen(url, timeout=5)
+    assert list(tmp_path.iterdir()) == []  # it wrote nothing
+
+
+def test_a_port_in_use_is_one_line_exit_2(refused, server, tmp_path):
+    port = server.url.rsplit(":", 1)[1].strip("/")
+    refused(["teach", "--port", port, "--no-browser"], "--port", tmp_path / "nothing")
