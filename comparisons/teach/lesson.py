@@ -69,6 +69,17 @@ class Controls:
     restitution: float = 0.5
 
 
+def stacked_limit(model: Model) -> float | None:
+    """Semi-implicit Euler's limit, s, once the stack-up contacts act (their linear stiffness
+    added to every segment's: the stiffest state the chain can reach), or None without a
+    linear stack-up. reference.stable_step leaves them out (a guard outside the working range),
+    yet a run near that limit that crushes a segment onto its stack-up diverges at this one."""
+    law = model.stackup_contact
+    if model.min_length is None or law.law != KELVIN_VOIGT or not law.stiffness:
+        return None
+    return stable_step(dataclasses.replace(model, stiffness=tuple(k + law.stiffness for k in model.stiffness)))
+
+
 def _number(query: dict[str, str], key: str, low: float, high: float, default: float | None) -> float | None:
     if key not in query or query[key] == "":
         return default
@@ -169,7 +180,9 @@ def lesson(model: Model, c: Controls) -> dict[str, Any]:
     with np.errstate(all="ignore"):
         when, _ = divergence(m, traj)
     if when is not None:
-        return {**out, "status": "diverged", "message": f"diverged at t = {when:.4g} s (limit {said_limit})"}
+        stacked = stacked_limit(m) if bound is not None else None
+        also = f"; {stacked:.4g} s once a segment is crushed onto its stack-up" if stacked and c.step > stacked else ""
+        return {**out, "status": "diverged", "message": f"diverged at t = {when:.4g} s (limit {said_limit}{also})"}
     metrics = compute(m, traj)
     e = energies(m, traj)
     ke0 = e.kinetic[0]
