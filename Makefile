@@ -30,6 +30,7 @@ bench: $(BIN)/crashval
 	$(BIN)/python benchmarks/bench_converge.py
 	$(BIN)/python benchmarks/bench_sweep.py
 	$(BIN)/python benchmarks/bench_ratings.py
+	$(BIN)/python benchmarks/bench_teach.py
 
 # numba's cache (cache=True) is keyed on each function's own file: after editing a compiled
 # helper (reference/integrators/forces.py), the cached callers in other files are stale;

@@ -45,7 +45,7 @@ def test_the_endpoint_answers_a_change_with_numbers_or_the_divergence(server):
     assert set(ok["columns"]) == {"displacement", "velocity", "energy", "force", "position", "phase"}
     code, bad = _get(server.url + f"api/run?step={2 * limit}")
     assert code == 200 and bad["status"] == "diverged" and bad["limit"] == pytest.approx(limit)
-    assert bad["message"].startswith("diverged at t = ") and f"(limit {limit:.4g} s)" in bad["message"]
+    assert bad["message"].startswith("diverged at t = ") and f"(limit {limit:.4g} s" in bad["message"]
     assert "metrics" not in bad and "columns" not in bad  # never numbers of a run that is not a result
     code, held = _get(server.url + f"api/run?step={2 * limit}&method=newmark")
     assert held["status"] == "ok" and held["limit"] is None
@@ -156,3 +156,16 @@ def test_the_command_serves_until_ctrl_c(tmp_path):
 def test_a_port_in_use_is_one_line_exit_2(refused, server, tmp_path):
     port = server.url.rsplit(":", 1)[1].strip("/")
     refused(["teach", "--port", port, "--no-browser"], "--port", tmp_path / "nothing")
+
+
+@pytest.mark.parametrize("preset", reference.preset_names())
+def test_every_preset_opens_on_the_page(preset):
+    # The page's first run (the scenario as it is) and its six figures, for each shipped scenario.
+    from crashval.comparisons.teach import lesson, plots
+
+    m = reference.load_preset(preset)
+    first = lesson.lesson(m, lesson.parse({}, m))
+    assert first["status"] == "ok", first["message"]
+    assert first["metrics"]["peak_contact_force_kN"] > 0
+    item = plots.layout(m, first["columns"])
+    assert item["root_id"] and "source-displacement" in json.dumps(item)

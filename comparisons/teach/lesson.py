@@ -7,7 +7,9 @@ metric, no figure of a run that is not a result.
 
 from __future__ import annotations
 
+import base64
 import dataclasses
+import functools
 import math
 import time
 from dataclasses import dataclass
@@ -39,7 +41,7 @@ SPEED_RANGE = (0.5, 40.0)  # m/s
 EXPONENT = 1.5  # the non-linear laws' n on the page (Hertz's)
 SHOWN = ("peak_contact_force_kN", "peak_contact_force_time_s", "max_front_penetration_mm", "max_crush_mm",
          "peak_deceleration_g", "energy_absorbed_pct", "energy_balance_error_pct", "coefficient_of_restitution")
-POINTS = 600  # bins per figure line (each keeps its extremes: no peak is lost)
+POINTS = 400  # bins of the run: each keeps the front mass's and the wall force's extremes (no peak is lost)
 
 
 def methods() -> list[str]:
@@ -127,8 +129,10 @@ def variant(model: Model, c: Controls) -> Model:
                                wall_restitution=None if c.law == "hertz" else c.restitution)
 
 
+@functools.lru_cache(maxsize=256)
 def limit(model: Model, method: str) -> tuple[float | None, str]:
-    """(the method's step limit on the model with its wall bonded, s, or None; a sentence)."""
+    """(the method's step limit on the model with its wall bonded, s, or None; a sentence).
+    Kept per model and method: RK4's bisection on rho(G(h)) costs 0.2 s, ten of its runs."""
     if adaptive(method) is not None:
         return None, "none: error control chooses the step (the slider sets the output's sampling)"
     kind = METHODS[method].STABILITY
@@ -144,9 +148,10 @@ def limit(model: Model, method: str) -> tuple[float | None, str]:
 
 
 def columns(model: Model, traj, e) -> dict[str, dict[str, list[float]]]:
-    """Each figure's source columns (figures.SOURCES), thinned to POINTS bins a line."""
+    """Each figure's source columns (plots.SOURCES), thinned to POINTS bins, each column the
+    base64 of its float32 values."""
     u = traj.x - model.x0
-    idx = keep(u[:, 0], u[:, -1], traj.v[:, 0], traj.wall_force, bins=POINTS)
+    idx = keep(u[:, 0], traj.wall_force, bins=POINTS)
     t = traj.t[idx]
 
     def per_mass(values):
@@ -160,14 +165,17 @@ def columns(model: Model, traj, e) -> dict[str, dict[str, list[float]]]:
            "force": {"t": t, "force": 1e-3 * traj.wall_force[idx], "crush": 1e3 * (model.length
                                                                                - (traj.x[idx, -1] - traj.x[idx, 0]))},
            "phase": {"p": -1e3 * traj.x[idx, 0], "v": traj.v[idx, 0]}}
-    return {name: {k: np.asarray(v, dtype=float).tolist() for k, v in cols.items()} for name, cols in out.items()}
+    # Base64 of little-endian float32: seven digits, more than a pixel shows; the page reads each
+    # as a Float32Array, where a JSON list of floats cost 50 ms a change to format.
+    return {name: {k: base64.b64encode(np.asarray(v, dtype="<f4").tobytes()).decode("ascii") for k, v in cols.items()}
+            for name, cols in out.items()}
 
 
 def lesson(model: Model, c: Controls) -> dict[str, Any]:
     """Run the page's controls on `model`: status "ok" with metrics, energy balance and the
     figures' columns; "diverged" with its time and the step limit only; "failed" with why."""
     m = variant(model, c)
-    bound, how = limit(m, c.method)
+    bound, how = limit(dataclasses.replace(m, step=model.step), c.method)  # the same for any step: kept once
     said_limit = "none" if bound is None else f"{bound:.4g} s"
     out: dict[str, Any] = {"step": c.step, "limit": bound, "limit_how": how, "engine": c.engine, "method": c.method}
     name = f"reference:{c.method}" if c.engine == "reference" else c.engine
@@ -183,7 +191,7 @@ def lesson(model: Model, c: Controls) -> dict[str, Any]:
         stacked = stacked_limit(m) if bound is not None else None
         also = f"; {stacked:.4g} s once a segment is crushed onto its stack-up" if stacked and c.step > stacked else ""
         return {**out, "status": "diverged", "message": f"diverged at t = {when:.4g} s (limit {said_limit}{also})"}
-    metrics = compute(m, traj)
+    metrics = compute(m, traj, SHOWN)
     e = energies(m, traj)
     ke0 = e.kinetic[0]
     balance = {"initial kinetic energy (kJ)": 1e-3 * ke0, "final kinetic energy (kJ)": 1e-3 * e.kinetic[-1],

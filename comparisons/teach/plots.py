@@ -6,8 +6,11 @@ space), zoomable, drawn by BokehJS in the browser from the copy in Bokeh's own p
 
 from __future__ import annotations
 
+import base64
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from crashval.reference import Model
 
@@ -23,14 +26,16 @@ def static_folder() -> Path:
     return Path(bokehjs_path())
 
 
-def layout(model: Model, columns: dict[str, dict[str, list[float]]]) -> dict[str, Any]:
-    """The six figures in a grid, as Bokeh's json_item, their sources holding `columns`."""
+def layout(model: Model, columns: dict[str, dict[str, str]]) -> dict[str, Any]:
+    """The six figures in a grid, as Bokeh's json_item, their sources holding `columns`
+    (lesson.columns: base64 float32)."""
     from bokeh.embed import json_item
     from bokeh.layouts import gridplot
     from bokeh.models import ColumnDataSource, DataRange1d, LinearAxis
     from bokeh.plotting import figure
 
-    sources = {name: ColumnDataSource(columns[name], name=f"source-{name}") for name in SOURCES}
+    sources = {name: ColumnDataSource({k: np.frombuffer(base64.b64decode(v), dtype="<f4")
+                                       for k, v in columns[name].items()}, name=f"source-{name}") for name in SOURCES}
     tools = "pan,wheel_zoom,box_zoom,reset,save"
 
     def fig(title: str, x: str, y: str):
