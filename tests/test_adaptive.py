@@ -169,10 +169,10 @@ def exudyn_runs():
 @pytest.mark.slow
 def test_exudyns_automatic_step_size_against_the_references_pairs(exudyn_runs):
     # Contact-free (no kink): Exudyn's DOPRI5 and ODE23 within 10 rtol of the exact solution,
-    # the reference's pairs' bound (measured 0.05-0.6 rtol). The seed: the wall's kink is not
+    # the reference's pairs' bound (measured 0.05-0.61 rtol). The seed: the wall's kink is not
     # located in Exudyn, held to its variant's KINK_FACTOR (100) rtol on the peak force
     # (measured 6-19 rtol). Their step counts within a factor 3 of the reference's pair at the
-    # same tolerance (measured 0.9-1.2).
+    # same tolerance (measured 1.03-1.33).
     from crashval.engines.exudyn_engine import KINK_FACTOR
 
     for (name, solver, r), (m, exact, theirs, ours) in exudyn_runs.items():
