@@ -91,7 +91,7 @@ def run(model_or_name: str | Path | Model, engines: list[str] | None = None, met
     try:
         method = with_tolerances(method, rtol, atol)
     except ValueError as exc:
-        raise ModelError("--rtol", str(exc)) from None
+        raise ModelError("--atol" if str(exc).startswith("atol") else "--rtol", str(exc)) from None
     if adaptive(method) is not None and model.has_crush:
         raise ModelError("--method", f"{method} cannot keep elastic-plastic springs' sets (a rejected step would have "
                          "committed them): use a fixed-step method")

@@ -133,6 +133,9 @@ def test_adaptive_names_and_refusals():
 
 @pytest.mark.parametrize("argv,field", [
     (["--method", "dopri5", "--rtol", "1"], "--rtol"),
+    (["--method", "dopri5", "--rtol", "nan"], "--rtol"),
+    (["--method", "bs32", "--atol", "0"], "--atol"),
+    (["--method", "dopri5-rtol1e-3", "--atol", "inf"], "--atol"),
     (["--method", "rk4", "--rtol", "1e-8"], "--rtol"),
     (["--method", "bs32", "--preset", "seed-plastic"], "--method"),
 ])

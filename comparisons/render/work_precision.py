@@ -110,21 +110,23 @@ def sayings(sweeps: dict[str, dict], adaptive: dict[str, Any], duration: float) 
     if rk4 and dopri:
         errors, evals = rk4["histories"]["wall_force_max"]["errors"], fixed_evaluations("reference:rk4", rk4, duration)
         best = min(range(len(errors)), key=lambda i: errors[i] if errors[i] else np.inf)
-        cheap = _fewest(dopri, "wall_force_max", errors[best])
-        if cheap:
+        cheap = _fewest(dopri, "wall_force_max", errors[best]) if errors[best] else None  # no contact: no error
+        if cheap and evals:
             say.append(f"On the scenario RK4's smallest wall-force error, {errors[best]:.2e}, costs {evals[best]} force "
                        f"evaluations (its step {rk4['steps'][best]:g} s); dopri5 reaches it with {cheap[0]} (rtol "
                        f"{cheap[1]:g}), {evals[best] / cheap[0]:.1f} times fewer: it takes large steps where the "
                        "forces are smooth and small ones only where they change fast.")
     free = adaptive["cases"].get("contact-free", {}).get("reference:dopri5")
-    if free:
-        n, e = np.asarray(free["steps"], dtype=float), np.asarray(free["displacement_max"], dtype=float)
+    e = np.asarray(free["displacement_max"], dtype=float) if free else np.zeros(0)
+    if len(e) >= 2 and np.all(e > 0) and len(set(free["steps"])) >= 2:
+        n = np.asarray(free["steps"], dtype=float)
         order = -np.polyfit(np.log(n), np.log(e), 1)[0]
         say.append(f"On the contact-free chain dopri5's displacement error falls as steps^-{order:.2f} (its order is 5) "
                    f"and stays below its rtol: at most {max(e / np.asarray(free['rtols'])):.2f} x rtol.")
     loose = scenario.get("reference:dopri5-noevents")
-    if dopri and loose:
-        ratio = [b / a for a, b in zip(dopri["peak_force_error"], loose["peak_force_error"]) if a and b]
+    ratio = [b / a for a, b in zip(dopri["peak_force_error"], loose["peak_force_error"]) if a and b] \
+        if dopri and loose else []
+    if ratio:
         say.append(f"Turn the location of the kinks off and the same pair, at the same tolerances, misses the peak "
                    f"force by {min(ratio):.1f} to {max(ratio):.0f} times more (dashed): a step that straddles the "
                    "wall's touch or release carries an error its estimate does not see in proportion, so the error "
@@ -138,7 +140,7 @@ def sayings(sweeps: dict[str, dict], adaptive: dict[str, Any], duration: float) 
         if not ours:
             continue
         common = [r for r in rows["rtols"] if r in ours["rtols"]]
-        if common:
+        if common and None not in rows["peak_force_error"] + ours["peak_force_error"]:
             r = common[len(common) // 2]
             i, k = rows["rtols"].index(r), ours["rtols"].index(r)
             say.append(f"{name} at rtol {r:g}: peak-force error {rows['peak_force_error'][i]:.2e} with "

@@ -20,6 +20,7 @@ output (dense output); it does not limit their steps.
 from __future__ import annotations
 
 import dataclasses
+import math
 import re
 from dataclasses import dataclass
 
@@ -124,6 +125,11 @@ def with_tolerances(method: str, rtol: float | None = None, atol: float | None =
     if found is None:
         raise ValueError(f"rtol and atol set an adaptive method's error control ({', '.join(ADAPTIVE)}); "
                          f"{method!r} takes fixed steps (time.step)")
+    low, high = RTOL_RANGE
+    if rtol is not None and not low <= rtol <= high:
+        raise ValueError(f"rtol {rtol!r}: allowed {low:g} to {high:g}")
+    if atol is not None and not 0.0 < atol < math.inf:
+        raise ValueError(f"atol {atol!r}: allowed a finite number > 0 (m, m/s)")
     given = dataclasses.replace(found, **{k: v for k, v in (("rtol", rtol), ("atol", atol)) if v is not None})
     return adaptive(given.name).name  # checked as a name is
 
