@@ -53,7 +53,8 @@ def test_the_endpoint_answers_a_change_with_numbers_or_the_divergence(server):
 
 @pytest.mark.parametrize("query, field", [("step=-1", "step"), ("step=abc", "step"), ("method=leapfrog", "method"),
                                           ("engine=nope", "engine"), ("stiffness=1000", "stiffness"),
-                                          ("law=glue", "law"), ("speed=0", "speed")])
+                                          ("law=glue", "law"), ("speed=0", "speed"),
+                                          ("step=1e-7&engine=pybullet", "step")])
 def test_bad_controls_are_one_line_naming_the_field(server, query, field):
     code, answer = _get(server.url + "api/run?" + query)
     assert code == 400 and answer["status"] == "bad" and answer["message"].startswith(f"{field}: ")

@@ -84,6 +84,8 @@ class TeachServer:
                 return 200, _plain(lesson.lesson(self.model, controls))
         except ModelError as exc:
             return 400, {"status": "bad", "message": str(exc)}
+        except Exception as exc:  # noqa: BLE001 (the page's boundary: a run that fails is said, the server goes on)
+            return 500, {"status": "failed", "message": f"the run failed: {type(exc).__name__}: {exc}"}
 
     def _handler(self):
         server = self

@@ -36,6 +36,7 @@ from ..render.figures import keep
 from ..studies.stability import linear_cases, predicted_limit
 
 STEP_RANGE = (1e-7, 1e-1)  # s: the slider's ends (a run over 0.15 s at 1e-7 s is 1.5e6 steps)
+ENGINE_STEPS = 150_000  # an engine's run at most (PyBullet: 9 s); the reference's take milliseconds
 FACTOR_RANGE = (0.01, 100.0)  # on the scenario's stiffness and damping
 SPEED_RANGE = (0.5, 40.0)  # m/s
 EXPONENT = 1.5  # the non-linear laws' n on the page (Hertz's)
@@ -105,7 +106,12 @@ def parse(query: dict[str, str], model: Model) -> Controls:
         raise ModelError("engine", f"{engine!r}: allowed {', '.join(runs())}")
     if law not in LAWS:
         raise ModelError("law", f"{law!r}: allowed {', '.join(LAWS)}")
-    return Controls(step=_number(query, "step", *STEP_RANGE, model.step), method=method, engine=engine,
+    step = _number(query, "step", *STEP_RANGE, model.step)
+    if engine != "reference" and model.duration / step > ENGINE_STEPS:
+        raise ModelError("step", f"{step:g} s is {model.duration / step:.0f} steps for {engine}: allowed "
+                         f"{model.duration / ENGINE_STEPS:.3g} to {STEP_RANGE[1]:g} s with an engine "
+                         f"(at most {ENGINE_STEPS} steps; the reference takes any)")
+    return Controls(step=step, method=method, engine=engine,
                     stiffness=_number(query, "stiffness", *FACTOR_RANGE, 1.0),
                     damping=_number(query, "damping", 0.0, FACTOR_RANGE[1], 1.0),
                     speed=_number(query, "speed", *SPEED_RANGE, model.speed), law=law,
