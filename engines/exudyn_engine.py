@@ -499,9 +499,9 @@ ENGINE = Engine(
         _velocity_verlet, default=True),)
     + tuple(Variant(s, ORDERS[s], ANOTHER_METHOD, _forward_euler if s == "expliciteuler" else another_method,
                     study=s in STUDIED) for s in SOLVERS if s != DEFAULT_SOLVER)
-    # rtols: Exudyn's ODE23 at 1e-8 takes 6.6 s on the seed, its DOPRI5 at 1e-10 2 s.
+    # rtols: Exudyn's ODE23 at 1e-6 takes 1.0 s on the seed (1e-8: 6.6 s), its DOPRI5 at 1e-9 1.2 s.
     + tuple(Variant(name, order, AUTOMATIC_BASIS, _automatic, study=False, rtols=rtols)
-            for name, order, rtols in (("dopri5", 5, (1e-5, 1e-7, 1e-9)), ("ode23", 3, (1e-3, 1e-4, 1e-5, 1e-6))))
+            for name, order, rtols in (("dopri5", 5, (1e-5, 1e-7, 1e-9)), ("ode23", 3, (1e-3, 1e-4, 1e-5))))
     + (Variant(SE_START, ORDERS[DEFAULT_SOLVER], Basis(
         MECHANISM, "VelocityVerlet started on semi-implicit Euler's staggered grid: the reference's positions "
         "exactly, velocities v + dt/2 a", _half_step_velocities, 1.0), _velocity_verlet, study=False),),

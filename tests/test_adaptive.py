@@ -154,16 +154,16 @@ def test_the_model_step_only_samples(seed):
 
 @pytest.fixture(scope="module")
 def exudyn_runs():
-    """Exudyn's DOPRI5 and ODE23 and the reference's pairs on the seed and its contact-free
-    case, at rtol 1e-6 and 1e-8."""
+    """Exudyn's DOPRI5 (rtol 1e-6, 1e-8) and ODE23 (1e-5, 1e-7: its 1e-8 takes 6.6 s) and the
+    reference's pairs at the same rtols, on the seed and its contact-free case."""
     from crashval import engines
 
     out = {}
     for name in ("seed", "contact-free"):
         m = model("seed") if name == "seed" else contact_free(model("seed"))
         exact = reference.solve(m, "exact")
-        for solver, pair in (("dopri5", "dopri5"), ("ode23", "bs32")):
-            for r in (1e-6, 1e-8):
+        for solver, pair, rtols in (("dopri5", "dopri5", (1e-6, 1e-8)), ("ode23", "bs32", (1e-5, 1e-7))):
+            for r in rtols:
                 out[name, solver, r] = (m, exact, engines.run(m, f"exudyn:{solver}-rtol{r:g}"),
                                         reference.solve(m, f"{pair}-rtol{r:g}"))
     return out
@@ -174,8 +174,8 @@ def test_exudyns_automatic_step_size_against_the_references_pairs(exudyn_runs):
     # Contact-free (no kink): Exudyn's DOPRI5 and ODE23 within 10 rtol of the exact solution,
     # the reference's pairs' bound (measured 0.05-0.61 rtol). The seed: the wall's kink is not
     # located in Exudyn, held to its variant's KINK_FACTOR (100) rtol on the peak force
-    # (measured 6-19 rtol). Their step counts within a factor 3 of the reference's pair at the
-    # same tolerance (measured 1.03-1.33).
+    # (measured 6-12 rtol). Their step counts within a factor 3 of the reference's pair at the
+    # same tolerance (measured 1.05-1.41).
     from crashval.engines.exudyn_engine import KINK_FACTOR
 
     for (name, solver, r), (m, exact, theirs, ours) in exudyn_runs.items():
