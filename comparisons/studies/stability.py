@@ -117,6 +117,12 @@ def predicted_limit(model: Model, method: str, omega_max: float) -> float | None
     return _bisect(stable, hi / 2 if stable(hi / 2) else 1e-9 / omega_max, hi)
 
 
+def predicted(model: Model, method: str, omega_max: float) -> float | None:
+    """`method`'s predicted limit, s, as the study predicts it: through the method its module
+    names in STABILITY_AS where it has one (PREDICTED_AS), else its own rho(G(h)) <= 1."""
+    return predicted_limit(model, PREDICTED_AS.get(method, method), omega_max)
+
+
 def runs_bounded(model: Model, method: str, h: float, steps: int = OBSERVE_STEPS) -> bool:
     """Whether `steps` steps of h stay finite with energy below DIVERGENCE_FACTOR x the start's."""
     with np.errstate(all="ignore"):  # a diverging run overflows: that is what is being looked for
@@ -194,10 +200,10 @@ def _case(model: Model, case: str, m: Model) -> dict[str, Any]:
                 "note": "a single free mass has no oscillating mode: every method is stable"}
     rows: dict[str, Any] = {}
     for method in WITH_LIMIT:
-        predicted = predicted_limit(m, PREDICTED_AS.get(method, method), omega)
-        observed = observed_limit(m, method, predicted)
-        rows[method] = {"predicted_s": predicted, "observed_s": observed, "omega_h_at_limit": omega * predicted,
-                        "observed_over_predicted": observed / predicted,
+        limit = predicted(m, method, omega)
+        observed = observed_limit(m, method, limit)
+        rows[method] = {"predicted_s": limit, "observed_s": observed, "omega_h_at_limit": omega * limit,
+                        "observed_over_predicted": observed / limit,
                         "predicted_as": PREDICTED_AS.get(method, method)}
     for method in GROWING:
         rows[method] = {"growth": growth_per_step(m, method, [model.step * 10**k for k in range(0, 4)])}

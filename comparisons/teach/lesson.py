@@ -33,7 +33,7 @@ from crashval.reference.integrators import ADAPTIVE, adaptive
 from crashval.reference.integrators import stability as classes
 
 from ..render.figures import keep
-from ..studies.stability import linear_cases, predicted_limit
+from ..studies.stability import linear_cases, predicted
 
 STEP_RANGE = (1e-7, 1e-1)  # s: the slider's ends (a run over 0.15 s at 1e-7 s is 1.5e6 steps)
 ENGINE_STEPS = 150_000  # an engine's run at most (PyBullet: 9 s); the reference's take milliseconds
@@ -149,11 +149,13 @@ def limit(model: Model, method: str) -> tuple[float | None, str]:
     if method == "semi-implicit-euler":
         return stable_step(model), "2 / omega_max"
     bonded = linear_cases(model)["bonded wall"]
-    omega = float(natural_frequencies(bonded).max())
-    return predicted_limit(bonded, method, omega), "rho(G(h)) = 1 on the bonded-wall model"
+    omega = float(natural_frequencies(bonded)[-1])
+    if omega == 0:  # one free mass: no mode to go unstable
+        return None, "none: a single free mass has no oscillating mode"
+    return predicted(bonded, method, omega), "rho(G(h)) = 1 on the bonded-wall model (crashval stability)"
 
 
-def columns(model: Model, traj, e) -> dict[str, dict[str, list[float]]]:
+def columns(model: Model, traj, e) -> dict[str, dict[str, str]]:
     """Each figure's source columns (plots.SOURCES), thinned to POINTS bins, each column the
     base64 of its float32 values."""
     u = traj.x - model.x0
@@ -163,11 +165,9 @@ def columns(model: Model, traj, e) -> dict[str, dict[str, list[float]]]:
     def per_mass(values):
         return {"t": t, **{f"m{i}": values[idx, i] for i in range(model.n)}}
 
-    ke0 = e.kinetic[0]
     out = {"displacement": per_mass(1e3 * u), "velocity": per_mass(traj.v), "position": per_mass(traj.x),
            "energy": {"t": t, "kinetic": 1e-3 * e.kinetic[idx], "stored": 1e-3 * (e.spring + e.wall)[idx],
-                      "dissipated": 1e-3 * (e.damper_work + e.plastic_work)[idx],
-                      "error": 100 * (e.total[idx] - ke0) / ke0},
+                      "dissipated": 1e-3 * (e.damper_work + e.plastic_work)[idx]},
            "force": {"t": t, "force": 1e-3 * traj.wall_force[idx], "crush": 1e3 * (model.length
                                                                                - (traj.x[idx, -1] - traj.x[idx, 0]))},
            "phase": {"p": -1e3 * traj.x[idx, 0], "v": traj.v[idx, 0]}}
@@ -206,5 +206,4 @@ def lesson(model: Model, c: Controls) -> dict[str, Any]:
                "largest balance error (% of KE_0)": float(np.max(np.abs(e.total - ke0)) / ke0 * 100)}
     return {**out, "status": "ok", "message": f"{name} at dt = {c.step:.4g} s (limit {said_limit}): "
             f"{out['seconds'] * 1e3:.0f} ms", "metrics": {k: metrics[k] for k in SHOWN},
-            "balance": balance, "columns": columns(m, traj, e), "settings": {k: v for k, v in traj.settings.items()
-                                                                            if isinstance(v, (int, float, str, bool))}}
+            "balance": balance, "columns": columns(m, traj, e)}
