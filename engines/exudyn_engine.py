@@ -24,7 +24,7 @@ import numpy as np
 from crashval.reference import Model, Trajectory, compute, solve, staggered_start
 from crashval.reference.contact import KELVIN_VOIGT, ContactLaw
 from crashval.reference.crush import commit, pack, sets
-from crashval.reference.integrators import ATOL_PER_RTOL, DEFAULT_RTOL, RTOL_RANGE, parameters
+from crashval.reference.integrators import ATOL_PER_RTOL, DEFAULT_RTOL, checked_rtol, parameters
 from crashval.reference.integrators.embedded import sampled_forces
 from crashval.reference.metrics import wall_force
 
@@ -84,11 +84,8 @@ def settings(variant: str) -> ExudynSettings:
         try:
             rtol = float(tolerance) if tolerance else DEFAULT_RTOL
         except ValueError:
-            rtol = -1.0
-        low, high = RTOL_RANGE
-        if not low <= rtol <= high:
-            raise ValueError(f"Exudyn solver {variant!r}: rtol must be a number in [{low:g}, {high:g}]")
-        return ExudynSettings(solver=automatic, rtol=rtol)
+            rtol = float("nan")  # refused below, as any rtol outside the range
+        return ExudynSettings(solver=automatic, rtol=checked_rtol(rtol, f"Exudyn's {AUTOMATIC[automatic]}"))
     solver = variant or DEFAULT_SOLVER
     if solver not in SOLVERS:
         raise ValueError(f"unknown Exudyn solver {variant!r}; allowed: {', '.join(SOLVERS)}, {SE_START}")

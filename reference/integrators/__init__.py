@@ -43,13 +43,15 @@ from .adaptive import (
     adaptive,
     adaptive_run,
     adaptive_trajectory,
+    checked_rtol,
     with_tolerances,
 )
 from .forces import initial_state, parameters
 from .velocity_verlet_half_step import staggered_start
 
 __all__ = ["ADAPTIVE", "ATOL_PER_RTOL", "AdaptiveMethod", "CONTINUOUS", "DEFAULT_RTOL", "RTOL_RANGE", "adaptive",
-           "adaptive_run", "with_tolerances", "DEFAULT_METHOD", "EVALUATIONS", "EXACT", "METHODS", "ORDERS", "STABILITY",
+           "adaptive_run", "checked_rtol", "with_tolerances",
+           "DEFAULT_METHOD", "EVALUATIONS", "EXACT", "METHODS", "ORDERS", "STABILITY",
            "check_method", "family", "initial_state",
            "integrate", "method_names", "parameters", "solve", "stability", "staggered_start"]
 

@@ -28,15 +28,28 @@ _NAME = re.compile(r"^[a-z0-9]+(?:-rtol(?P<rtol>[0-9.eE+-]+?))?(?:-atol(?P<atol>
                    r"(?P<noevents>-noevents)?$")
 
 
+def checked_rtol(rtol: float, what: str) -> float:
+    """`rtol` if it is in RTOL_RANGE; ValueError naming `what` and the range otherwise (nan too)."""
+    low, high = RTOL_RANGE
+    if not low <= rtol <= high:
+        raise ValueError(f"rtol {rtol!r} for {what}: allowed {low:g} to {high:g}")
+    return rtol
+
+
 @dataclass(frozen=True)
 class AdaptiveMethod:
     """An adaptive method's settings: pair (a key of ADAPTIVE), rtol, atol (m, m/s), locate
-    (the contacts' kinks located)."""
+    (the contacts' kinks located). ValueError naming the range for a tolerance outside it."""
 
     pair: str
     rtol: float = DEFAULT_RTOL
     atol: float | None = None
     locate: bool = True
+
+    def __post_init__(self):
+        checked_rtol(self.rtol, self.pair)
+        if self.atol is not None and not 0.0 < self.atol < math.inf:
+            raise ValueError(f"atol {self.atol!r} for {self.pair}: allowed a finite number > 0 (m, m/s)")
 
     @property
     def tolerance(self) -> float:
@@ -66,11 +79,6 @@ def adaptive(method: str) -> AdaptiveMethod | None:
                          f"PAIR one of {', '.join(ADAPTIVE)}")
     if found["noevents"]:
         values["locate"] = False
-    low, high = RTOL_RANGE
-    if not low <= values.get("rtol", DEFAULT_RTOL) <= high:
-        raise ValueError(f"method {method!r}: rtol must be in [{low:g}, {high:g}]")
-    if not values.get("atol", 1.0) > 0.0:
-        raise ValueError(f"method {method!r}: atol must be > 0 (m, m/s)")
     return AdaptiveMethod(pair, **values)
 
 
@@ -83,13 +91,7 @@ def with_tolerances(method: str, rtol: float | None = None, atol: float | None =
     if found is None:
         raise ValueError(f"rtol and atol set an adaptive method's error control ({', '.join(ADAPTIVE)}); "
                          f"{method!r} takes fixed steps (time.step)")
-    low, high = RTOL_RANGE
-    if rtol is not None and not low <= rtol <= high:
-        raise ValueError(f"rtol {rtol!r}: allowed {low:g} to {high:g}")
-    if atol is not None and not 0.0 < atol < math.inf:
-        raise ValueError(f"atol {atol!r}: allowed a finite number > 0 (m, m/s)")
-    given = dataclasses.replace(found, **{k: v for k, v in (("rtol", rtol), ("atol", atol)) if v is not None})
-    return adaptive(given.name).name  # checked as a name is
+    return dataclasses.replace(found, **{k: v for k, v in (("rtol", rtol), ("atol", atol)) if v is not None}).name
 
 
 def adaptive_run(model: Model, method: str | AdaptiveMethod, times: np.ndarray | None = None) -> embedded.AdaptiveRun:
