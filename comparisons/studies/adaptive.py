@@ -49,10 +49,10 @@ def _truth(model: Model):
     return solve(model, "exact" if model.is_linear else "continuous")
 
 
-def _curve(model: Model, truth, names: list[str], tell: Callable[[str], None]) -> dict[str, Any] | None:
+def _curve(model: Model, truth, peak: float | None, names: list[str],
+           tell: Callable[[str], None]) -> dict[str, Any] | None:
     rows: dict[str, list] = {k: [] for k in ("rtols", "steps", "rejected", "evaluations", "wall_time_s",
                                              "peak_force_error", "wall_force_max", "displacement_max")}
-    peak = compute(model, truth)["peak_contact_force_kN"]
     if names and names[0].startswith("reference:"):
         engines.run(model, names[0])  # numba's first load from its cache is not the method's time
     for name in names:
@@ -78,17 +78,16 @@ def _curve(model: Model, truth, names: list[str], tell: Callable[[str], None]) -
     return rows
 
 
-def _case(model: Model, curves: dict[str, list[str]], tell: Callable[[str], None]) -> dict[str, Any]:
-    truth = _truth(model)
-    done = {label: _curve(model, truth, names, tell) for label, names in curves.items()}
+def _case(model: Model, truth, curves: dict[str, list[str]], tell: Callable[[str], None]) -> dict[str, Any]:
+    peak = compute(model, truth)["peak_contact_force_kN"]
+    done = {label: _curve(model, truth, peak, names, tell) for label, names in curves.items()}
     return {label: rows for label, rows in done.items() if rows is not None}
 
 
-def steps_taken(model: Model, method: str = STEPS_RUN) -> dict[str, Any]:
-    """Where `method`'s accepted steps go: their ends and sizes (s), and the truth's contact
-    intervals (where the wall pushes), for the step-size figure."""
+def steps_taken(model: Model, truth, method: str = STEPS_RUN) -> dict[str, Any]:
+    """Where `method`'s accepted steps go: their ends and sizes (s), and the contact
+    intervals of `truth` (where the wall pushes), for the step-size figure."""
     done = adaptive_run(model, method)
-    truth = _truth(model)
     pushing = np.concatenate(([False], truth.wall_force > 0, [False]))
     bounds = np.flatnonzero(np.diff(pushing.astype(int)))  # starts and ends of the runs of contact
     bounds = np.minimum(bounds, len(truth.t) - 1)
@@ -103,21 +102,23 @@ def study(model: Model, progress: Callable[[str], None] = lambda s: None,
     and on its contact-free version, and the step-size record of STEPS_RUN on `model`. The
     engines' curves run in a forked child (their steps hold the GIL) while the reference's
     run here."""
+    truth_kind = "exact" if model.is_linear else "continuous"
+    if model.has_crush:  # a pair cannot keep elastic-plastic sets (reference.integrators.adaptive)
+        return {"truth": truth_kind, "cases": {"scenario": {}, "contact-free": {}}, "steps_taken": None}
     curves = runs(among)
     ours = {k: v for k, v in curves.items() if k.startswith("reference:")}
     theirs = {k: v for k, v in curves.items() if k not in ours}
-    free = contact_free(model)
-    adaptive_ok = not model.has_crush  # a pair cannot keep elastic-plastic sets (reference.integrators)
+    # Each truth once, before the fork: the child's curves use the same (a continuous solve
+    # of a non-linear model takes seconds).
+    cases = {"scenario": (model, _truth(model)), "contact-free": (free := contact_free(model), _truth(free))}
 
     def engines_part(tell):
-        return {"scenario": _case(model, theirs, tell), "contact-free": _case(free, theirs, tell)}
+        return {case: _case(m, truth, theirs, tell) for case, (m, truth) in cases.items()}
 
-    with forked.Child(forked.telling(engines_part), fork=bool(theirs) and adaptive_ok) as child:
-        mine = {"scenario": _case(model, ours, progress), "contact-free": _case(free, ours, progress)} \
-            if adaptive_ok else {"scenario": {}, "contact-free": {}}
-        there, lines = child.result() if adaptive_ok else ({"scenario": {}, "contact-free": {}}, [])
+    with forked.Child(forked.telling(engines_part), fork=bool(theirs)) as child:
+        mine = {case: _case(m, truth, ours, progress) for case, (m, truth) in cases.items()}
+        there, lines = child.result()
     for line in lines:
         progress(line)
-    cases = {case: {**mine[case], **there[case]} for case in mine}
-    return {"truth": "exact" if model.is_linear else "continuous", "cases": cases,
-            "steps_taken": steps_taken(model) if adaptive_ok else None}
+    return {"truth": truth_kind, "cases": {case: {**mine[case], **there[case]} for case in cases},
+            "steps_taken": steps_taken(model, cases["scenario"][1])}
