@@ -90,6 +90,17 @@ def fixed_layout(fig, rows: int, cols: int, left: float = 1.05, right: float = 0
                         wspace=wgap / width, hspace=hgap / height)
 
 
+def legend_below(fig, axes, columns: int) -> float:
+    """One legend below the axes, in `columns` (what the figure's width holds: more ran
+    past its edges); returns the bottom margin, in inches, that it and the x label need."""
+    handles = {}
+    for ax in np.ravel(axes):
+        for h, lab in zip(*ax.get_legend_handles_labels()):
+            handles.setdefault(lab, h)
+    fig.legend(list(handles.values()), list(handles), loc="lower center", ncol=columns, fontsize=8)
+    return 0.75 + 0.19 * -(-len(handles) // columns)
+
+
 def _finish(fig, axes, title: str, **layout):
     fig.suptitle(title, fontsize=13)
     for ax in np.ravel(axes):

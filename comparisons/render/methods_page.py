@@ -17,7 +17,7 @@ from crashval.reference import Model, Trajectory, energies
 from .. import forked
 from ..studies import restitution
 from . import contact_laws, work_precision
-from .figures import DPI, fixed_layout, keep, plt
+from .figures import DPI, fixed_layout, keep, legend_below, plt
 from .html import bullets, escape, figure_html, html_table, page
 from .numbers import number
 
@@ -44,17 +44,6 @@ def run_style(names: list[str], name: str) -> dict:
     i = names.index(name)
     return {"color": plt.get_cmap("tab20")(i % 20), "marker": MARKERS[i % len(MARKERS)], "markersize": 4,
             "linestyle": DASHES.get(name.partition(":")[0], ":"), "linewidth": 1.3}
-
-
-def _legend(fig, axes, columns: int) -> float:
-    """One legend below the axes, in `columns` (what the figure's width holds: more ran
-    past its edges); returns the bottom margin, in inches, that it and the x label need."""
-    handles = {}
-    for ax in np.ravel(axes):
-        for h, lab in zip(*ax.get_legend_handles_labels()):
-            handles.setdefault(lab, h)
-    fig.legend(list(handles.values()), list(handles), loc="lower center", ncol=columns, fontsize=8)
-    return 0.75 + 0.19 * -(-len(handles) // columns)
 
 
 def _loglog(study: dict[str, Any], pick, xlabel: str, ylabel: str, title: str, ax, x_of=None) -> None:
@@ -105,7 +94,7 @@ def convergence_figure(seed: dict[str, Any], smooth: dict[str, Any], path: Path)
     for ax, study in zip(axes, (seed, seed, smooth)):
         if study:  # no reference run asked for: no contact-free study
             _slopes(ax, next(iter(study.values()))["steps"], 1e-1)
-    bottom = _legend(fig, axes, 5)
+    bottom = legend_below(fig, axes, 5)
     fig.suptitle(f"Error against {AGAINST[_truth(seed)][2]} vs step, with reference slopes", fontsize=13)
     fixed_layout(fig, 1, 3, left=0.85, bottom=bottom, wgap=0.9)
     fig.savefig(path)
@@ -118,7 +107,7 @@ def work_precision_figure(seed: dict[str, Any], path: Path) -> None:
     _loglog(seed, lambda e: _errors(e["histories"]["wall_force_max"]["errors"]), "wall time of one run (s)",
             f"max |F - {f}| / max {f}", "Work-precision: wall-force error vs wall time (each point a step)",
             ax, x_of=lambda e: e["wall_time_s"])
-    fixed_layout(fig, 1, 1, left=1.0, bottom=_legend(fig, ax, 3), top=0.4)
+    fixed_layout(fig, 1, 1, left=1.0, bottom=legend_below(fig, ax, 3), top=0.4)
     fig.savefig(path)
     plt.close(fig)
 
@@ -141,7 +130,7 @@ def energy_figure(model: Model, trajs: dict[str, Trajectory], path: Path) -> dic
     ax.set_ylabel("energy error (% of KE_0), symmetric log scale")
     ax.set_title(f"Energy behaviour at dt = {model.step:g} s", fontsize=11)
     ax.grid(True, alpha=0.3)
-    fixed_layout(fig, 1, 1, left=1.0, bottom=_legend(fig, ax, 3), top=0.4)
+    fixed_layout(fig, 1, 1, left=1.0, bottom=legend_below(fig, ax, 3), top=0.4)
     fig.savefig(path)
     plt.close(fig)
     return largest

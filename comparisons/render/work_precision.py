@@ -15,7 +15,7 @@ import numpy as np
 
 from crashval.reference.integrators import EVALUATIONS, family
 
-from .figures import DPI, fixed_layout, plt
+from .figures import DPI, fixed_layout, legend_below, plt
 from .html import bullets, escape, figure_html
 
 CASES = (("scenario", "wall_force_max", "max |F - F_true| / max F_true"),
@@ -64,14 +64,10 @@ def figure(sweeps: dict[str, dict], adaptive: dict[str, Any], duration: float, p
             ax.set_ylabel(ylabel)
             ax.set_title(f"{case}: error vs {'evaluations' if col == 0 else 'wall time'}", fontsize=10)
             ax.grid(True, which="both", alpha=0.3)
-    handles = {}
-    for ax in axes.ravel():
-        for h, lab in zip(*ax.get_legend_handles_labels()):
-            handles.setdefault(lab, h)
-    fig.legend(list(handles.values()), list(handles), loc="lower center", ncol=4, fontsize=8)
+    bottom = legend_below(fig, axes, 4)
     fig.suptitle("Work-precision: fixed steps (thin, each point a step) and error control (bold, each point "
                  "an rtol; dashed: kinks not located)", fontsize=12)
-    fixed_layout(fig, 2, 2, left=0.9, bottom=0.75 + 0.19 * -(-len(handles) // 4), wgap=0.9, hgap=0.8)
+    fixed_layout(fig, 2, 2, left=0.9, bottom=bottom, wgap=0.9, hgap=0.8)
     fig.savefig(path)
     plt.close(fig)
 
