@@ -25,17 +25,25 @@ def _browser():
     return pytest.importorskip("playwright.sync_api")
 
 
+def watched_page(p, own: tuple[str, ...]):
+    """(browser, page, problems, outside): a 1280 x 1000 page in headless Chromium whose
+    console errors and page errors go to `problems`, and whose requests for anything not
+    starting with one of `own` go to `outside`."""
+    browser = p.chromium.launch(executable_path=CHROMIUM, args=FLAGS)
+    page = browser.new_page(viewport={"width": 1280, "height": 1000})
+    problems, outside = [], []
+    page.on("console", lambda m: problems.append(f"console {m.type}: {m.text}") if m.type == "error" else None)
+    page.on("pageerror", lambda e: problems.append(f"page error: {e}"))
+    page.on("request", lambda r: outside.append(r.url) if not r.url.startswith(own) else None)
+    return browser, page, problems, outside
+
+
 @pytest.mark.slow
 def test_report_opens_with_every_image_loaded_and_no_console_errors(seed_report):
     sync_api = _browser()
     ARTIFACTS.mkdir(parents=True, exist_ok=True)
-    problems, outside = [], []
     with sync_api.sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=CHROMIUM, args=FLAGS)
-        page = browser.new_page(viewport={"width": 1280, "height": 1000})
-        page.on("console", lambda m: problems.append(f"console {m.type}: {m.text}") if m.type == "error" else None)
-        page.on("pageerror", lambda e: problems.append(f"page error: {e}"))
-        page.on("request", lambda r: outside.append(r.url) if not r.url.startswith(("file:", "data:")) else None)
+        browser, page, problems, outside = watched_page(p, ("file:", "data:"))
         page.goto((seed_report / "index.html").as_uri(), wait_until="load")
         images = page.eval_on_selector_all("img", "imgs => imgs.map(i => [i.alt, i.complete, i.naturalWidth])")
         width = page.evaluate("document.documentElement.scrollWidth")

@@ -11,7 +11,7 @@ import urllib.request
 
 import pytest
 from conftest import model
-from test_browser import ARTIFACTS, CHROMIUM, FLAGS, _browser
+from test_browser import ARTIFACTS, _browser, watched_page
 
 from crashval import reference
 from crashval.comparisons.teach import TeachServer
@@ -79,13 +79,8 @@ def test_the_page_in_a_browser(server):
     ARTIFACTS.mkdir(parents=True, exist_ok=True)
     seed = model("seed")
     peak = reference.compute(seed, reference.solve(seed))["peak_contact_force_kN"]
-    problems, outside = [], []
     with sync_api.sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=CHROMIUM, args=FLAGS)
-        page = browser.new_page(viewport={"width": 1280, "height": 1000})
-        page.on("console", lambda m: problems.append(f"console {m.type}: {m.text}") if m.type == "error" else None)
-        page.on("pageerror", lambda e: problems.append(f"page error: {e}"))
-        page.on("request", lambda r: outside.append(r.url) if not r.url.startswith(server.url) else None)
+        browser, page, problems, outside = watched_page(p, (server.url,))
 
         def after(change) -> tuple[str, float]:
             before = page.evaluate("sequence")
