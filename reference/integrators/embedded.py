@@ -126,7 +126,7 @@ def _first_step(z, f0, order, rtol, atol, span, x0, xb, vb, ab, m, k, c, rest, k
 
 
 @njit(cache=True)
-def integrate(C, A, B, E, P, order, error_order, beta, x0, v0, times, rtol, atol, locate, max_steps,
+def integrate(C, A, B, E, P, error_order, beta, x0, v0, times, rtol, atol, locate, max_steps,
               m, k, c, rest, kw, cw, bonded, crush, belt, contact, X, V, step_t, step_h):
     """Solve from (x0 m, v0 m/s) at times[0] to times[-1] s, X, V (len(times), n) filled by
     dense output at `times`; step_t, step_h (capacity) the accepted steps' ends and sizes, s.
@@ -284,7 +284,7 @@ def run(module, args: tuple, x0: np.ndarray, v0: np.ndarray, times: np.ndarray, 
     X, V = np.empty((len(times), n)), np.empty((len(times), n))
     step_t, step_h = np.empty(RECORDED_STEPS), np.empty(RECORDED_STEPS)
     status, accepted, rejected, evaluations, located = integrate(
-        module.C, module.A, module.B, module.E, module.P, module.ORDER, module.ERROR_ORDER, module.BETA, x0, v0,
+        module.C, module.A, module.B, module.E, module.P, module.ERROR_ORDER, module.BETA, x0, v0,
         times, rtol, atol, locate, max_steps, *args, X, V, step_t, step_h)
     if status != OK:
         raise RuntimeError(f"the adaptive solve stopped: {STATUS[status]} after {accepted} steps "
