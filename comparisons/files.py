@@ -1,15 +1,19 @@
-"""Where outputs go and whose they are: safe names, the checks on --out and other output
-paths, and the manifest by which crashval knows its own files (publish.py writes them)."""
+"""Where outputs go: safe names and the checks on --out and other output paths, made before
+any work (whose files a folder holds: manifest.py; writing them: publish.py)."""
 
 from __future__ import annotations
 
-import json
 import os
 import re
+import stat
 import tempfile
 from pathlib import Path
 
 from crashval.reference import ModelError
+
+from .manifest import MANIFEST, foreign
+
+__all__ = ["MANIFEST", "REPORTS", "check_out", "default_out", "output_file", "output_folder", "safe_name"]
 
 REPORTS = Path("reports")  # every command's default output root
 
@@ -21,15 +25,26 @@ def safe_name(name: str) -> str:
     return "unnamed" if cleaned in ("", ".", "..") else cleaned
 
 
+def _nowhere(path: Path) -> Path | None:
+    """The first of `path` and its parents that is a symbolic link leading nowhere (a loop
+    or a missing target), if any: a command would fail on it only after its work."""
+    return next((p for p in [path, *path.absolute().parents] if os.path.islink(p) and not os.path.exists(p)), None)
+
+
 def output_folder(given: str | Path | None, default: Path, option: str = "--out") -> Path:
     """The folder a command writes into: --out (or `option`) as `given`, or `default` when
     not given; ModelError naming the option for an empty one, one that exists and is no
-    folder, or one that cannot be made or written."""
+    folder, is read-only, or cannot be made or written."""
     if given == "":
         raise ModelError(option, "give a folder name (leave the option out for the default)")
     out = Path(given) if given else default
+    if (link := _nowhere(out)) is not None:
+        raise ModelError(option, f"{out}: {link} is a symbolic link that leads nowhere (a loop or a missing target)")
     if out.exists() and not out.is_dir():
         raise ModelError(option, f"{out} exists and is not a folder")
+    if out.is_dir() and (not os.access(out, os.W_OK | os.X_OK) or not out.stat().st_mode & stat.S_IWUSR):
+        # root may write anyway, but a folder made read-only is the owner's word that it stays as it is
+        raise ModelError(option, f"{out} is read-only (mode {stat.S_IMODE(out.stat().st_mode):o}); give a writable folder")
     existing = next(p for p in [out, *out.absolute().parents] if p.exists())  # what would hold it
     if not existing.is_dir():
         raise ModelError(option, f"{out} would be below {existing}, which is a file")
@@ -42,51 +57,44 @@ def output_folder(given: str | Path | None, default: Path, option: str = "--out"
     return out
 
 
-def output_file(given: str | Path | None, option: str) -> Path | None:
+def output_file(given: str | Path | None, option: str, special: bool = True) -> Path | None:
     """The file an option such as --junit names (None when not given); ModelError naming
-    `option` for an empty name, a folder, or a missing or unwritable folder to hold it."""
+    `option` for an empty name, a folder, a link leading nowhere, or a missing or
+    unwritable folder to hold it. A character device or a FIFO already there (/dev/null,
+    /dev/stdout, a pipe) is written into, never replaced (publish.replace_file), when
+    `special`; else (a scenario file, to be read back) it is refused, before any work."""
     if given is None:
         return None
     path = Path(given)
     where = path.absolute().parent
     if given == "" or path.is_dir():
         raise ModelError(option, f"{given!r} is a folder; give a file name")
+    if (link := _nowhere(path)) is not None:
+        raise ModelError(option, f"{path}: {link} is a symbolic link that leads nowhere (a loop or a missing target)")
+    kind = kind_of(path)
+    if kind is not None and not (special and kind in ("character device", "FIFO")):
+        raise ModelError(option, f"{path} is a {kind}; give a regular file's name"
+                         + (" (or a character device or FIFO, written into)" if special else ""))
     if not where.is_dir() or not os.access(where, os.W_OK | os.X_OK):
         raise ModelError(option, f"{path}: the folder {where} does not exist or is not writable")
     return path
 
 
+def kind_of(path: Path) -> str | None:
+    """What `path` (links followed) is when it exists and is not a regular file: "character
+    device", "FIFO", "block device", "socket"; None for a regular file or nothing there."""
+    try:
+        mode = os.stat(path).st_mode
+    except OSError:
+        return None
+    kinds = [(stat.S_ISCHR, "character device"), (stat.S_ISFIFO, "FIFO"), (stat.S_ISBLK, "block device"),
+             (stat.S_ISSOCK, "socket")]
+    return next((name for test, name in kinds if test(mode)), None)
+
+
 def default_out(name: str, prefix: str = "", suffix: str = "", under: Path = REPORTS) -> Path:
     """The default output of a scenario named `name`: reports/<prefix><safe name><suffix>."""
     return under / f"{prefix}{safe_name(name)}{suffix}"
-
-
-# An output folder's manifest: {path relative to the folder: the part of crashval that wrote
-# it}. A folder whose every file is in its manifest is crashval's to replace.
-MANIFEST = ".crashval-manifest.json"
-STAGING = re.compile(r"^\..*\.crashval-(\d+)-")  # publish's temporary names
-
-
-def manifest(out: Path) -> dict[str, str]:
-    try:
-        doc = json.loads((Path(out) / MANIFEST).read_text())
-        return {str(k): str(v) for k, v in doc["files"].items()}
-    except (OSError, ValueError, KeyError, TypeError, AttributeError):
-        return {}
-
-
-def files_in(folder: Path) -> set[str]:
-    """Every file below `folder`, as paths relative to it."""
-    return {p.relative_to(folder).as_posix() for p in folder.rglob("*") if p.is_file() or p.is_symlink()}
-
-
-def foreign(out: Path) -> str | None:
-    """A file in the folder `out` that crashval did not write (None if there is none)."""
-    if not Path(out).is_dir():
-        return None
-    ours = set(manifest(out)) | {MANIFEST}
-    return next((f for f in sorted(files_in(Path(out))) if f not in ours
-                 and not any(STAGING.match(part) for part in f.split("/"))), None)
 
 
 def check_out(out: Path, force: bool = False, option: str = "--out") -> str | None:

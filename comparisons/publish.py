@@ -1,19 +1,25 @@
 """Writing outputs whole or not at all: a command that fails or is killed half-way leaves
 the previous complete output or the new one, never a mix (publish), and single files
-are renamed into place (replace_file)."""
+are renamed into place (replace_file). Two commands writing the same place take turns
+(held): a folder is never a mix of two outputs either."""
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
-import json
+import errno
+import fcntl
 import os
 import shutil
+import stat
 import tempfile
-from collections.abc import Callable
+import threading
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 from . import interrupts
-from .files import MANIFEST, STAGING, check_out, files_in, manifest
+from .files import check_out, kind_of
+from .manifest import KINDS, MANIFEST, MARKER, STAGING, digest, document, entry_path, files_in, is_staging, verified
 
 
 def umask() -> int:
@@ -22,34 +28,96 @@ def umask() -> int:
     return mask
 
 
-def _staged(path: Path, write: Callable[[object], object], mode: str) -> str:
-    """A temporary file beside `path` holding what `write(f)` wrote, readable as reports
-    are (mkstemp makes 0600); removed again if writing fails."""
+_LOCKS: dict[str, tuple[threading.RLock, list]] = {}
+_LOCKS_GUARD = threading.Lock()
+
+
+@contextlib.contextmanager
+def held(target: str | Path) -> Iterator[None]:
+    """Within: no other crashval command (process or thread) writes into the folder that
+    holds `target` (an exclusive flock on that folder, waited for; re-entrant within a
+    thread). It is the holding folder that is locked, since a published folder is swapped
+    whole and a lock inside it would be swapped with it."""
+    where = Path(target).absolute().parent
+    where.mkdir(parents=True, exist_ok=True)
+    key = os.path.realpath(where)
+    with _LOCKS_GUARD:
+        lock, state = _LOCKS.setdefault(key, (threading.RLock(), [None, 0]))
+    with lock:
+        if state[1] == 0:
+            state[0] = _flock(key)
+        state[1] += 1
+        try:
+            yield
+        finally:
+            state[1] -= 1
+            if state[1] == 0 and state[0] is not None:
+                os.close(state[0])  # releases the flock
+                state[0] = None
+
+
+def _flock(folder: str) -> int | None:
     try:
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.crashval-{os.getpid()}-")
-    except OSError as exc:  # the system's refusal, named by the file the user gave
-        raise OSError(exc.errno, exc.strerror, str(path)) from None
+        fd = os.open(folder, os.O_RDONLY | os.O_DIRECTORY | os.O_CLOEXEC)
+    except OSError:  # a folder that cannot be opened cannot be locked either: the writes still check it
+        return None
     try:
-        with os.fdopen(fd, mode) as f:
-            write(f)
-        os.chmod(tmp, 0o666 & ~umask())
+        fcntl.flock(fd, fcntl.LOCK_EX)
+    except OSError:  # a file system without flock
+        os.close(fd)
+        return None
     except BaseException:
-        os.unlink(tmp)
+        os.close(fd)
         raise
-    return tmp
+    return fd
+
+
+def _staging(parent: Path, name: str) -> Path:
+    """A new staging folder in `parent` for the output `name`, marked as crashval's."""
+    try:
+        folder = Path(tempfile.mkdtemp(dir=parent, prefix=f".{name}.crashval-{os.getpid()}-"))
+    except OSError as exc:  # the system's refusal, named by the output the user gave
+        raise OSError(exc.errno, exc.strerror, str(parent / name)) from None
+    (folder / MARKER).touch()
+    return folder
 
 
 def replace_file(path: Path, fill: Callable[[object], object], mode: str = "wb") -> None:
-    """Write one file whole or not at all: `fill(f)` writes into a temporary file beside
-    `path`, which is then renamed into place."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    remove_stale(path.parent)
-    tmp = _staged(path, fill, mode)
-    try:
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+    """Write one file whole or not at all: `fill(f)` writes into a staging folder beside
+    `path`, and the file is then renamed into place. A character device or FIFO at `path`
+    (/dev/null, /dev/stdout, a pipe) is written into instead, never replaced; a link to a
+    regular file replaces the file it names, and the link stays."""
+    path = Path(path)
+    kind = kind_of(path)
+    if kind in ("character device", "FIFO"):
+        return _write_into(path, fill, mode)
+    if kind is not None:
+        raise OSError(errno.EINVAL, f"is a {kind}, not a file crashval can write", str(path))
+    if path.is_symlink():
+        path = Path(os.path.realpath(path))
+    with held(path):
+        remove_stale(path.parent)
+        staging = _staging(path.parent, path.name)
+        try:
+            with open(staging / path.name, mode) as f:
+                fill(f)
+            os.chmod(staging / path.name, 0o666 & ~umask())  # mkstemp's and mkdtemp's 0600 are for no one else
+            interrupts.check()
+            os.replace(staging / path.name, path)
+        finally:
+            shutil.rmtree(staging, ignore_errors=True)
+
+
+def _write_into(path: Path, fill: Callable[[object], object], mode: str) -> None:
+    try:  # a FIFO without a reader would block for ever: ENXIO instead
+        fd = os.open(path, os.O_WRONLY | os.O_NOCTTY | os.O_NONBLOCK | os.O_CLOEXEC)
+    except OSError as exc:
+        if exc.errno == errno.ENXIO:
+            raise OSError(exc.errno, "a FIFO that nothing reads", str(path)) from None
+        raise OSError(exc.errno, exc.strerror, str(path)) from None
+    os.set_blocking(fd, True)
+    with open(fd, mode) as f:
+        fill(f)
 
 
 def write_text(path: str | Path, text: str) -> None:
@@ -58,11 +126,13 @@ def write_text(path: str | Path, text: str) -> None:
 
 
 def remove_stale(folder: Path) -> None:
-    """Remove the temporary files and folders that a killed crashval left in `folder`."""
+    """Remove the staging folders that a killed crashval left in `folder`: those whose name
+    and marker say crashval made them, and whose process is gone. A user's file or folder
+    that only looks like one is left alone."""
     for entry in folder.iterdir() if folder.is_dir() else []:
         found = STAGING.match(entry.name)
-        if found and not _alive(int(found.group(1))):
-            shutil.rmtree(entry, ignore_errors=True) if entry.is_dir() else entry.unlink(missing_ok=True)
+        if found is not None and is_staging(entry) and not _alive(int(found.group(1))):
+            shutil.rmtree(entry, ignore_errors=True)
 
 
 def _alive(pid: int) -> bool:
@@ -84,51 +154,69 @@ def publish(out: str | Path, parts: dict[str, Callable[[Path], object]], force: 
     of the same owners that the new output lacks are gone. A folder holding files crashval
     did not write is refused (check_out) unless `force`; then, as for the folder the
     command stands in and when not `whole` (a folder with a database in use), the new
-    files are renamed in one by one and nothing else is touched. Returns `out`."""
+    files are renamed in one by one and nothing else is touched. Whose files are whose is
+    the manifest's claim as checked (manifest.py): a file outside `out`, or one whose
+    content is not what crashval wrote, is never replaced or removed. Returns `out`."""
     out = Path(out)
-    theirs = check_out(out, force)  # one walk of the folder: the check and the mode both use it
-    in_place = out.is_dir() and (not whole or theirs is not None or Path.cwd().resolve().is_relative_to(out.resolve()))
-    old = manifest(out)
-    parent = out.absolute().parent
-    parent.mkdir(parents=True, exist_ok=True)
-    remove_stale(out if in_place else parent)
-    try:
-        staging = Path(tempfile.mkdtemp(dir=out if in_place else parent, prefix=f".{out.name}.crashval-{os.getpid()}-"))
-    except OSError as exc:  # the system's refusal, named by the folder the user gave
-        raise OSError(exc.errno, exc.strerror, str(out)) from None
-    try:
-        written: dict[str, str] = {}
-        for owner, fill in parts.items():
-            before = files_in(staging)
-            fill(staging)
-            written.update(dict.fromkeys(files_in(staging) - before, owner))
-        files = {**{f: o for f, o in old.items() if o not in parts and f not in written and (out / f).is_file()},
-                 **written}
-        (staging / MANIFEST).write_text(json.dumps({"files": dict(sorted(files.items()))}, indent=1) + "\n")
-        interrupts.check()  # a Ctrl-C a finalizer swallowed still ends the command here, before any rename
-        for path in [staging, *staging.rglob("*")]:
-            os.chmod(path, (0o777 if path.is_dir() else 0o666) & ~umask())  # mkdtemp's 0700 is for no one else
-        if in_place:
-            _move_in(staging, out, [f for f, o in old.items() if o in parts and f not in written], [*written, MANIFEST])
-        else:
-            for f in set(files) - set(written):
-                _link(out / f, staging / f)
-            _exchange(staging, out) if out.exists() else os.rename(staging, out)
-    finally:
-        shutil.rmtree(staging, ignore_errors=True)
+    with held(out):
+        theirs = check_out(out, force)  # one walk of the folder: the check and the mode both use it
+        in_place = out.is_dir() and (not whole or theirs is not None
+                                     or Path.cwd().resolve().is_relative_to(out.resolve()))
+        old = verified(out)
+        parent = out.absolute().parent
+        remove_stale(out if in_place else parent)
+        staging = _staging(out if in_place else parent, out.name)
+        aside: Path | None = None
+        try:
+            written: dict[str, str] = {}
+            for owner, fill in parts.items():
+                before = files_in(staging)
+                fill(staging)
+                written.update(dict.fromkeys(files_in(staging) - before - {MARKER}, owner))
+            entries = {**{f: e for f, e in old.items() if e[0] not in parts and f not in written},
+                       **{f: (o, None if o in KINDS else digest(staging / f)) for f, o in written.items()}}
+            (staging / MANIFEST).write_text(document(entries))
+            interrupts.check()  # a Ctrl-C a finalizer swallowed still ends the command here, before any rename
+            for path in [staging, *staging.rglob("*")]:
+                os.chmod(path, (0o777 if path.is_dir() else 0o666) & ~umask())  # mkdtemp's 0700 is for no one else
+            if in_place:
+                _move_in(staging, out, [f for f, e in old.items() if e[0] in parts and f not in written],
+                         [*written, MANIFEST])
+            else:
+                for f in set(entries) - set(written):
+                    _link(out / f, staging / f)
+                if out.exists():
+                    (out / MARKER).touch()  # the old folder, swapped into the staging name, is still known as ours
+                    aside = _exchange(staging, out)
+                else:
+                    os.rename(staging, out)
+                (out / MARKER).unlink(missing_ok=True)
+        finally:
+            shutil.rmtree(staging, ignore_errors=True)
+            if aside is not None:
+                shutil.rmtree(aside, ignore_errors=True)
     return out
 
 
 def claim(out: Path, files: list[str], owner: str) -> None:
     """Enter `files` (relative to the folder `out`, written there by `owner` directly, such
-    as a database) in out's manifest."""
-    entries = {**manifest(out), **dict.fromkeys(files, owner)}
-    write_text(Path(out) / MANIFEST, json.dumps({"files": dict(sorted(entries.items()))}, indent=1) + "\n")
+    as a database: an owner of manifest.KINDS) in out's manifest."""
+    with held(out):
+        entries = {**verified(out), **{f: (owner, None if owner in KINDS else digest(Path(out) / f)) for f in files}}
+        write_text(Path(out) / MANIFEST, document(entries))
 
 
 def _move_in(staging: Path, out: Path, dropped: list[str], new: list[str]) -> None:
+    for f in new:  # every folder on the way must be a real one, checked before anything moves
+        here = out
+        for part in f.split("/")[:-1]:
+            here = here / part
+            if os.path.lexists(here) and not stat.S_ISDIR(os.lstat(here).st_mode):
+                raise OSError(errno.ENOTDIR, "is not a real folder (a link or a file); crashval writes only into "
+                              "real folders", str(here))
     for f in dropped:
-        (out / f).unlink(missing_ok=True)
+        if (path := entry_path(out, f)) is not None:
+            path.unlink()
     for f in new:  # the manifest last: until it is in place, the new files are not yet crashval's
         (out / f).parent.mkdir(parents=True, exist_ok=True)
         os.replace(staging / f, out / f)
@@ -142,14 +230,15 @@ def _link(source: Path, target: Path) -> None:
         shutil.copy2(source, target)
 
 
-def _exchange(a: Path, b: Path) -> None:
+def _exchange(a: Path, b: Path) -> Path | None:
     """Swap the folders `a` and `b` atomically (Linux renameat2 RENAME_EXCHANGE); where the
-    system cannot, move `b` aside and `a` into its place, which leaves a moment without `b`."""
+    system cannot, move `b` aside and `a` into its place, which leaves a moment without `b`;
+    returns that aside folder, to be removed."""
     libc = ctypes.CDLL(None, use_errno=True)
     renameat2 = getattr(libc, "renameat2", None)
     if renameat2 is not None and renameat2(-100, os.fsencode(a), -100, os.fsencode(b), 2) == 0:  # AT_FDCWD
-        return
-    aside = Path(tempfile.mkdtemp(dir=b.parent, prefix=f".{b.name}.crashval-{os.getpid()}-old-"))
+        return None
+    aside = _staging(b.parent, f"{b.name}-old")
     os.replace(b, aside / "old")
     os.rename(a, b)
-    os.rename(aside, a)
+    return aside

@@ -11,6 +11,7 @@ from conftest import ONE_MASS
 
 from crashval.cli import main
 from crashval.comparisons.files import MANIFEST, safe_name
+from crashval.comparisons.manifest import MARKER
 
 
 @pytest.mark.parametrize("name, folder", [("../../escaped", ".._.._escaped"), ("/abs/x", "_abs_x"), ("", "unnamed"),
@@ -307,10 +308,16 @@ def test_what_a_killed_command_left_is_removed_by_the_next_one(tmp_path):
     dead = _dead_pid()
     stale = tmp_path / f".o.crashval-{dead}-x"
     (stale / "half").mkdir(parents=True)
+    (stale / MARKER).touch()  # what crashval puts in each staging folder it makes
     alive = tmp_path / f".o.crashval-{os.getpid()}-y"  # a command still writing: left alone
     alive.mkdir()
+    (alive / MARKER).touch()
+    mine = tmp_path / f".o.crashval-{dead}-mine"  # a user's folder and file named like one: a name is no proof
+    (mine / "notes").mkdir(parents=True)
+    (tmp_path / f".o.crashval-{dead}-file").write_text("mine")
     assert main(RUN_ARGS + ["--out", str(tmp_path / "o")]) == 0
     assert not stale.exists() and alive.exists()
+    assert (mine / "notes").is_dir() and (tmp_path / f".o.crashval-{dead}-file").read_text() == "mine"
 
 
 def _dead_pid() -> int:

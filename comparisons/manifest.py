@@ -1,0 +1,139 @@
+"""Which files in an output folder are crashval's: its manifest, read as a claim and checked.
+
+An output folder may come from anyone (a colleague's results, a baseline in a repository,
+a sweep to resume), and crashval replaces or removes the files its manifest names, so an
+entry counts only when it holds up:
+
+- its name is a plain relative path inside the folder: no "..", no absolute path, no empty
+  or "." part, no control character or backslash, reached through real folders only (a
+  symbolic link on the way could lead out of the folder);
+- the file there is a regular file (not a link, device or FIFO);
+- its content is the one crashval wrote: the SHA-256 the manifest records (`sha256`) for
+  the file, or, for an owner whose file changes after it is written (the sweep's SQLite
+  database, KINDS), the magic bytes of that kind of file.
+
+Anything else in the folder is a foreign file, kept unless the user passes --force (and
+even then never removed). Staging folders a command is writing are crashval's by their
+name and the MARKER file inside them, never by a name alone.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import re
+import stat
+from pathlib import Path
+
+MANIFEST = ".crashval-manifest.json"
+MARKER = ".crashval-staging"  # inside a staging folder: crashval made it (a name alone is not proof)
+STAGING = re.compile(r"^\..*\.crashval-(\d+)-")  # publish's temporary names: .NAME.crashval-PID-...
+KINDS = {"sweep-db": b"SQLite format 3\x00"}  # owners of a file that changes after it is written
+MAX_MANIFEST_BYTES = 4 << 20  # tens of thousands of entries; a larger one is not crashval's
+_UNSAFE = re.compile(r"[\x00-\x1f\x7f\\]")
+
+
+def entry_path(out: Path, name: object) -> Path | None:
+    """out/name when `name` is a plain relative path to a regular file below `out` reached
+    through real folders only; None otherwise (also when there is no such file)."""
+    if not isinstance(name, str) or not name or name.startswith("/") or _UNSAFE.search(name):
+        return None
+    parts = name.split("/")
+    if any(p in ("", ".", "..") for p in parts):
+        return None
+    here = Path(out)
+    try:
+        for part in parts[:-1]:
+            here = here / part
+            if not stat.S_ISDIR(os.lstat(here).st_mode):
+                return None
+        here = here / parts[-1]
+        return here if stat.S_ISREG(os.lstat(here).st_mode) else None
+    except OSError:
+        return None
+
+
+def digest(path: Path) -> str:
+    """The SHA-256 of a file's content, hex."""
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def _raw(out: Path) -> tuple[dict, dict]:
+    path = Path(out) / MANIFEST
+    try:
+        if not stat.S_ISREG(os.lstat(path).st_mode) or os.lstat(path).st_size > MAX_MANIFEST_BYTES:
+            return {}, {}
+        doc = json.loads(path.read_bytes())
+        files, hashes = doc["files"], doc.get("sha256", {})
+        return (files, hashes) if isinstance(files, dict) and isinstance(hashes, dict) else ({}, {})
+    except (OSError, ValueError, KeyError, TypeError, AttributeError, RecursionError):
+        return {}, {}
+
+
+def _holds(path: Path, owner: str, recorded: object) -> bool:
+    try:
+        if owner in KINDS:
+            with open(path, "rb") as f:
+                return f.read(len(KINDS[owner])) == KINDS[owner]
+        return isinstance(recorded, str) and digest(path) == recorded
+    except OSError:
+        return False
+
+
+def verified(out: Path) -> dict[str, tuple[str, str | None]]:
+    """The manifest's entries that hold up (the module's rules): {name: (owner, sha256 or
+    None for a KINDS owner)}. A missing or unreadable manifest holds none."""
+    files, hashes = _raw(out)
+    entries: dict[str, tuple[str, str | None]] = {}
+    for name, owner in files.items():
+        path = entry_path(Path(out), name)
+        if path is not None and isinstance(owner, str) and _holds(path, owner, hashes.get(name)):
+            entries[name] = (owner, None if owner in KINDS else hashes[name])
+    return entries
+
+
+def manifest(out: Path) -> dict[str, str]:
+    """{name: owner} of the entries that hold up."""
+    return {name: owner for name, (owner, _) in verified(out).items()}
+
+
+def document(entries: dict[str, tuple[str, str | None]]) -> str:
+    """The manifest's text for {name: (owner, sha256 or None)}."""
+    names = sorted(entries)
+    doc = {"files": {n: entries[n][0] for n in names},
+           "sha256": {n: entries[n][1] for n in names if entries[n][1] is not None}}
+    return json.dumps(doc, indent=1) + "\n"
+
+
+def is_staging(path: Path) -> bool:
+    """Whether `path` is a staging folder a crashval command made: its name and its MARKER."""
+    try:
+        return (STAGING.match(path.name) is not None and stat.S_ISDIR(os.lstat(path).st_mode)
+                and stat.S_ISREG(os.lstat(path / MARKER).st_mode))
+    except OSError:
+        return False
+
+
+def files_in(folder: Path) -> set[str]:
+    """Every file below `folder` (links included, not followed), as paths relative to it,
+    less crashval's staging folders."""
+    found: set[str] = set()
+    for root, dirs, names in os.walk(folder):
+        dirs[:] = [d for d in dirs if not is_staging(Path(root) / d)]
+        base = Path(root).relative_to(folder)
+        found.update((base / n).as_posix() for n in names)
+        found.update((base / d).as_posix() for d in dirs if os.path.islink(Path(root) / d))
+    return found
+
+
+def foreign(out: Path) -> str | None:
+    """A file in the folder `out` that is not crashval's (None if there is none)."""
+    if not Path(out).is_dir():
+        return None
+    ours = set(manifest(out)) | {MANIFEST, MARKER}
+    return next((f for f in sorted(files_in(Path(out))) if f not in ours), None)
