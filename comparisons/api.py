@@ -32,7 +32,7 @@ from crashval.reference.scenario import to_toml
 
 from . import regression, studies
 from . import sweep as sweeps
-from .files import default_out, output_folder
+from .files import default_out, output_file, output_folder
 from .publish import write_text
 from .studies.calibrate import Calibration, check_request
 from .studies.calibrate import calibrate as find_factors
@@ -67,6 +67,18 @@ def _runs(requested: list[str] | None, option: str = "--engines") -> list[str]:
         return run_names(requested)
     except registry.UnknownRun as exc:
         raise ModelError(option, str(exc)) from None
+
+
+def _scenario_out(given: str | Path | None, default: Path) -> Path:
+    """The file a command writes a scenario to (--out), checked before any work: a regular
+    file's name (a device such as /dev/full would take the scenario and give nothing back)
+    in a folder that exists or can be made."""
+    out = Path(given) if given else default
+    if out.is_dir():
+        raise ModelError("--out", f"{out} is a folder; give a file name")
+    output_folder(str(out.parent), out.parent)
+    output_file(str(out), "--out", special=False)
+    return out
 
 
 def run(model_or_name: str | Path | Model, engines: list[str] | None = None, method: str = DEFAULT_METHOD,
@@ -109,13 +121,17 @@ def converge(model_or_name: str | Path | Model, runs: list[str] | None = None, s
     """The convergence study (studies.converge), writing convergence.json, stability.json
     and methods.html into `out` (into a folder holding files crashval did not write only
     with `force`, as every command)."""
-    return studies.converge(check_step(load(model_or_name)), runs, steps, out, progress, force)
+    model = load(model_or_name)
+    studies.stability.check_size(model)  # before check_step's eigenvalues, which a chain too long for the study makes slow
+    return studies.converge(check_step(model), runs, steps, out, progress, force)
 
 
 def stability(model_or_name: str | Path | Model, out: str | Path | None = None,
               force: bool = False) -> studies.StabilityResult:
     """Predicted and observed stability limits of every reference method (studies.stability)."""
-    return studies.stability_study(check_step(load(model_or_name)), out, force)
+    model = load(model_or_name)
+    studies.stability.check_size(model)  # as converge
+    return studies.stability_study(check_step(model), out, force)
 
 
 def calibrate(model_or_name: str | Path | Model, targets: dict[str, float], vary: list[str],
@@ -128,10 +144,7 @@ def calibrate(model_or_name: str | Path | Model, targets: dict[str, float], vary
     if not targets:
         raise ModelError("--target", "give at least one METRIC=VALUE")
     check_request(model, targets, vary)
-    out = Path(out) if out else default_out(model.name, suffix="-calibrated.toml")
-    if out.is_dir():
-        raise ModelError("--out", f"{out} is a folder; give a file name")
-    output_folder(str(out.parent), out.parent)
+    out = _scenario_out(out, default_out(model.name, suffix="-calibrated.toml"))
     described = ", ".join(f"{k}={v:g}" for k, v in targets.items())
     progress(f"calibrating {', '.join(vary)} of {model.name} to {described} ...")
     result = find_factors(model, targets, vary)
@@ -158,25 +171,45 @@ def baseline(model_or_name: str | Path | Model, engines: list[str] | None = None
 
 def check(baseline_dir: str | Path, scenario: str | Path | None = None, tolerances: str | Path | None = None,
           progress: Progress = _quiet, command: str = "", out: str | Path | None = None,
-          force: bool = False, engines_file: str | Path | None = None) -> regression.CheckResult:
+          force: bool = False, engines_file: str | Path | None = None,
+          trust_engines_file: bool = False) -> regression.CheckResult:
     """Run a baseline's scenario (or `scenario`) and runs again and compare
     (regression.check); `out` and `force`, the report's folder, are checked before. An
-    external program among the runs is defined in `engines_file`, or in engines.toml
-    beside `scenario` (define_engines)."""
-    define_engines(engines_file, beside=scenario)
+    external program among the baseline's runs runs only when the caller defines it:
+    in `engines_file`, or, with `trust_engines_file`, in the engines.toml beside `scenario`
+    (or in the baseline's folder). A baseline is a received file: the runs it names are
+    never enough to start a program (regression.check refuses one not defined)."""
+    beside = (scenario or Path(baseline_dir) / "baseline.json") if trust_engines_file else None
+    define_engines(engines_file, beside=beside)
     return regression.check(baseline_dir, scenario, tolerances, progress, command, out, force)
 
 
 def define_engines(path: str | Path | None = None, beside: str | Path | None = None) -> list[str]:
-    """Register the external programs [engines.NAME] of the TOML file `path` (or, without
-    it, of engines.toml beside the scenario file `beside`, if there is one) as the runs
-    external:NAME (crashval.engines.external: the protocol); their run names. ModelError
-    naming the field for a definition that is wrong."""
+    """Register the external programs [engines.NAME] of the TOML file `path` as the runs
+    external:NAME (crashval.engines.external: the protocol); their run names. `beside`, a
+    scenario file's path: also trust the engines.toml in that file's folder, if there is
+    one (the command's --trust-engines-file; a file found there is never read unasked,
+    since a scenario's folder may come from anyone). ModelError naming the field for a
+    definition that is wrong."""
     from crashval.engines import define_external, external
 
     if path is None and beside is not None and (Path(beside).parent / external.DEFINITIONS_FILE).is_file():
         path = Path(beside).parent / external.DEFINITIONS_FILE
     return define_external(external.load(path)) if path is not None else []
+
+
+def report(results_dir: str | Path, progress: Progress = _quiet) -> Path:
+    """Rebuild index.html and its figures from the finished run in `results_dir` (no engine
+    runs); the folder's other files stay. Read and rewritten while no other crashval
+    command writes there (publish.held), so the report is of the results it sits beside.
+    Returns the index's path."""
+    from .publish import held
+
+    output_folder(results_dir, Path(results_dir), "results_dir")  # a read-only folder stays as it is
+    with held(results_dir):
+        results = Results.read(results_dir)
+        progress(f"rendering the report of {results_dir} ...")  # after the read: a bad folder is one line
+        return results.report(results_dir)
 
 
 def read_test(source: str | Path, mass_kg: float | None = None, speed_kmh: float | None = None):
@@ -216,10 +249,7 @@ def fit(model_or_name: str | Path | Model, test, vary: list[str], engine_mass: i
     keys = fitting.expand(model, vary)
     if starts is not None and not 1 <= starts <= 100:
         raise ModelError("--starts", f"{starts}: from 1 to 100")
-    out = Path(out) if out else default_out(model.name, suffix="-fitted.toml")
-    if out.is_dir():
-        raise ModelError("--out", f"{out} is a folder; give a file name")
-    output_folder(str(out.parent), out.parent)
+    out = _scenario_out(out, default_out(model.name, suffix="-fitted.toml"))
     result = fitting.fit(model, test, keys, engine_mass, starts or fitting.STARTS, progress=progress)
     fitted = dataclasses.replace(result.model, name=f"{model.name}-fitted", duration=model.duration,
                                  description=f"{model.name} fitted to {test.name} ({test.title})")
@@ -235,11 +265,7 @@ def car_from_test(test, out: str | Path | None = None) -> Model:
     test = read_test(test) if isinstance(test, (str, Path)) else test
     model = from_test(test)
     if out is not None:
-        out = Path(out)
-        if out.is_dir():
-            raise ModelError("--out", f"{out} is a folder; give a file name")
-        output_folder(str(out.parent), out.parent)
-        write_text(out, to_toml(model))
+        write_text(_scenario_out(out, Path(out)), to_toml(model))
     return model
 
 

@@ -17,33 +17,34 @@ tolerances, studies, sweeps, regression checks, rendering). `crashval` on the co
 line, or `python -m crashval`, is a thin layer over this API.
 """
 
-from .comparisons.api import (
-    baseline,
-    calibrate,
-    car_from_test,
-    check,
-    check_step,
-    converge,
-    define_engines,
-    fit,
-    load,
-    read_test,
-    run,
-    stability,
-    sweep,
-    teach,
-    validate,
-)
-from .comparisons.regression import CheckResult
-from .comparisons.studies import ConvergenceResult, StabilityResult
-from .comparisons.studies.calibrate import Calibration
-from .comparisons.sweep import SweepResult
-from .comparisons.verify.results import MetricComparison, Rating, Results, Run, Status, ToleranceBasis
-from .engines import Basis, Engine, Variant, register, unregister
-from .reference import DEFINITIONS, Model, ModelError, Trajectory, preset_names
+import importlib
 
-__all__ = ["DEFINITIONS", "Basis", "Calibration", "CheckResult", "ConvergenceResult", "Engine", "MetricComparison",
-           "Model", "ModelError", "Rating", "Results", "Run", "StabilityResult", "Status", "SweepResult",
-           "ToleranceBasis", "Trajectory", "Variant", "baseline", "calibrate", "car_from_test", "check", "check_step", "converge",
-           "define_engines",
-           "fit", "load", "preset_names", "read_test", "register", "run", "stability", "sweep", "teach", "unregister", "validate"]
+# Each public name and the module that defines it. They are imported on first use (PEP 562),
+# so that `crashval` on the command line can take Ctrl-C before numpy, numba and the engines
+# load (crashval.cli); `import crashval` itself costs nothing.
+_WHERE = {
+    **dict.fromkeys(["baseline", "calibrate", "car_from_test", "check", "check_step", "converge", "define_engines",
+                     "fit", "load", "read_test", "report", "run", "stability", "sweep", "teach", "validate"],
+                    "crashval.comparisons.api"),
+    "CheckResult": "crashval.comparisons.regression",
+    "ConvergenceResult": "crashval.comparisons.studies", "StabilityResult": "crashval.comparisons.studies",
+    "Calibration": "crashval.comparisons.studies.calibrate", "SweepResult": "crashval.comparisons.sweep",
+    **dict.fromkeys(["MetricComparison", "Rating", "Results", "Run", "Status", "ToleranceBasis"],
+                    "crashval.comparisons.verify.results"),
+    **dict.fromkeys(["Basis", "Engine", "Variant", "register", "unregister"], "crashval.engines"),
+    **dict.fromkeys(["DEFINITIONS", "Model", "ModelError", "Trajectory", "preset_names"], "crashval.reference"),
+}
+
+__all__ = sorted(_WHERE)
+
+
+def __getattr__(name: str):
+    if name not in _WHERE:
+        raise AttributeError(f"module 'crashval' has no attribute {name!r}")
+    value = getattr(importlib.import_module(_WHERE[name]), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *__all__})

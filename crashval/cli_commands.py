@@ -1,36 +1,21 @@
-"""The `crashval` command: parses, calls crashval's API, prints what it returned.
-
-    crashval run [SCENARIO.toml | --preset NAME] [--engines NAME,...] [--method NAME [--rtol R]] [--out DIR] [--allow-unstable]
-    crashval converge [SCENARIO.toml | --preset NAME] [--runs NAME,...] [--steps DT,...] [--out DIR]
-    crashval stability [SCENARIO.toml | --preset NAME] [--out DIR]    crashval report RESULTS_DIR    crashval presets
-    crashval teach [SCENARIO.toml | --preset NAME] [--port PORT] [--host HOST] [--no-browser]
-    crashval baseline [SCENARIO.toml | --preset NAME] [--engines NAME,...] [--out DIR]
-    crashval check BASELINE [--scenario FILE] [--tolerances FILE] [--junit FILE] [--summary FILE] [--out DIR]
-    crashval calibrate [SCENARIO.toml | --preset NAME] --target METRIC=VALUE [...] --vary KEY [...] [--out FILE]
-    crashval sweep [SCENARIO.toml | --preset NAME] --vary KEY=START:STOP:COUNT [...] [--sample grid|lhs:N] [--out DIR]
-                   [--all-metrics] [--verify N] [--engines NAME,...] [--db FILE] [--csv FILE] [--dask ADDRESS|local] [--chunk N]
-Each command that writes a folder takes --force (README: what is never touched), each --engines-file FILE (README:
-External programs). Exit codes: 0 every run within tolerance, 1 a difference outside tolerance (or a run that
-diverged or failed), 2 bad input (one line on stderr naming the field, nothing written), 130 Ctrl-C.
-"""
+"""The `crashval` command's parser and its commands: each parses, calls crashval's API and
+prints what it returned (crashval.cli: the entry point, the Ctrl-C and the terminal)."""
 
 from __future__ import annotations
 
 import argparse
-import os
 import shlex
 import sys
 from pathlib import Path
 
 import crashval
 from crashval import cli_teach, cli_validation
-from crashval.comparisons import interrupts
 from crashval.comparisons.files import REPORTS, check_out, default_out, output_file, output_folder
 from crashval.comparisons.regression import BaselineError, NotFinished
 from crashval.comparisons.render.summary import scenario_line, table, tables, verdict
 from crashval.comparisons.studies.calibrate import KEYS as CALIBRATION_KEYS
 from crashval.comparisons.studies.calibrate import parse_targets
-from crashval.engines import default_runs, study_runs
+from crashval.engines import default_runs, forget_external, study_runs
 from crashval.reference import DEFAULT_METHOD, ModelError, load_file, load_preset, method_names, preset_names
 
 
@@ -55,7 +40,9 @@ def _parser() -> argparse.ArgumentParser:
     def command(name: str, text: str, out: str = "output folder (default: reports/<scenario name>)", scenario=True):
         c = sub.add_parser(name, help=text)
         c.add_argument("--engines-file", help="TOML defining external programs [engines.NAME], run as "
-                       "external:NAME (default: engines.toml beside the scenario file, if there is one)")
+                       "external:NAME (README: External programs)")
+        c.add_argument("--trust-engines-file", action="store_true", help="also define the programs of the "
+                       "engines.toml beside the scenario file (never read unasked: a scenario may come from anyone)")
         if scenario:
             c.add_argument("scenario", nargs="?", help="scenario TOML file (default: --preset seed)")
             c.add_argument("--preset", help=f"a shipped scenario: {', '.join(preset_names())}")
@@ -126,7 +113,7 @@ def _model(args: argparse.Namespace) -> crashval.Model:
     if args.scenario and args.preset:
         raise BadInput("give a scenario file or --preset, not both")
     if hasattr(args, "engines_file"):
-        crashval.define_engines(args.engines_file, beside=args.scenario)
+        crashval.define_engines(args.engines_file, beside=args.scenario if args.trust_engines_file else None)
     return load_file(args.scenario) if args.scenario else load_preset(args.preset or "seed")
 
 
@@ -175,7 +162,7 @@ def cmd_baseline(args: argparse.Namespace, command: str) -> int:
 def cmd_check(args: argparse.Namespace, command: str) -> int:
     output_file(args.junit, "--junit"), output_file(args.summary, "--summary")
     result = crashval.check(args.baseline, args.scenario, args.tolerances, _progress, command, args.out, args.force,
-                            args.engines_file)
+                            args.engines_file, args.trust_engines_file)
     index = result.write(args.out, args.junit, args.summary, args.force)
     print(result.markdown())
     print(f"Wrote {index}" + "".join(f", {p}" for p in (args.junit, args.summary) if p))
@@ -209,9 +196,7 @@ def cmd_sweep(args: argparse.Namespace, command: str) -> int:
 
 
 def cmd_report(args: argparse.Namespace, command: str) -> int:
-    results = crashval.Results.read(args.results_dir)
-    _progress(f"rendering the report of {args.results_dir} ...")  # after the read: a bad folder is one line
-    return print(f"Wrote {results.report(args.results_dir)}") or 0
+    return print(f"Wrote {crashval.report(args.results_dir, _progress)}") or 0
 
 
 def cmd_presets(args: argparse.Namespace, command: str) -> int:
@@ -225,25 +210,19 @@ COMMANDS = {"run": cmd_run, "report": cmd_report, "presets": cmd_presets, "conve
             **cli_validation.commands(_model, _progress), **cli_teach.commands(_model, _progress)}
 
 
-def main(argv: list[str] | None = None) -> int:
-    argv = sys.argv[1:] if argv is None else list(argv)
+def dispatch(argv: list[str]) -> int:
+    """Parse `argv`, run its command, and return its exit code; bad input is one line on
+    stderr and 2. Only the programs this command line defines exist for it (an earlier
+    in-process command's --engines-file defines nothing here)."""
+    forget_external()
     try:
-        with interrupts.guard():  # a Ctrl-C ends the command even if a finalizer swallowed it
-            args = _parser().parse_args(argv)
-            return COMMANDS[args.command](args, "crashval " + shlex.join(argv))
+        args = _parser().parse_args(argv)
+        return COMMANDS[args.command](args, "crashval " + shlex.join(argv))
     except (BadInput, ModelError, BaselineError) as exc:
         print(f"crashval: error: {exc}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:  # Ctrl-C: what was written is whole (files are renamed into place)
-        print("crashval: interrupted", file=sys.stderr)
-        return 130
-    except BrokenPipeError:  # the reader left (`crashval presets | head`): no traceback
-        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
-        return 1
+    except BrokenPipeError:
+        raise
     except OSError as exc:  # a place the checks above could not foresee (a full disk, /proc)
         print(f"crashval: error: {exc.filename or 'output'}: {exc.strerror or exc}", file=sys.stderr)
         return 2
-
-
-if __name__ == "__main__":
-    sys.exit(main())

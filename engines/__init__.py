@@ -31,7 +31,8 @@ ENTRY_POINT_GROUP = "crashval.engines"
 
 __all__ = ["ANOTHER_METHOD", "DISCRETISATION", "ENTRY_POINT_GROUP", "IDENTICAL", "MECHANISM", "SAME_EQUATIONS",
            "Basis", "Engine", "UnknownRun", "Variant", "allowed_runs", "another_method", "canonical", "default_runs",
-           "define_external", "parse", "register", "registry", "run", "stability_runs", "study_runs", "unregister", "variant_of"]
+           "define_external", "forget_external", "parse", "register", "registry", "run", "stability_runs", "study_runs",
+           "unregister", "variant_of"]
 
 _REGISTRY: dict[str, Engine] = {e.name: e for e in (reference_engine.ENGINE, exudyn_engine.ENGINE,
                                                    pybullet_engine.ENGINE, mujoco_engine.ENGINE,
@@ -55,6 +56,9 @@ def register(engine: Engine) -> Engine:
     return engine
 
 
+_DEFINED: set[str] = set()  # the engines define_external registered
+
+
 def define_external(programs: dict[str, external.Program]) -> list[str]:
     """Register each program as the engine external:NAME (replacing one of that name);
     return their run names."""
@@ -62,7 +66,16 @@ def define_external(programs: dict[str, external.Program]) -> list[str]:
     for program in programs.values():
         unregister(program.engine)
         names.append(register(external.engine(program)).name)
+    _DEFINED.update(names)
     return names
+
+
+def forget_external() -> None:
+    """Unregister every program define_external registered (a command's definitions are its
+    own: the next command in the same process starts without them)."""
+    for name in list(_DEFINED):
+        unregister(name)
+    _DEFINED.clear()
 
 
 def unregister(name: str) -> None:

@@ -5,7 +5,11 @@ from pathlib import Path
 import pytest
 from hypothesis import HealthCheck, settings
 
-from crashval import engines, reference
+from crashval import cli_commands, engines, reference
+
+# `crashval.cli` imports the command's modules (numpy, numba, the engines) inside main, where
+# a Ctrl-C is caught; loaded here once, so that no test times them as part of what it measures.
+assert cli_commands.dispatch
 
 ROOT = Path(__file__).resolve().parent.parent
 # The hostile-input suite (test_hostile.py): 35 examples a test by default, about a minute

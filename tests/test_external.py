@@ -91,7 +91,8 @@ def test_a_program_claiming_the_seeds_method_agrees_to_rounding(definitions):
 
 
 def _run(folder, capsys, run_name):
-    code = main(["run", str(folder / "short.toml"), "--engines", run_name, "--out", str(folder / f"out-{run_name[9:]}")])
+    code = main(["run", str(folder / "short.toml"), "--engines", run_name, "--trust-engines-file",
+                 "--out", str(folder / f"out-{run_name[9:]}")])
     out, err = capsys.readouterr()
     return code, json.loads((folder / f"out-{run_name[9:]}" / "results.json").read_text()), err
 
@@ -106,7 +107,7 @@ def _run(folder, capsys, run_name):
     ("ragged", "row 3 has 7 values, expected 8"),
 ])
 def test_each_way_a_program_fails_is_a_failed_run_with_a_one_line_reason_and_exit_1(definitions, capsys, mode, reason):
-    # The scenario's folder holds engines.toml: its programs are found without --engines-file.
+    # The scenario's folder holds engines.toml, defining its programs with --trust-engines-file.
     code, results, err = _run(definitions, capsys, f"external:{mode}")
     run = results["runs"][f"external:{mode}"]
     assert code == 1 and run["status"] == "failed" and reason in run["error"], run["error"]
@@ -123,12 +124,12 @@ def test_a_good_program_passes_run_check_and_sweep_verify(definitions, capsys, t
     code, results, _ = _run(definitions, capsys, "external:good")
     assert code == 0 and results["runs"]["external:good"]["status"] == "ok"
     base = tmp_path / "baseline"
-    assert main(["baseline", str(definitions / "short.toml"), "--engines", "external:good", "--out", str(base)]) == 0
-    engines.unregister("external:good")  # a new process: check finds the program again through --engines-file
-    assert main(["check", str(base), "--engines-file", str(definitions / "engines.toml"),
-                 "--out", str(tmp_path / "check")]) == 0
+    named = ["--engines-file", str(definitions / "engines.toml")]
+    assert main(["baseline", str(definitions / "short.toml"), "--engines", "external:good", "--out", str(base)]
+                + named) == 0
+    assert main(["check", str(base), "--out", str(tmp_path / "check")] + named) == 0
     assert main(["sweep", str(definitions / "short.toml"), "--vary", "impact.speed=8:12:3", "--verify", "2",
-                 "--engines", "external:good", "--out", str(tmp_path / "sweep")]) == 0
+                 "--engines", "external:good", "--out", str(tmp_path / "sweep")] + named) == 0
     capsys.readouterr()
 
 

@@ -108,6 +108,11 @@ def check(baseline_dir: str | Path, scenario: str | Path | None = None, toleranc
     model = check_step(load_file(scenario) if scenario else baseline_model(doc))
     check_out(output_folder(out, default_out(model.name, prefix="check-")), force)
     tol = load_tolerances(tolerances, model.step) if tolerances else default_tolerances(model.step)
+    undefined = [n for n in doc["runs"] if n.partition(":")[0] == "external" and n not in engines.registry()]
+    if undefined:  # a baseline may come from anyone: the runs it names never start a program by themselves
+        raise BaselineError(f"BASELINE: {baseline_dir} names the external program {undefined[0]}, which this command "
+                            "does not define; crashval runs a program only when you name it: pass --engines-file FILE "
+                            "defining it (or --trust-engines-file for the engines.toml beside --scenario)")
     try:
         names = list(dict.fromkeys(["reference"] + [engines.canonical(n) for n in doc["runs"]]))
     except engines.UnknownRun as exc:

@@ -59,7 +59,8 @@ class Progress:
     """A bar with rate and time left on a terminal; otherwise a plain line after the first
     chunk, then every `every` s, and at the end."""
 
-    def __init__(self, total: int, done: int, stream=sys.stderr, every: float = 5.0):
+    def __init__(self, total: int, done: int, stream=None, every: float = 5.0):
+        stream = stream or sys.stderr  # the command's stderr now, not the one at import
         self.total, self.done, self.stream, self.every = total, done, stream, every
         self.start = self.last = time.monotonic()
         self.first = done

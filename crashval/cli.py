@@ -1,0 +1,80 @@
+"""The `crashval` command: parses, calls crashval's API, prints what it returned.
+
+    crashval run [SCENARIO.toml | --preset NAME] [--engines NAME,...] [--method NAME [--rtol R]] [--out DIR] [--allow-unstable]
+    crashval converge [SCENARIO.toml | --preset NAME] [--runs NAME,...] [--steps DT,...] [--out DIR]
+    crashval stability [SCENARIO.toml | --preset NAME] [--out DIR]    crashval report RESULTS_DIR    crashval presets
+    crashval teach [SCENARIO.toml | --preset NAME] [--port PORT] [--host HOST] [--no-browser]
+    crashval baseline [SCENARIO.toml | --preset NAME] [--engines NAME,...] [--out DIR]
+    crashval check BASELINE [--scenario FILE] [--tolerances FILE] [--junit FILE] [--summary FILE] [--out DIR]
+    crashval calibrate [SCENARIO.toml | --preset NAME] --target METRIC=VALUE [...] --vary KEY [...] [--out FILE]
+    crashval sweep [SCENARIO.toml | --preset NAME] --vary KEY=START:STOP:COUNT [...] [--sample grid|lhs:N] [--out DIR]
+                   [--all-metrics] [--verify N] [--engines NAME,...] [--db FILE] [--csv FILE] [--dask ADDRESS|local] [--chunk N]
+Each command that writes a folder takes --force (README: what is never touched), each --engines-file FILE (README:
+External programs). Exit codes: 0 every run within tolerance, 1 a difference outside tolerance (or a run that
+diverged or failed), 2 bad input (one line on stderr naming the field, nothing written), 130 Ctrl-C.
+A program runs only when this command line names it: --engines-file FILE, or --trust-engines-file for the
+engines.toml beside the scenario (README: Files from others).
+"""
+
+from __future__ import annotations
+
+import io
+import os
+import re
+import sys
+
+# C0 controls but tab and newline, DEL, the C1 controls (CSI \x9b among them): what a
+# terminal would act on. A scenario's name or a received file's text reaches the terminal
+# only as text.
+_CONTROLS = re.compile(r"[\x00-\x08\x0b-\x1f\x7f-\x9f]")
+
+
+class _Printable(io.TextIOBase):
+    """A text stream that passes on what is written less its control characters."""
+
+    def __init__(self, stream):
+        self._stream = stream
+
+    def write(self, text: str) -> int:
+        self._stream.write(_CONTROLS.sub("", text))
+        return len(text)
+
+    def flush(self) -> None:
+        self._stream.flush()
+
+    def fileno(self) -> int:
+        return self._stream.fileno()
+
+    def isatty(self) -> bool:
+        return self._stream.isatty()
+
+    @property
+    def encoding(self):
+        return getattr(self._stream, "encoding", "utf-8")
+
+
+def main(argv: list[str] | None = None) -> int:
+    """The command: its exit code. Everything heavy is imported inside the Ctrl-C guard, so
+    a Ctrl-C from the first import on is "crashval: interrupted" and 130."""
+    argv = sys.argv[1:] if argv is None else list(argv)
+    streams = sys.stdout, sys.stderr
+    sys.stdout, sys.stderr = _Printable(sys.stdout), _Printable(sys.stderr)
+    try:
+        from crashval.comparisons import interrupts  # the standard library alone
+
+        with interrupts.guard():  # a Ctrl-C ends the command even if a finalizer swallowed it
+            from crashval import cli_commands  # numpy, numba, the engines
+
+            return cli_commands.dispatch(argv)
+    except KeyboardInterrupt:  # Ctrl-C: what was written is whole (files are renamed into place)
+        print("crashval: interrupted", file=sys.stderr)
+        return 130
+    except BrokenPipeError:  # the reader left (`crashval presets | head`): no traceback
+        os.dup2(os.open(os.devnull, os.O_WRONLY), streams[0].fileno())
+        return 1
+    finally:
+        sys.stdout, sys.stderr = streams
+
+
+if __name__ == "__main__":
+    sys.exit(main())
