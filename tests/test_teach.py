@@ -7,6 +7,7 @@ import sys
 import threading
 import time
 import urllib.error
+import urllib.parse
 import urllib.request
 
 import pytest
@@ -27,9 +28,12 @@ def server():
     thread.join(5)
 
 
-def _get(url: str) -> tuple[int, dict]:
+def _run(server, query: str) -> tuple[int, dict]:
+    """The page's request for the controls `query` (a query string): a POST of them as JSON."""
+    body = json.dumps(dict(urllib.parse.parse_qsl(query))).encode()
+    request = urllib.request.Request(server.url + "api/run", body, {"Content-Type": "application/json"})
     try:
-        with urllib.request.urlopen(url, timeout=60) as r:
+        with urllib.request.urlopen(request, timeout=60) as r:
             return r.status, json.loads(r.read())
     except urllib.error.HTTPError as exc:
         return exc.code, json.loads(exc.read())
@@ -38,16 +42,16 @@ def _get(url: str) -> tuple[int, dict]:
 def test_the_endpoint_answers_a_change_with_numbers_or_the_divergence(server):
     seed = model("seed")
     limit = reference.stable_step(seed)
-    code, ok = _get(server.url + "api/run?step=1e-5")
+    code, ok = _run(server, "step=1e-5")
     assert code == 200 and ok["status"] == "ok"
     assert ok["metrics"]["peak_contact_force_kN"] == pytest.approx(
         reference.compute(seed, reference.solve(seed))["peak_contact_force_kN"], rel=1e-12)
     assert set(ok["columns"]) == {"displacement", "velocity", "energy", "force", "position", "phase"}
-    code, bad = _get(server.url + f"api/run?step={2 * limit}")
+    code, bad = _run(server, f"step={2 * limit}")
     assert code == 200 and bad["status"] == "diverged" and bad["limit"] == pytest.approx(limit)
     assert bad["message"].startswith("diverged at t = ") and f"(limit {limit:.4g} s" in bad["message"]
     assert "metrics" not in bad and "columns" not in bad  # never numbers of a run that is not a result
-    code, held = _get(server.url + f"api/run?step={2 * limit}&method=newmark")
+    code, held = _run(server, f"step={2 * limit}&method=newmark")
     assert held["status"] == "ok" and held["limit"] is None
 
 
@@ -56,7 +60,7 @@ def test_the_endpoint_answers_a_change_with_numbers_or_the_divergence(server):
                                           ("law=glue", "law"), ("speed=0", "speed"),
                                           ("step=1e-7&engine=pybullet", "step")])
 def test_bad_controls_are_one_line_naming_the_field(server, query, field):
-    code, answer = _get(server.url + "api/run?" + query)
+    code, answer = _run(server, query)
     assert code == 400 and answer["status"] == "bad" and answer["message"].startswith(f"{field}: ")
     assert "allowed" in answer["message"] and "\n" not in answer["message"]
 

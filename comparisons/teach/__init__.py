@@ -1,24 +1,35 @@
 """`crashval teach`: a local page whose controls rerun the model as they move.
 
 A static page (jinja2) talking to a small JSON endpoint on Python's standard http.server:
-GET /api/run?step=...&method=...&engine=... answers with lesson.lesson's JSON, and the page
-puts it in place (the six figures are Bokeh figures whose sources it replaces; BokehJS is
+POST /api/run with the controls as a JSON object answers with lesson.lesson's JSON, and the
+page puts it in place (the six figures are Bokeh figures whose sources it replaces; BokehJS is
 served from Bokeh's own package, so nothing is fetched from the network). Why not marimo or
 Panel: the reference runs the seed in milliseconds, so one request a change is all the page
 needs, and a plain endpoint keeps every run in crashval's own API, testable without a
 browser. It binds to 127.0.0.1 unless told otherwise; one run at a time (a lock), the page
 keeps only the answer to its latest request.
+
+The page runs whatever it is sent, so it answers its own page only. Any other web page the
+browser has open can send requests to 127.0.0.1, and a name the attacker's DNS points at
+127.0.0.1 (DNS rebinding) even lets that page read the answers. Hence: a Host that is not
+this server's address is refused (421: a rebound name cannot pass), as is an Origin of another
+site or a Sec-Fetch-Site other than same-origin / none (403), and a run must be a POST of
+application/json, which an <img>, a <form> or a cross-site fetch without a preflight cannot
+send (no preflight is ever granted: no Access-Control-Allow-Origin).
 """
 
 from __future__ import annotations
 
+import ipaddress
 import json
 import math
+import re
+import socket
+import sys
 import threading
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from pathlib import Path
 from typing import Any
-from urllib.parse import parse_qs, urlsplit
 
 from crashval.reference import DEFINITIONS, Model, ModelError
 from crashval.reference.contact import LAWS
@@ -28,6 +39,13 @@ from . import lesson, plots
 TEMPLATES = Path(__file__).parent / "templates"
 HOST = "127.0.0.1"
 PORT = 8765
+MAX_BODY = 16_384  # bytes of a run's request: the page's controls are some 200
+TIMEOUT = 30.0  # s a client may stall while sending its request or reading its answer (then it is dropped)
+HEADERS = {"Cache-Control": "no-store", "X-Content-Type-Options": "nosniff",
+           # another site may not embed the page (clicks on it in a frame would be same-origin runs)
+           # nor read its files through <script>/<img>
+           "X-Frame-Options": "DENY", "Content-Security-Policy": "frame-ancestors 'none'",
+           "Cross-Origin-Resource-Policy": "same-origin"}
 
 
 def _plain(value: Any) -> Any:
@@ -41,14 +59,133 @@ def _plain(value: Any) -> Any:
     return value
 
 
+def printable(text: str, limit: int = 200) -> str:
+    """`text` as one line of printable ASCII, cut to `limit`: anything else (a hostile request's
+    escape sequences, CR/LF, bidi overrides, a lone surrogate) written as \\xNN / \\uNNNN, so the
+    terminal acts on none of it and no stderr encoding can refuse it."""
+    shown = "".join(c if " " <= c <= "~" else f"\\x{ord(c):02x}" if ord(c) < 0x100 else f"\\u{ord(c):04x}"
+                    if ord(c) < 0x10000 else f"\\U{ord(c):08x}" for c in text)
+    return shown if len(shown) <= limit else shown[:limit] + "..."
+
+
+def note(text: str) -> None:
+    """One line on stderr (the teach terminal), whatever a client put in `text`."""
+    print(printable(text, 300), file=sys.stderr, flush=True)
+
+
+def bind_address(host: str) -> str:
+    """The address `--host` names: an IP address, or localhost (127.0.0.1). Anything else is
+    a ModelError naming --host: '' would bind every interface (0.0.0.0), and a name could
+    resolve to an address the user never meant."""
+    if isinstance(host, str) and host.lower() == "localhost":
+        return HOST
+    try:
+        if not isinstance(host, str):
+            raise ValueError(host)
+        return str(ipaddress.ip_address(host))
+    except ValueError:
+        raise ModelError("--host", f"{host!r} is not an address; allowed: an IP address of this machine or "
+                         "localhost") from None
+
+
+_PORT = re.compile(r"[0-9]{1,5}")
+_NAME = re.compile(r"[a-z0-9.-]{1,253}")
+
+
+def authority(text: str) -> tuple[str, int] | None:
+    """(host, port) of a Host header or of an origin without its "http://" (port 80 if none
+    is given): an IP address in its canonical form, or a lower-case name; None if `text` is
+    neither (a path, a bare IPv6 address, junk)."""
+    if text.startswith("["):
+        inside, bracket, rest = text[1:].partition("]")
+        try:
+            host = str(ipaddress.IPv6Address(inside)) if bracket else None
+        except ValueError:
+            host = None
+    else:
+        host, colon, port = text.partition(":")
+        rest = colon + port
+        try:
+            host = str(ipaddress.IPv4Address(host))
+        except ValueError:
+            host = host.lower() if _NAME.fullmatch(host.lower()) else None
+    if host is None:
+        return None
+    if rest == "":
+        return host, 80
+    if rest.startswith(":") and _PORT.fullmatch(rest[1:]):
+        return host, int(rest[1:])
+    return None
+
+
+def controls(body: bytes) -> dict[str, str]:
+    """The page's controls from a run's JSON body (an object of strings or numbers), as the
+    strings lesson.parse reads; ModelError("body") for anything else."""
+    allowed = 'allowed: a JSON object of the controls, e.g. {"step": "1e-5", "method": "newmark"}'
+    try:
+        data = json.loads(body)
+    except (ValueError, RecursionError):  # not UTF-8, not JSON, nested past the parser's depth
+        raise ModelError("body", f"not JSON; {allowed}") from None
+    if not isinstance(data, dict):
+        raise ModelError("body", f"a JSON {type(data).__name__}; {allowed}")
+    out = {}
+    for key, value in data.items():
+        if isinstance(value, bool) or not isinstance(value, (str, int, float)):
+            raise ModelError(printable(key, 40), f"{json.dumps(value)[:40]}: allowed a string or a number")
+        out[key] = value if isinstance(value, str) else str(value)
+    return out
+
+
+class _Server(ThreadingHTTPServer):
+    """http.server's threading server, quiet about clients that leave, able to close every
+    open connection when it stops."""
+
+    daemon_threads = True  # a run in progress holds up neither Ctrl-C nor server_close()
+    block_on_close = False
+
+    def __init__(self, address: tuple[str, int], handler):
+        self.address_family = socket.AF_INET6 if ":" in address[0] else socket.AF_INET
+        self.stopping = False
+        self.connections: set[socket.socket] = set()  # set.add/discard/copy are atomic: no lock to hold at Ctrl-C
+        super().__init__(address, handler)
+
+    def process_request(self, request, client_address) -> None:
+        self.connections.add(request)
+        super().process_request(request, client_address)
+
+    def shutdown_request(self, request) -> None:
+        self.connections.discard(request)
+        super().shutdown_request(request)
+
+    def handle_error(self, request, client_address) -> None:
+        # socketserver's own prints 25 lines of traceback. A client that closes its socket
+        # mid-answer (a tab closed, a script stopped, the same Ctrl-C) is normal: say nothing.
+        exc = sys.exc_info()[1]
+        if self.stopping or isinstance(exc, (ConnectionError, TimeoutError)):
+            return
+        note(f"crashval teach: a request from {client_address[0]} failed ({type(exc).__name__}: {exc}); "
+             "still serving")
+
+    def close_connections(self) -> None:
+        for request in list(self.connections):
+            try:
+                request.shutdown(socket.SHUT_RDWR)
+            except OSError:  # already gone
+                pass
+
+
 class TeachServer:
-    """The page's server for `model`; serve() until stop(). port 0 picks a free one."""
+    """The page's server for `model`; serve() until stop(). port 0 picks a free one; `host`
+    must be an IP address or localhost (bind_address). Bound beyond this machine's loopback, it
+    says so on stderr."""
 
     def __init__(self, model: Model, host: str = HOST, port: int = PORT):
         self.model = model
         self.lock = threading.Lock()
-        self.httpd = ThreadingHTTPServer((host, port), self._handler())  # first: a port in use fails at once
-        self.httpd.daemon_threads = True
+        self.address = bind_address(host)  # before binding: '' would be every interface
+        self.httpd = _Server((self.address, port), self._handler())  # first: a port in use fails at once
+        self.port = self.httpd.server_address[1]
+        self._serving: threading.Thread | None = None
         try:
             first = lesson.lesson(model, lesson.parse({}, model))
             columns = first.get("columns") or lesson.columns(model, *_still(model))
@@ -57,11 +194,29 @@ class TeachServer:
         except BaseException:
             self.httpd.server_close()
             raise
+        if not ipaddress.ip_address(self.address).is_loopback:
+            note(f"crashval teach: WARNING: listening on {self.address} port {self.port}, not this machine only: "
+                 "the page can be reached from other machines, and it runs anything sent to it")
 
     @property
     def url(self) -> str:
-        host, port = self.httpd.server_address[:2]
-        return f"http://{host}:{port}/"
+        host = f"[{self.address}]" if ":" in self.address else self.address
+        return f"http://{host}:{self.port}/"
+
+    def answers_for(self, where: tuple[str, int] | None) -> bool:
+        """Whether a request's Host (authority()) is this server: its address and port, or,
+        bound to loopback, localhost and any loopback address; bound to every interface, any
+        IP address. Never another name: that is how a DNS-rebinding page reaches it."""
+        if where is None or where[1] != self.port:
+            return False
+        bound = ipaddress.ip_address(self.address)
+        if where[0] == "localhost":
+            return bound.is_loopback or bound.is_unspecified
+        try:
+            asked = ipaddress.ip_address(where[0])
+        except ValueError:
+            return False
+        return bound.is_unspecified or asked == bound or (bound.is_loopback and asked.is_loopback)
 
     def _render(self) -> str:
         import jinja2
@@ -92,40 +247,99 @@ class TeachServer:
         static = plots.static_folder() / "js"
 
         class Handler(BaseHTTPRequestHandler):
-            def log_message(self, *args) -> None:  # no line a request on the terminal
+            timeout = TIMEOUT
+
+            def log_request(self, code="-", size="-") -> None:  # no line a request on the terminal
                 pass
 
-            def _send(self, code: int, body: bytes, kind: str) -> None:
-                self.send_response(code)
-                self.send_header("Content-Type", kind)
-                self.send_header("Content-Length", str(len(body)))
-                self.send_header("Cache-Control", "no-store")
-                self.end_headers()
-                self.wfile.write(body)
+            def log_message(self, format: str, *args) -> None:
+                # What is left (a malformed request, a timeout): one line, nothing raw from the client.
+                note(f"crashval teach: {self.client_address[0]}: {format % args}")
 
-            def do_GET(self) -> None:  # noqa: N802 (http.server's name)
-                url = urlsplit(self.path)
-                if url.path == "/":
+            def _send(self, code: int, body: bytes, kind: str, **extra: str) -> None:
+                self.send_response(code)
+                for name, value in {"Content-Type": kind, "Content-Length": str(len(body)), **HEADERS,
+                                    **extra}.items():
+                    self.send_header(name, value)
+                self.end_headers()
+                if self.command != "HEAD":
+                    self.wfile.write(body)
+
+            def _text(self, code: int, text: str, **extra: str) -> None:
+                self._send(code, (text + "\n").encode(), "text/plain; charset=utf-8", **extra)
+
+            def _refused(self) -> tuple[int, str] | None:
+                hosts = self.headers.get_all("Host") or []
+                where = authority(hosts[0]) if len(hosts) == 1 else None
+                if not server.answers_for(where):
+                    return 421, "misdirected request: this server answers only for its own address"
+                origins = self.headers.get_all("Origin") or []
+                if origins and (len(origins) > 1 or not origins[0].startswith("http://")
+                                or authority(origins[0].removeprefix("http://")) != where):
+                    return 403, "forbidden: a request from another site (Origin)"
+                if self.headers.get("Sec-Fetch-Site", "same-origin") not in ("same-origin", "none"):
+                    return 403, "forbidden: a request from another site (Sec-Fetch-Site)"
+                return None
+
+            def _run(self) -> None:
+                kind = self.headers.get("Content-Type", "").partition(";")[0].strip().lower()
+                if kind != "application/json":
+                    return self._text(415, "a run is a POST of the controls as application/json")
+                length = self.headers.get("Content-Length", "")
+                if not re.fullmatch(r"[0-9]{1,9}", length):
+                    return self._text(411, "a run needs its Content-Length")
+                if int(length) > MAX_BODY:
+                    self.close_connection = True  # the body is never read
+                    return self._text(413, f"a run's controls are at most {MAX_BODY} bytes")
+                try:
+                    code, data = server.answer(controls(self.rfile.read(int(length))))
+                except ModelError as exc:
+                    code, data = 400, {"status": "bad", "message": str(exc)}
+                self._send(code, json.dumps(data).encode(), "application/json")
+
+            def _route(self) -> None:
+                refused = self._refused()
+                if refused:
+                    return self._text(*refused)
+                path = self.path.partition("?")[0]
+                if path == "/api/run":
+                    if self.command != "POST":
+                        return self._text(405, "a run is a POST of the controls as application/json", Allow="POST")
+                    return self._run()
+                if self.command not in ("GET", "HEAD"):
+                    return self._text(405, "only GET here", Allow="GET, HEAD")
+                if path == "/":
                     return self._send(200, server.page.encode(), "text/html; charset=utf-8")
-                if url.path == "/api/layout":
+                if path == "/api/layout":
                     return self._send(200, server.layout.encode(), "application/json")
-                if url.path == "/api/run":
-                    code, data = server.answer({k: v[-1] for k, v in parse_qs(url.query).items()})
-                    return self._send(code, json.dumps(data).encode(), "application/json")
-                name = url.path.removeprefix("/static/js/")
-                if name != url.path and name in {p.name for p in static.glob("*.js")}:
+                name = path.removeprefix("/static/js/")
+                if name != path and name in {p.name for p in static.glob("*.js")}:
                     return self._send(200, (static / name).read_bytes(), "text/javascript")
-                return self._send(404, b"not found", "text/plain")
+                return self._text(404, "not found")
+
+            # http.server's names; every method is refused or answered here (a preflight's OPTIONS
+            # too: 403 or 405, never an Access-Control-Allow-Origin)
+            do_GET = do_HEAD = do_POST = do_OPTIONS = do_PUT = do_DELETE = do_PATCH = _route
 
         return Handler
 
     def serve(self) -> None:
         """Answer requests until stop() (or Ctrl-C in the caller)."""
-        self.httpd.serve_forever(poll_interval=0.2)
+        self._serving = threading.current_thread()
+        try:
+            self.httpd.serve_forever(poll_interval=0.2)
+        finally:
+            self._serving = None
 
     def stop(self) -> None:
-        self.httpd.shutdown()
+        """Close the listening socket and every open connection; from here on, nothing a
+        client does is printed (Ctrl-C ends with crashval's one line)."""
+        self.httpd.stopping = True
+        serving = self._serving
+        if serving is not None and serving is not threading.current_thread():
+            self.httpd.shutdown()  # waits for serve_forever: only when one runs (else it waits forever)
         self.httpd.server_close()
+        self.httpd.close_connections()
 
 
 def _still(model: Model):
