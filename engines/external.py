@@ -34,6 +34,7 @@ import csv
 import json
 import math
 import os
+import secrets
 import signal
 import subprocess
 import tempfile
@@ -164,33 +165,64 @@ def _version(program: Program) -> str:
     return _VERSIONS[program.version]
 
 
+TOKEN_VARIABLE = "CRASHVAL_EXTERNAL_RUN"  # set for the program: its descendants carry it, wherever they go
+STDERR_TAIL = 64 << 10  # bytes of the program's stderr kept for its reason
+
+
 def _call(program: Program, argv: list[str]) -> None:
-    """Run argv in the program's folder (its own process group, killed whole at the timeout)."""
-    try:
-        proc = subprocess.Popen(argv, cwd=program.folder, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
-                                stderr=subprocess.PIPE, start_new_session=True)
-    except FileNotFoundError:
-        raise ProgramFailed(f"external program {program.name!r}: command not found: {argv[0]}") from None
-    except OSError as exc:
-        raise ProgramFailed(f"external program {program.name!r}: cannot start {argv[0]}: {exc.strerror}") from None
-    try:
-        _, err = proc.communicate(timeout=program.timeout_s)
-    except subprocess.TimeoutExpired:
-        with contextlib.suppress(ProcessLookupError):  # gone already
-            os.killpg(proc.pid, signal.SIGKILL)
-        proc.communicate()
-        raise ProgramFailed(f"external program {program.name!r} ran past its timeout of {program.timeout_s:g} s "
-                            "(killed)") from None
-    except BaseException:  # Ctrl-C: the program goes too
-        with contextlib.suppress(ProcessLookupError):
-            os.killpg(proc.pid, signal.SIGKILL)
-        raise
-    lines = [line.strip() for line in err.decode(errors="replace").splitlines() if line.strip()]
+    """Run argv in the program's folder, given its timeout; when it ends (or times out, or
+    Ctrl-C comes) whatever it started ends too: its process group, and the processes that
+    left the group (setsid, a daemon) but still carry this run's token in their
+    environment. stdout goes nowhere and stderr to a file, so a descendant holding them
+    open cannot make crashval wait."""
+    token = secrets.token_hex(16)
+    with tempfile.TemporaryFile() as err:
+        try:
+            proc = subprocess.Popen(argv, cwd=program.folder, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                                    stderr=err, start_new_session=True, env={**os.environ, TOKEN_VARIABLE: token})
+        except FileNotFoundError:
+            raise ProgramFailed(f"external program {program.name!r}: command not found: {argv[0]}") from None
+        except OSError as exc:
+            raise ProgramFailed(f"external program {program.name!r}: cannot start {argv[0]}: {exc.strerror}") from None
+        try:
+            proc.wait(timeout=program.timeout_s)
+        except subprocess.TimeoutExpired:
+            raise ProgramFailed(f"external program {program.name!r} ran past its timeout of {program.timeout_s:g} s "
+                                "(killed)") from None
+        finally:  # on the way out, however: the program and all it started
+            _end(proc, token)
+        err.seek(max(0, err.seek(0, os.SEEK_END) - STDERR_TAIL))
+        lines = [line.strip() for line in err.read().decode(errors="replace").splitlines() if line.strip()]
     if proc.returncode == UNSUPPORTED:
         raise NotImplementedError(f"external program {program.name!r}: {lines[0][:200] if lines else 'unsupported'}")
     if proc.returncode != 0:
         raise ProgramFailed(f"external program {program.name!r} exited with {proc.returncode}"
                             + (f": {lines[-1][:200]}" if lines else ""))
+
+
+def _end(proc: subprocess.Popen, token: str) -> None:
+    with contextlib.suppress(ProcessLookupError, PermissionError):
+        os.killpg(proc.pid, signal.SIGKILL)
+    with contextlib.suppress(subprocess.TimeoutExpired):
+        proc.wait(timeout=5)
+    for _ in range(3):  # one that forks while the last is killed is found on the next pass
+        carriers = list(_carrying(token))
+        for pid in carriers:
+            with contextlib.suppress(ProcessLookupError, PermissionError):
+                os.kill(pid, signal.SIGKILL)
+        if not carriers:
+            return
+
+
+def _carrying(token: str):
+    """The processes whose environment holds this run's token (Linux's /proc; elsewhere none)."""
+    mark = f"{TOKEN_VARIABLE}={token}".encode()
+    for entry in os.scandir("/proc") if os.path.isdir("/proc") else []:
+        if entry.name.isdigit() and int(entry.name) != os.getpid():
+            with contextlib.suppress(OSError):
+                with open(f"/proc/{entry.name}/environ", "rb") as f:
+                    if mark in f.read().split(b"\0"):
+                        yield int(entry.name)
 
 
 def read(model: Model, path: Path, name: str) -> tuple:
@@ -281,14 +313,14 @@ def _is_float(text: str) -> bool:
 def load(path: str | Path) -> dict[str, Program]:
     """The programs [engines.NAME] in a TOML file, each run in the file's folder;
     ModelError naming the field for one that is wrong."""
+    from crashval.reference.reading import MAX_ENGINES_BYTES, read_text
     from crashval.reference.scenario import tomllib
 
     path = Path(path)
+    text = read_text(path, "--engines-file", MAX_ENGINES_BYTES, "an engines file")  # a FIFO, a device: refused
     try:
-        table = tomllib.loads(path.read_text())
-    except OSError as exc:
-        raise ModelError("--engines-file", f"{path}: {exc.strerror or exc}") from None
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        table = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
         raise ModelError("--engines-file", f"{path}: not TOML ({exc})") from None
     defined = table.get("engines")
     if not isinstance(defined, dict) or not defined:

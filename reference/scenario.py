@@ -115,16 +115,15 @@ def preset_text(name: str) -> str:
 
 def load_file(path: str | Path) -> Model:
     """A scenario file as a Model; ModelError for a missing, unreadable or invalid file."""
+    import errno
+
+    from .reading import Unreadable, read_text
+
     path = Path(path)
     try:
-        if path.stat().st_size > MAX_SCENARIO_BYTES:
-            raise ModelError(str(path), f"{path.stat().st_size} bytes; a scenario file may have up to "
-                             f"{MAX_SCENARIO_BYTES} bytes")
-        text = path.read_text()
-    except FileNotFoundError:
-        raise ModelError(str(path), "no such scenario file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ModelError(str(path), f"cannot read: {exc}") from None
+        text = read_text(path, str(path), MAX_SCENARIO_BYTES, "a scenario file")
+    except Unreadable as exc:  # the field is the path already: the reason alone
+        raise ModelError(str(path), "no such scenario file" if exc.errno == errno.ENOENT else exc.reason) from None
     return load_text(text, default_name=path.stem, source=str(path))
 
 

@@ -60,12 +60,20 @@ def _file_name(run_name: str) -> str:
 def read(folder: str | Path) -> dict[str, Any]:
     """The baseline in `folder`: its document, with each run's histories under "histories";
     BaselineError if anything is missing or malformed."""
+    import errno
+
+    from crashval.reference import reading
+
     folder = Path(folder)
     path = folder / "baseline.json"
-    if not path.is_file():
-        raise BaselineError(f"BASELINE: {folder} has no baseline.json (write one with crashval baseline)")
     try:
-        doc = json.loads(path.read_text())
+        text = reading.read_text(path, "BASELINE", reading.MAX_BASELINE_BYTES, "baseline.json")
+    except reading.Unreadable as exc:
+        if exc.errno in (errno.ENOENT, errno.ENOTDIR):
+            raise BaselineError(f"BASELINE: {folder} has no baseline.json (write one with crashval baseline)") from None
+        raise BaselineError(str(exc)) from None
+    try:
+        doc = json.loads(text)
         if doc.get("format") != FORMAT:
             raise BaselineError(f"BASELINE: {path}: format {doc.get('format')!r}, this crashval reads {FORMAT}")
         for name, run in doc["runs"].items():
@@ -92,9 +100,17 @@ def read(folder: str | Path) -> dict[str, Any]:
 
 
 def _read_histories(path: Path) -> dict[str, np.ndarray]:
-    if not path.is_file():
-        raise BaselineError(f"BASELINE: missing history file {path}")
-    rows = list(csv.reader(path.read_text().splitlines()))
+    import errno
+
+    from crashval.reference import reading
+
+    try:
+        text = reading.read_text(path, "BASELINE", reading.MAX_HISTORY_BYTES, "a history file")
+    except reading.Unreadable as exc:  # not a ModelError to read(): that says the scenario is invalid
+        if exc.errno in (errno.ENOENT, errno.ENOTDIR):
+            raise BaselineError(f"BASELINE: missing history file {path}") from None
+        raise BaselineError(str(exc)) from None
+    rows = list(csv.reader(text.splitlines()))
     if not rows or rows[0] != COLUMNS:
         raise BaselineError(f"BASELINE: {path}: header must be {','.join(COLUMNS)}")
     try:

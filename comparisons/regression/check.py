@@ -83,13 +83,18 @@ def load_tolerances(path: str | Path, step: float) -> Tolerances:
     """Defaults overridden by a TOML file:
         [metrics.NAME] abs = ..., rel = ...      ([metrics] abs/rel: every metric)
         [histories.NAME] max_error, rms_error, min_rating   ([histories]: every history)"""
+    import errno
+
+    from crashval.reference import reading
+
     try:
-        data = tomllib.loads(Path(path).read_text())
-    except FileNotFoundError:
-        raise BaselineError(f"--tolerances: no such file {path}") from None
-    except OSError as exc:  # a folder, no permission
-        raise BaselineError(f"--tolerances: cannot read {path} ({exc.strerror})") from None
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        data = tomllib.loads(reading.read_text(path, "--tolerances", reading.MAX_TOLERANCES_BYTES,
+                                               "a tolerances file"))
+    except reading.Unreadable as exc:  # a folder, a FIFO, a device, too large, no permission
+        if exc.errno == errno.ENOENT:
+            raise BaselineError(f"--tolerances: no such file {path}") from None
+        raise BaselineError(f"--tolerances: cannot read {path} ({exc.reason})") from None
+    except tomllib.TOMLDecodeError as exc:
         raise BaselineError(f"--tolerances: malformed TOML in {path}: {exc}") from None
     t = default_tolerances(step)
     unknown = set(data) - {"metrics", "histories"}

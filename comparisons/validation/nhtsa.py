@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from crashval.reference import ModelError
+from crashval.reference import ModelError, reading
 
 BX = tuple(f"BX{i}" for i in range(1, 22))  # pre-test vehicle measurements, mm
 AX = tuple(f"AX{i}" for i in range(1, 22))  # post-test measurements, mm
@@ -76,9 +76,9 @@ class Record:
 def read_ev5(path: Path) -> dict[str, list[Record]]:
     """The EV5 file's records by section; ModelError for a file that is not one."""
     try:
-        text = path.read_text(encoding="latin-1")
-    except OSError as exc:
-        raise ModelError(str(path), exc.strerror or str(exc)) from None
+        text = reading.read_text(path, str(path), reading.MAX_TEST_FILE_BYTES, "an EV5 file", "latin-1")
+    except reading.Unreadable as exc:  # the field is the path already: the reason alone
+        raise ModelError(str(path), exc.reason) from None
     return parse_ev5(text, path.name)
 
 

@@ -15,14 +15,15 @@ or `t_s,accel_mps2`) with the mass and speed given.
 from __future__ import annotations
 
 import io
-import tarfile
+import os
+import re
 from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
 
-from crashval.reference import ModelError
+from crashval.reference import ModelError, reading
 
 from . import nhtsa
 
@@ -30,6 +31,9 @@ DATA = Path(__file__).resolve().parent / "data"
 SHIPPED = {"nhtsa-10146": DATA / "nhtsa-10146.tar.xz"}
 STANDARD_GRAVITY = 9.80665  # m/s^2 per g
 PULSE_UNITS = {"accel_g": 1.0, "accel_mps2": 1.0 / STANDARD_GRAVITY}  # CSV column -> factor to g
+# The files of a test folder or archive that _from_files can use: the EV5 and the channels
+# <stem>.NNN. Nothing else is read (a folder may hold the test's report, its photographs).
+_TEST_FILE = re.compile(r"(?i)\.ev5$|\.\d{3,}$")
 
 
 @dataclass(frozen=True)
@@ -135,20 +139,28 @@ def _shipped(name: str) -> CrashTest:
 def _read_archive(path: Path, name: str) -> CrashTest:
     """A tar archive of a test folder, read from memory (nothing extracted), as a stream:
     listing the members first and then reading each seeks back in the compressed stream,
-    which decompressed the shipped test's xz twice (0.46 s against 0.21 s)."""
-    try:
-        with tarfile.open(path, mode="r|*") as archive:
-            files = {Path(m.name).name: archive.extractfile(m).read().decode("latin-1")
-                     for m in archive if m.isfile()}
-    except (tarfile.TarError, EOFError, OSError) as exc:
-        raise ModelError(path.name, f"not a readable archive ({exc})") from None
+    which decompressed the shipped test's xz twice (0.46 s against 0.21 s). Each member is
+    held to the test's limits by its header, before it is inflated (reading.read_tar)."""
+    members = reading.read_tar(path, "TEST", lambda member: bool(_TEST_FILE.search(member)))
+    files = {Path(member).name: data.decode("latin-1") for member, data in members.items()}
     return _from_files(files, path.name, name)
 
 
 def read_folder(folder: Path, name: str | None = None) -> CrashTest:
-    """An NHTSA test folder: one EV5 file and the channel files `<stem>.NNN` present."""
+    """An NHTSA test folder: one EV5 file and the channel files `<stem>.NNN` present,
+    each a regular file within the test's limits (a FIFO or a device is refused by name)."""
+    files, total = {}, 0
     try:
-        files = {p.name: p.read_text(encoding="latin-1") for p in folder.iterdir() if p.is_file()}
+        with os.scandir(folder) as entries:
+            for count, entry in enumerate(entries, 1):
+                if count > reading.MAX_TEST_FILES:
+                    raise ModelError("TEST", f"{folder}: more than {reading.MAX_TEST_FILES} files")
+                if not _TEST_FILE.search(entry.name):
+                    continue
+                text = reading.read_text(entry.path, "TEST", reading.MAX_TEST_FILE_BYTES, "a test's file", "latin-1")
+                files[entry.name], total = text, total + len(text)
+                if total > reading.MAX_TEST_BYTES:
+                    raise ModelError("TEST", f"{folder}: its files hold more than {reading.MAX_TEST_BYTES} bytes")
     except OSError as exc:
         raise ModelError(str(folder), exc.strerror or str(exc)) from None
     return _from_files(files, str(folder), name)
@@ -194,14 +206,13 @@ def read_pulse(path: Path, mass_kg: float, speed_kmh: float) -> CrashTest:
     for name, value, low in (("--mass-kg", mass_kg, 0.0), ("--speed-kmh", speed_kmh, 0.0)):
         if not (np.isfinite(value) and value > low):
             raise ModelError(name, f"{value:g}: must be a positive number")
-    try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ModelError(path.name, str(exc)) from None
+    text = reading.read_text(path, "TEST", reading.MAX_PULSE_BYTES, "a CSV pulse")
     lines = [line for line in text.splitlines() if line.strip()]
     header = [h.strip() for h in lines[0].split(",")] if lines else []
     if len(header) != 2 or header[0] != "t_s" or header[1] not in PULSE_UNITS:
         raise ModelError(path.name, f"header {','.join(header)!r}: expected t_s,accel_g or t_s,accel_mps2")
+    if len(lines) < 11:  # before numpy, which warns on stderr of an empty input beside the error
+        raise ModelError(path.name, f"{len(lines) - 1} rows: expected 10 or more of 2 columns")
     try:
         data = np.loadtxt(io.StringIO("\n".join(lines[1:])), delimiter=",", ndmin=2)
     except ValueError as exc:

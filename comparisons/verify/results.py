@@ -220,14 +220,23 @@ class Results:
     def read(cls, folder: str | Path) -> Results:
         """What `write` wrote into `folder` (results.json and trajectories.npz); ModelError
         naming results_dir for a folder without them or with an unreadable one."""
+        from crashval.reference import reading
+
         folder = Path(folder)
         for name in ("results.json", TRAJECTORIES):
-            if not (folder / name).is_file():
+            if not (folder / name).exists():  # a FIFO or a folder by that name: refused by reading
                 raise ModelError("results_dir", f"{folder} has no {name} (a folder that `crashval run` wrote is needed)")
         try:
-            doc = json.loads((folder / "results.json").read_text())
-            _check_document(doc, folder / "results.json")
-            results = cls.from_dict(doc, load_trajectories(folder / TRAJECTORIES))
+            # Both files are held to their kind and limits, the arrays by what the .npz
+            # declares, before either is parsed.
+            text = reading.read_text(folder / "results.json", "results_dir", reading.MAX_RESULTS_BYTES, "results.json")
+            with reading.open_file(folder / TRAJECTORIES, "results_dir", reading.MAX_TRAJECTORIES_BYTES,
+                                   TRAJECTORIES) as npz:
+                reading.check_npz(npz, "results_dir", reading.MAX_TRAJECTORIES_BYTES, str(folder / TRAJECTORIES))
+                doc = json.loads(text)
+                _check_document(doc, folder / "results.json")
+                npz.seek(0)
+                results = cls.from_dict(doc, load_trajectories(npz))
         except ModelError:
             raise
         except (ValueError, KeyError, TypeError, OSError, EOFError, zipfile.BadZipFile) as exc:
