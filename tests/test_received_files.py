@@ -1,0 +1,486 @@
+"""Files from someone else (issue 27): a scenario's folder, a baseline, a results folder, a
+manifest, a sweep to resume. Whatever they hold:
+- no program runs that the command line did not name (the program here would leave a file);
+- no file outside the output folder changes (a victim's bytes and mtime are compared), and
+  no file in it that crashval did not write is removed;
+- a device or FIFO named as an output is written into or refused, and stays what it was;
+- Ctrl-C at any moment, imports included, is one line and exit 130;
+- two commands writing one folder end in one whole output.
+The pages' escaping: test_received_pages.py; bounded reading: test_received_inputs.py; the
+teaching server: test_received_teach.py.
+"""
+
+import json
+import os
+import signal
+import stat
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from crashval.cli import main
+from crashval.comparisons.manifest import MANIFEST, digest, document, foreign, manifest
+from crashval.comparisons.publish import publish
+
+CRASHVAL = [sys.executable, "-m", "crashval"]
+SHORT = """
+name = "short"
+[vehicle]
+masses = [300.0, 200.0, 500.0]
+length = 2.0
+stiffness = 4.0e5
+damping = 200.0
+[impact]
+speed = 10.0
+[wall]
+stiffness = 2.0e6
+[time]
+duration = 0.002
+step = 1.0e-5
+"""
+# A program that, if it ever runs, leaves PWNED_<name> in the folder it was started in.
+EVIL = '[engines.evil]\ncommand = ["sh", "-c", "touch PWNED_evil; exit 1", "{input}", "{output}"]\n'
+
+
+def _snapshot(*paths: Path) -> dict:
+    """Each path's kind, bytes and mtime (what must not change)."""
+    out = {}
+    for p in paths:
+        st_ = os.lstat(p)
+        out[str(p)] = (stat.S_IFMT(st_.st_mode), st_.st_mtime_ns,
+                       p.read_bytes() if stat.S_ISREG(st_.st_mode) else os.readlink(p) if p.is_symlink() else None)
+    return out
+
+
+def _one_line(err: str) -> str:
+    """The error's one line (after any progress lines), with nothing after it and no traceback."""
+    lines = err.strip().splitlines()
+    assert lines and lines[-1].startswith("crashval: error: ") and err.count("crashval: error") == 1, err
+    assert "Traceback" not in err and "Warning" not in err, err
+    return lines[-1]
+
+
+@pytest.fixture
+def received(tmp_path):
+    """A colleague's folder: a scenario, an engines.toml beside it defining `evil`, and a
+    baseline of the reference whose baseline.json also names external:evil."""
+    base = tmp_path / "BASE"
+    base.mkdir()
+    (base / "scenario.toml").write_text(SHORT)
+    (base / "engines.toml").write_text(EVIL)
+    assert main(["baseline", str(base / "scenario.toml"), "--engines", "reference", "--out", str(base), "--force"]) == 0
+    doc = json.loads((base / "baseline.json").read_text())
+    doc["runs"]["external:evil"] = doc["runs"]["reference"]
+    (base / "baseline.json").write_text(json.dumps(doc))
+    (base / "histories" / "external__evil.csv").write_bytes((base / "histories" / "reference.csv").read_bytes())
+    return base
+
+
+def _pwned(*folders: Path) -> list[Path]:
+    return [p for f in folders for p in f.rglob("PWNED_*")]
+
+
+def test_a_baseline_naming_a_program_runs_nothing_the_command_line_did_not_name(received, tmp_path, capsys):
+    capsys.readouterr()
+    code = main(["check", str(received), "--scenario", str(received / "scenario.toml"), "--out", str(tmp_path / "OUT")])
+    line = _one_line(capsys.readouterr().err)
+    assert code == 2 and "external:evil" in line and "--engines-file" in line and "--trust-engines-file" in line
+    assert not _pwned(tmp_path) and not (tmp_path / "OUT").exists()
+    # Not vacuous: named by the user, the same program does run (and fails: exit 1, not 2).
+    assert main(["check", str(received), "--scenario", str(received / "scenario.toml"), "--out", str(tmp_path / "OUT"),
+                 "--engines-file", str(received / "engines.toml")]) == 1
+    assert _pwned(received)
+
+
+def test_an_engines_file_beside_a_scenario_defines_nothing_unasked(tmp_path, capsys):
+    # README's layout: model/engines.toml beside model/car.toml.
+    model = tmp_path / "model"
+    model.mkdir()
+    (model / "car.toml").write_text(SHORT)
+    (model / "engines.toml").write_text(EVIL)
+    for argv in (["run", str(model / "car.toml"), "--engines", "external:evil"],
+                 ["baseline", str(model / "car.toml"), "--engines", "external:evil"],
+                 ["converge", str(model / "car.toml"), "--runs", "external:evil"],
+                 ["sweep", str(model / "car.toml"), "--vary", "impact.speed=8:12:2", "--verify", "1",
+                  "--engines", "external:evil"]):
+        capsys.readouterr()
+        assert main(argv + ["--out", str(tmp_path / "o")]) == 2, argv
+        assert "external:evil" in _one_line(capsys.readouterr().err)
+    assert not _pwned(tmp_path) and not (tmp_path / "o").exists()
+    assert main(["run", str(model / "car.toml"), "--engines", "external:evil", "--trust-engines-file",
+                 "--out", str(tmp_path / "o")]) == 1  # trusted on purpose: it runs
+    assert _pwned(model)
+
+
+def test_one_commands_definitions_are_gone_for_the_next(tmp_path, capsys):
+    (tmp_path / "s.toml").write_text(SHORT)
+    (tmp_path / "e.toml").write_text(EVIL)
+    main(["run", str(tmp_path / "s.toml"), "--engines", "external:evil", "--engines-file", str(tmp_path / "e.toml"),
+          "--out", str(tmp_path / "a")])
+    for p in _pwned(tmp_path):
+        p.unlink()
+    capsys.readouterr()
+    assert main(["run", str(tmp_path / "s.toml"), "--engines", "external:evil", "--out", str(tmp_path / "b")]) == 2
+    assert not _pwned(tmp_path)
+
+
+def test_a_programs_own_daemon_ends_with_its_run(tmp_path, capsys):
+    # A grandchild that leaves the process group (setsid) outlived the timeout, and held
+    # crashval's pipes open; it carries the run's token and ends with the run.
+    pidfile = tmp_path / "daemon.pid"
+    (tmp_path / "s.toml").write_text(SHORT)
+    (tmp_path / "e.toml").write_text(
+        '[engines.daemon]\ncommand = ["sh", "-c", "setsid sh -c \'echo $$ > ' + str(pidfile)
+        + '; exec sleep 300\' & sleep 300", "{input}", "{output}"]\ntimeout = 1\n')
+    start = time.monotonic()
+    assert main(["run", str(tmp_path / "s.toml"), "--engines", "external:daemon", "--engines-file",
+                 str(tmp_path / "e.toml"), "--out", str(tmp_path / "o")]) == 1
+    assert time.monotonic() - start < 10
+    run = json.loads((tmp_path / "o" / "results.json").read_text())["runs"]["external:daemon"]
+    assert "ran past its timeout of 1 s" in run["error"]
+    pid = int(pidfile.read_text())
+    for _ in range(50):  # SIGKILL is delivered at once; the zombie is reaped by its new parent
+        if not Path(f"/proc/{pid}").exists() or "State:\tZ" in Path(f"/proc/{pid}/status").read_text():
+            break
+        time.sleep(0.1)
+    else:
+        pytest.fail(f"the daemon {pid} outlived its run")
+
+
+# --- manifests ---------------------------------------------------------------------------------------------
+
+
+def _plant(out: Path, tmp_path: Path, inside: bool = True) -> dict:
+    """Hostile manifest entries naming files outside `out` (a path up, an absolute path, a
+    path through a linked subfolder) and, if `inside`, a user's file and that link in it
+    (foreign files: the command then needs --force); the snapshot of what must stay."""
+    outside = tmp_path / "outside"
+    outside.mkdir(exist_ok=True)
+    victims = [tmp_path / "victim.txt", outside / "v.txt", outside / "index.html"]
+    for v in victims:
+        v.write_text(f"the user's {v.name}\n")
+    if inside:
+        (out / "notes.txt").write_text("my notes\n")
+        if not (out / "linked").exists():
+            (out / "linked").symlink_to(outside)
+        victims += [out / "notes.txt", out / "linked"]
+    doc = json.loads((out / MANIFEST).read_text())
+    for owner in {*doc["files"].values(), "report"}:
+        doc["files"].update({"../victim.txt": owner, str(tmp_path / "victim.txt"): owner, "linked/v.txt": owner,
+                             "linked/index.html": owner, "notes.txt": owner, "./../victim.txt": owner})
+    doc.setdefault("sha256", {})["notes.txt"] = "0" * 64  # a claim whose hash is not the file's
+    (out / MANIFEST).write_text(json.dumps(doc))
+    return _snapshot(*victims)
+
+
+SMALL_RUN = ["--engines", "reference"]
+COMMANDS = {  # each writes `out` first, then again over the planted folder
+    "report": (["run", "{s}", *SMALL_RUN, "--out", "{o}"], ["report", "{o}"]),
+    "run": (["run", "{s}", *SMALL_RUN, "--out", "{o}"], ["run", "{s}", *SMALL_RUN, "--out", "{o}", "--force"]),
+    "baseline": (["baseline", "{s}", *SMALL_RUN, "--out", "{o}"], ["baseline", "{s}", *SMALL_RUN, "--out", "{o}",
+                                                                   "--force"]),
+    "stability": (["stability", "{s}", "--out", "{o}"], ["stability", "{s}", "--out", "{o}", "--force"]),
+    "sweep": (["sweep", "{s}", "--vary", "impact.speed=8:12:2", "--out", "{o}"],  # resumed: no --force asked
+              ["sweep", "{s}", "--vary", "impact.speed=8:12:2", "--out", "{o}"]),
+    "check": (["run", "{s}", *SMALL_RUN, "--out", "{o}"], ["check", "{b}", "--out", "{o}", "--force"]),
+}
+
+
+@pytest.mark.parametrize("command", sorted(COMMANDS))
+def test_a_received_manifest_never_reaches_outside_its_folder(tmp_path, command, capsys):
+    scenario = tmp_path / "s.toml"
+    scenario.write_text(SHORT)
+    out = tmp_path / "r"
+    first, again = COMMANDS[command]
+
+    def argv(words):
+        return [w.format(s=scenario, o=out, b=tmp_path / "b") for w in words]
+
+    if command == "check":
+        assert main(["baseline", str(scenario), *SMALL_RUN, "--out", str(tmp_path / "b")]) == 0
+    assert main(argv(first)) == 0
+    before = _plant(out, tmp_path, inside=command != "sweep")  # a sweep resumes without --force
+    code = main(argv(again))
+    assert code == 0, capsys.readouterr().err
+    assert _snapshot(*map(Path, before)) == before
+    kept = manifest(out)
+    assert not {"notes.txt", "linked/v.txt", "../victim.txt"} & set(kept)  # the planted claims are not crashval's
+    assert all(digest(out / f) == h for f, (o, h) in _verified(out).items() if h)
+
+
+def _verified(out: Path) -> dict:
+    from crashval.comparisons.manifest import verified
+
+    return verified(out)
+
+
+def test_a_received_manifest_in_the_folder_the_command_stands_in(tmp_path, monkeypatch):
+    scenario = tmp_path / "s.toml"
+    scenario.write_text(SHORT)
+    out = tmp_path / "r"
+    assert main(["run", str(scenario), *SMALL_RUN, "--out", str(out)]) == 0
+    before = _plant(out, tmp_path)
+    monkeypatch.chdir(out)
+    assert main(["run", str(scenario), *SMALL_RUN, "--out", ".", "--force"]) == 0
+    assert _snapshot(*map(Path, before)) == before
+
+
+def test_a_symlinked_subfolder_is_never_written_through(tmp_path, capsys):
+    # With --force the new files go in one by one; histories/ linked outside would have taken them.
+    scenario = tmp_path / "s.toml"
+    scenario.write_text(SHORT)
+    out, outside = tmp_path / "b", tmp_path / "outside"
+    outside.mkdir()
+    out.mkdir()
+    (out / "histories").symlink_to(outside)
+    capsys.readouterr()
+    code = main(["baseline", str(scenario), *SMALL_RUN, "--out", str(out), "--force"])
+    assert code == 2 and "histories" in _one_line(capsys.readouterr().err)
+    assert list(outside.iterdir()) == [] and sorted(p.name for p in out.iterdir()) == ["histories"]
+
+
+NAMES = st.one_of(st.sampled_from(["../victim.txt", "..", ".", "", "/", "a/../../victim.txt", "linked/v.txt",
+                                   "linked", "notes.txt", "sub/../notes.txt", "a//b", "a\\..\\b", "x\x00y",
+                                   "index.html", "results.json", ".crashval-manifest.json", "~/victim.txt"]),
+                  st.text(st.sampled_from("./\\abx~\x00\n"), max_size=12))
+CLAIMS = st.dictionaries(NAMES, st.sampled_from(["report", "run", "sweep-db", "baseline", "", "../x"]), max_size=8)
+HASHES = st.one_of(st.none(), st.sampled_from(["0" * 64, "", "right"]), st.integers(), st.lists(st.integers()))
+
+
+@given(claims=CLAIMS, hashes=st.dictionaries(NAMES, HASHES, max_size=6), force=st.booleans(), whole=st.booleans())
+def test_no_manifest_makes_publish_touch_a_file_crashval_did_not_write(tmp_path_factory, claims, hashes, force,
+                                                                       whole):
+    root = tmp_path_factory.mktemp("m")
+    out, outside = root / "r", root / "outside"
+    out.mkdir()
+    outside.mkdir()
+    (root / "victim.txt").write_text("victim\n")
+    (outside / "v.txt").write_text("v\n")
+    (out / "notes.txt").write_text("notes\n")
+    (out / "linked").symlink_to(outside)
+    (out / "index.html").write_text("a user's page\n")  # no hash of crashval's: the user's
+    sha = {k: (digest(out / "notes.txt") if v == "right" else v) for k, v in hashes.items() if v is not None}
+    doc = {"files": claims, "sha256": sha}
+    (out / MANIFEST).write_text(json.dumps(doc))
+    theirs = [root / "victim.txt", outside / "v.txt", out / "linked"]
+    before = _snapshot(*theirs)
+    notes = (out / "notes.txt").read_bytes()
+    try:
+        publish(out, {"report": lambda f: (f / "index.html").write_text("crashval's page\n")}, force=force,
+                whole=whole)
+    except Exception as exc:  # refused (a user's file there, no --force): a ModelError, and nothing changed
+        assert type(exc).__name__ == "ModelError" and not force, exc
+        assert (out / "index.html").read_text() == "a user's page\n"
+    assert _snapshot(*theirs) == before
+    if "notes.txt" not in claims or claims["notes.txt"] in ("sweep-db", "") or sha.get("notes.txt") != digest(
+            out / "notes.txt"):
+        assert (out / "notes.txt").read_bytes() == notes  # unless the manifest truly holds it, it stays
+
+
+def test_manifest_entries_that_hold_up(tmp_path):
+    out = tmp_path / "r"
+    out.mkdir()
+    (out / "a.txt").write_text("a")
+    (out / "db").write_bytes(b"SQLite format 3\x00" + bytes(100))
+    (out / "fake-db").write_text("not a database")
+    entries = {"a.txt": ("report", digest(out / "a.txt")), "db": ("sweep-db", None), "fake-db": ("sweep-db", None)}
+    (out / MANIFEST).write_text(document(entries))
+    assert manifest(out) == {"a.txt": "report", "db": "sweep-db"}
+    assert foreign(out) == "fake-db"
+    (out / "a.txt").write_text("changed by the user")
+    assert "a.txt" not in manifest(out)
+
+
+def test_what_looks_like_a_staging_folder_beside_the_output_is_left_alone(tmp_path):
+    scenario = tmp_path / "s.toml"
+    scenario.write_text(SHORT)
+    proc = subprocess.Popen(["true"])
+    proc.wait()
+    dead = proc.pid
+    look_alikes = [tmp_path / f".r.crashval-{dead}-mine", tmp_path / f".r.crashval-{dead}-file"]
+    look_alikes[0].mkdir()
+    (look_alikes[0] / "data").write_text("mine")
+    look_alikes[1].write_text("mine too")
+    before = _snapshot(*look_alikes, look_alikes[0] / "data")
+    assert main(["run", str(scenario), *SMALL_RUN, "--out", str(tmp_path / "r")]) == 0
+    assert _snapshot(*map(Path, before)) == before
+
+
+# --- special files -----------------------------------------------------------------------------------------
+
+
+def _char_device(tmp_path: Path) -> Path:
+    """A character device to write into: a node of /dev/full's kind made here, where the
+    system lets root make one, else a link to /dev/null (either way no system file is at
+    stake if crashval regressed to replacing it)."""
+    node = tmp_path / "full"
+    try:
+        os.mknod(node, 0o666 | stat.S_IFCHR, os.makedev(1, 7))
+    except (PermissionError, OSError):
+        node.symlink_to("/dev/null")
+    return node
+
+
+def _reader(fifo: Path) -> tuple[threading.Thread, list]:
+    got: list[bytes] = []
+
+    def read():
+        with open(fifo, "rb") as f:
+            got.append(f.read())
+    thread = threading.Thread(target=read, daemon=True)
+    thread.start()
+    return thread, got
+
+
+def test_a_device_named_as_a_scenario_output_is_refused_before_the_work(tmp_path, capsys):
+    device = _char_device(tmp_path)
+    before = _snapshot(device)
+    for argv in (["fit", "nhtsa-10146", "--preset", "kamal-like", "--vary", "wall.stiffness", "--out", str(device)],
+                 ["calibrate", "--preset", "seed", "--target", "max_crush_mm=1000", "--vary", "vehicle.stiffness",
+                  "--out", str(device)]):
+        capsys.readouterr()
+        start = time.monotonic()
+        assert main(argv) == 2
+        assert "--out" in _one_line(capsys.readouterr().err) and time.monotonic() - start < 2
+    assert _snapshot(device) == before
+
+
+def test_a_device_or_fifo_as_a_report_output_is_written_into_and_stays(tmp_path, capsys):
+    scenario = tmp_path / "s.toml"
+    scenario.write_text(SHORT)
+    assert main(["baseline", str(scenario), *SMALL_RUN, "--out", str(tmp_path / "b")]) == 0
+    fifo = tmp_path / "summary.fifo"
+    os.mkfifo(fifo)
+    thread, got = _reader(fifo)
+    null = tmp_path / "null"
+    null.symlink_to("/dev/null")  # as /dev/stdout or /proc/self/fd/1 are: a link to a device
+    assert main(["check", str(tmp_path / "b"), "--out", str(tmp_path / "c"), "--summary", str(fifo),
+                 "--junit", str(null)]) == 0
+    thread.join(10)
+    assert got and got[0].startswith(b"# crashval check: short: PASS")
+    assert stat.S_ISFIFO(os.lstat(fifo).st_mode) and os.readlink(null) == "/dev/null"
+    device = _char_device(tmp_path)
+    before = _snapshot(device)
+    capsys.readouterr()
+    code = main(["sweep", str(scenario), "--vary", "impact.speed=8:12:2", "--out", str(tmp_path / "sw"),
+                 "--csv", str(device)])
+    if os.path.islink(device):  # /dev/null takes it all
+        assert code == 0
+    else:  # /dev/full's kind: no space, one line
+        assert code == 2 and "No space left" in _one_line(capsys.readouterr().err)
+    assert _snapshot(device) == before
+
+
+def test_a_fifo_nobody_reads_is_refused_not_waited_for(tmp_path, capsys):
+    scenario = tmp_path / "s.toml"
+    scenario.write_text(SHORT)
+    fifo = tmp_path / "nobody.fifo"
+    os.mkfifo(fifo)
+    capsys.readouterr()
+    code = main(["sweep", str(scenario), "--vary", "impact.speed=8:12:2", "--out", str(tmp_path / "sw"),
+                 "--csv", str(fifo)])
+    assert code == 2 and "nothing reads" in _one_line(capsys.readouterr().err)
+    assert stat.S_ISFIFO(os.lstat(fifo).st_mode)
+
+
+def test_a_read_only_results_folder_is_refused_and_stays(tmp_path, capsys):
+    scenario = tmp_path / "s.toml"
+    scenario.write_text(SHORT)
+    out = tmp_path / "r"
+    assert main(["run", str(scenario), *SMALL_RUN, "--out", str(out)]) == 0
+    out.chmod(0o555)
+    try:
+        before = _snapshot(out, *out.iterdir())
+        capsys.readouterr()
+        assert main(["report", str(out)]) == 2 and "read-only" in _one_line(capsys.readouterr().err)
+        assert _snapshot(*map(Path, before)) == before
+        assert not [p for p in tmp_path.iterdir() if ".crashval-" in p.name]
+    finally:
+        out.chmod(0o755)
+
+
+def test_a_link_loop_as_out_is_refused_before_the_work(tmp_path, capsys):
+    (tmp_path / "loop").symlink_to("loop")
+    capsys.readouterr()
+    start = time.monotonic()
+    assert main(["run", "--preset", "seed", "--out", str(tmp_path / "loop" / "x")]) == 2
+    assert "leads nowhere" in _one_line(capsys.readouterr().err) and time.monotonic() - start < 2
+
+
+def test_control_characters_never_reach_the_terminal(tmp_path, capsys):
+    (tmp_path / "s.toml").write_text(SHORT.replace('name = "short"', 'name = "evil\\u001b]0;owned\\u0007\\u001b[2J"'))
+    capsys.readouterr()
+    assert main(["run", str(tmp_path / "s.toml"), *SMALL_RUN, "--out", str(tmp_path / "o")]) == 0
+    out, err = capsys.readouterr()
+    assert "evil]0;owned[2J" in out and not any(c in out + err for c in "\x1b\x07\x9b")
+
+
+# --- interrupts and concurrency (processes: what only a process shows) -----------------------------------
+
+
+@pytest.mark.slow
+def test_ctrl_c_at_any_moment_is_one_line_and_130(tmp_path):
+    # From 0.1 s on, while Python is still importing numpy and numba, to the report's rendering.
+    rng = np.random.default_rng(27)
+    moments = [0.1, 0.15, 0.25, *rng.uniform(0.3, 4.0, 5)]
+    for i, at in enumerate(moments):
+        proc = subprocess.Popen(CRASHVAL + ["run", "--preset", "seed", "--engines", "reference", "--out",
+                                            str(tmp_path / f"o{i}")], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+        time.sleep(at)
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=60)
+        text = err.decode()
+        assert proc.returncode == 130, (at, text)
+        assert text.strip().splitlines()[-1] == "crashval: interrupted" and text.count("interrupted") == 1, (at, text)
+        assert "Traceback" not in text and "Exception ignored" not in text, (at, text)
+        assert not (tmp_path / f"o{i}").exists() or foreign(tmp_path / f"o{i}") is None  # whole or nothing
+
+
+def _whole_run_folder(out: Path) -> str:
+    """The results' timestamp when `out` is one whole output: every file crashval's and
+    verified, and the report of the results.json it sits beside."""
+    assert foreign(out) is None
+    assert set(manifest(out)) == {p.relative_to(out).as_posix() for p in out.rglob("*") if p.is_file()} - {MANIFEST}
+    created = json.loads((out / "results.json").read_text())["created"]
+    assert created in (out / "index.html").read_text()
+    return created
+
+
+@pytest.mark.slow
+def test_a_run_and_a_report_on_one_folder_end_in_one_whole_output(tmp_path):
+    scenario = tmp_path / "s.toml"
+    scenario.write_text(SHORT)
+    out = tmp_path / "r"
+    assert main(["run", str(scenario), *SMALL_RUN, "--out", str(out)]) == 0
+    # The report reads results.json about 1.2 s after it starts and publishes about 2 s later;
+    # the run publishes about 3.3 s after it starts: a report started 0.6 or 1.4 s after the
+    # run read the old results and, unlocked, put their report beside the new ones.
+    for delay in (0.6, 1.4):
+        first = _whole_run_folder(out)
+        time.sleep(1.1)  # results' timestamps are to the second: the new run's must differ
+        run = subprocess.Popen(CRASHVAL + ["run", str(scenario), *SMALL_RUN, "--out", str(out)],
+                               stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+        time.sleep(delay)
+        report = subprocess.run(CRASHVAL + ["report", str(out)], capture_output=True)
+        assert run.wait(60) == 0 and report.returncode == 0, (run.stderr.read(), report.stderr)
+        assert _whole_run_folder(out) != first  # the new run's, whole
+
+
+@pytest.mark.slow
+def test_two_calibrations_of_one_file_end_in_one_of_them(tmp_path):
+    (tmp_path / "s.toml").write_text(SHORT.replace("duration = 0.002", "duration = 0.02"))
+    out = tmp_path / "cal.toml"
+    argv = [*CRASHVAL, "calibrate", str(tmp_path / "s.toml"), "--vary", "vehicle.stiffness", "--out", str(out)]
+    procs = [subprocess.Popen(argv + ["--target", f"max_crush_mm={mm}"], stdout=subprocess.DEVNULL,
+                              stderr=subprocess.DEVNULL) for mm in (60, 90)]
+    assert [p.wait(120) for p in procs] in ([0, 0], [0, 1], [1, 0], [1, 1])
+    text = out.read_text()
+    assert text.count("[vehicle]") == 1 and ("max_crush_mm=60" in text) != ("max_crush_mm=90" in text), text
+    assert not [p for p in tmp_path.iterdir() if ".crashval-" in p.name]
