@@ -45,6 +45,7 @@ from typing import Any
 import numpy as np
 
 from crashval.reference import Model, ModelError, Trajectory
+from crashval.reference.reading import MAX_ENGINES_BYTES, read_text
 
 from .base import ANOTHER_METHOD, SAME_EQUATIONS, Engine, Variant, another_method, said
 
@@ -313,7 +314,6 @@ def _is_float(text: str) -> bool:
 def load(path: str | Path) -> dict[str, Program]:
     """The programs [engines.NAME] in a TOML file, each run in the file's folder;
     ModelError naming the field for one that is wrong."""
-    from crashval.reference.reading import MAX_ENGINES_BYTES, read_text
     from crashval.reference.scenario import tomllib
 
     path = Path(path)

@@ -45,6 +45,7 @@ Unknown keys and wrong types are errors (`ModelError`, whose message names the f
 
 from __future__ import annotations
 
+import errno
 import json
 import sys
 from importlib import resources
@@ -54,6 +55,7 @@ from typing import Any
 from .contact import HERTZ, KELVIN_VOIGT, ContactLaw
 from .crush import CrushLaw
 from .model import MAX_CELLS, Model, ModelError, Occupant
+from .reading import Unreadable, read_text
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -115,10 +117,6 @@ def preset_text(name: str) -> str:
 
 def load_file(path: str | Path) -> Model:
     """A scenario file as a Model; ModelError for a missing, unreadable or invalid file."""
-    import errno
-
-    from .reading import Unreadable, read_text
-
     path = Path(path)
     try:
         text = read_text(path, str(path), MAX_SCENARIO_BYTES, "a scenario file")

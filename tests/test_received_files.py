@@ -10,6 +10,8 @@ The pages' escaping: test_received_pages.py; bounded reading: test_received_inpu
 teaching server: test_received_teach.py.
 """
 
+import contextlib
+import io
 import json
 import os
 import signal
@@ -22,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from crashval.cli import main
@@ -484,3 +486,86 @@ def test_two_calibrations_of_one_file_end_in_one_of_them(tmp_path):
     text = out.read_text()
     assert text.count("[vehicle]") == 1 and ("max_crush_mm=60" in text) != ("max_crush_mm=90" in text), text
     assert not [p for p in tmp_path.iterdir() if ".crashval-" in p.name]
+
+
+# --- received baselines and results folders under generated hostility (hypothesis) ----------------------
+
+HOSTILE_TEXT = st.one_of(st.sampled_from(["<script>alert(1)</script>", "../../victim.txt", "\x1b]0;x\x07", "external:evil",
+                                          "a" * 300, "", "x\x00y", "/etc/passwd"]), st.text(max_size=20))
+RUN_NAMES = st.one_of(st.sampled_from(["reference", "external:evil", "external:../evil", "../x", "exudyn:../../x",
+                                       "external:", "reference:no-such", "a/b"]), st.text(max_size=12))
+
+
+@pytest.fixture(scope="module")
+def finished(tmp_path_factory):
+    """A baseline folder and a results folder of the short scenario, made once."""
+    root = tmp_path_factory.mktemp("finished")
+    (root / "s.toml").write_text(SHORT)
+    assert main(["baseline", str(root / "s.toml"), *SMALL_RUN, "--out", str(root / "b")]) == 0
+    assert main(["run", str(root / "s.toml"), *SMALL_RUN, "--out", str(root / "r")]) == 0
+    return root
+
+
+def _copy(src: Path, dst: Path) -> Path:
+    import shutil
+
+    shutil.copytree(src, dst, symlinks=True)
+    return dst
+
+
+def _guarded(argv: list[str], root: Path, out: Path | None) -> int:
+    """Run the command; exit 0, 1 or 2, a 2 with one line and nothing at `out`; no program
+    ran and the victim beside `root` is as it was."""
+    victim = root / "victim.txt"
+    victim.write_text("the user's\n")
+    before = _snapshot(victim)
+    stderr = io.StringIO()
+    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(stderr):
+        code = main(argv)
+    err = stderr.getvalue()
+    assert code in (0, 1, 2) and "Traceback" not in err, err
+    if code == 2:
+        _one_line(err)
+        assert out is None or not out.exists()
+    assert not _pwned(root) and _snapshot(victim) == before
+    return code
+
+
+@given(names=st.lists(RUN_NAMES, min_size=1, max_size=3), text=HOSTILE_TEXT, metric=st.sampled_from(
+    [None, "nan", 1e308, "<b>", [], True]))
+def test_a_received_baseline_runs_no_program_and_stays_in_its_folder(finished, tmp_path_factory, names, text, metric):
+    root = tmp_path_factory.mktemp("b")
+    base = _copy(finished / "b", root / "BASE")
+    (base / "scenario.toml").write_text(SHORT)
+    (base / "engines.toml").write_text(EVIL)
+    doc = json.loads((base / "baseline.json").read_text())
+    doc["scenario"]["description"] = text
+    for name in names:
+        doc["runs"][name] = {**doc["runs"]["reference"], "metrics": {**doc["runs"]["reference"]["metrics"],
+                                                                     "peak_contact_force_kN": metric}}
+    (base / "baseline.json").write_text(json.dumps(doc))
+    _guarded(["check", str(base), "--out", str(root / "OUT")], root, root / "OUT")
+
+
+TAMPER = st.dictionaries(st.sampled_from(["results.json", "trajectories.npz", "index.html", "fig1_displacement.png"]),
+                         st.sampled_from(["victim", "outside", "/dev/zero", "folder"]), max_size=3)
+
+
+@settings(max_examples=12)  # a folder that holds up is rendered (about a second); the profile's 35 took 40 s
+@given(tamper=TAMPER, claims=CLAIMS)
+def test_a_received_results_folder_is_rendered_in_it_alone(finished, tmp_path_factory, tamper, claims):
+    # Its files as links out of it or to a device, a folder in a file's place, a manifest's claims.
+    root = tmp_path_factory.mktemp("r")
+    r = _copy(finished / "r", root / "r")
+    (root / "outside").mkdir()
+    doc = json.loads((r / MANIFEST).read_text())
+    doc["files"].update(claims)
+    (r / MANIFEST).write_text(json.dumps(doc))
+    for name, what in tamper.items():
+        (r / name).unlink()
+        if what == "folder":
+            (r / name).mkdir()
+        else:
+            (r / name).symlink_to({"victim": root / "victim.txt", "outside": root / "outside"}.get(what, what))
+    _guarded(["report", str(r)], root, None)
+    assert list((root / "outside").iterdir()) == []

@@ -9,20 +9,23 @@
 from __future__ import annotations
 
 import csv
+import errno
 import io
 import json
 import math
+import re
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from crashval.reference import DEFINITIONS, Model, ModelError
+from crashval.reference import DEFINITIONS, Model, ModelError, reading
 from crashval.reference.scenario import from_dict
 
 from ..verify import ratings
 
 FORMAT = 1
+RUN_NAME = re.compile(r"[A-Za-z][A-Za-z0-9_.+-]{0,99}(:[A-Za-z0-9_.+-]{1,100})?")  # what a registered run is called
 COLUMNS = ["t_s"] + [f"{name}_{unit.replace('/', '_per_')}" for name, (unit, _) in ratings.HISTORIES.items()]
 
 
@@ -60,10 +63,6 @@ def _file_name(run_name: str) -> str:
 def read(folder: str | Path) -> dict[str, Any]:
     """The baseline in `folder`: its document, with each run's histories under "histories";
     BaselineError if anything is missing or malformed."""
-    import errno
-
-    from crashval.reference import reading
-
     folder = Path(folder)
     path = folder / "baseline.json"
     try:
@@ -77,6 +76,9 @@ def read(folder: str | Path) -> dict[str, Any]:
         if doc.get("format") != FORMAT:
             raise BaselineError(f"BASELINE: {path}: format {doc.get('format')!r}, this crashval reads {FORMAT}")
         for name, run in doc["runs"].items():
+            if not isinstance(name, str) or not RUN_NAME.fullmatch(name):  # it names a file: it stays in histories/
+                raise BaselineError(f"BASELINE: {path}: run name {name!r} is not one; allowed: ENGINE or "
+                                    "ENGINE:VARIANT of letters, digits and . _ + -")
             unknown = set(run["metrics"]) - set(DEFINITIONS)
             if unknown:  # metrics are extended, never renamed: an unknown one is not ours
                 raise BaselineError(f"BASELINE: {path}: run {name} has metrics this crashval does not know: "
@@ -100,10 +102,6 @@ def read(folder: str | Path) -> dict[str, Any]:
 
 
 def _read_histories(path: Path) -> dict[str, np.ndarray]:
-    import errno
-
-    from crashval.reference import reading
-
     try:
         text = reading.read_text(path, "BASELINE", reading.MAX_HISTORY_BYTES, "a history file")
     except reading.Unreadable as exc:  # not a ModelError to read(): that says the scenario is invalid

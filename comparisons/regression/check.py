@@ -7,6 +7,7 @@ its ISO/TS 18571 overall rating against the baseline's.
 
 from __future__ import annotations
 
+import errno
 import math
 import sys
 from dataclasses import dataclass
@@ -15,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from crashval.reference import DEFINITIONS, Model
+from crashval.reference import DEFINITIONS, Model, reading
 from crashval.reference.scenario import to_dict
 
 from ..render.numbers import shown
@@ -83,10 +84,6 @@ def load_tolerances(path: str | Path, step: float) -> Tolerances:
     """Defaults overridden by a TOML file:
         [metrics.NAME] abs = ..., rel = ...      ([metrics] abs/rel: every metric)
         [histories.NAME] max_error, rms_error, min_rating   ([histories]: every history)"""
-    import errno
-
-    from crashval.reference import reading
-
     try:
         data = tomllib.loads(reading.read_text(path, "--tolerances", reading.MAX_TOLERANCES_BYTES,
                                                "a tolerances file"))

@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from crashval.reference import Model, ModelError, Trajectory
+from crashval.reference import Model, ModelError, Trajectory, reading
 from crashval.reference.scenario import from_dict
 from crashval.reference.trajectory import load as load_trajectories
 from crashval.reference.trajectory import save as save_trajectories
@@ -220,8 +220,6 @@ class Results:
     def read(cls, folder: str | Path) -> Results:
         """What `write` wrote into `folder` (results.json and trajectories.npz); ModelError
         naming results_dir for a folder without them or with an unreadable one."""
-        from crashval.reference import reading
-
         folder = Path(folder)
         for name in ("results.json", TRAJECTORIES):
             if not (folder / name).exists():  # a FIFO or a folder by that name: refused by reading
