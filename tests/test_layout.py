@@ -96,9 +96,16 @@ def test_the_reference_imports_nothing_of_ours(module):
     assert all(t.startswith("crashval.reference") for t, _, _ in GRAPH[module])
 
 
-def test_the_command_only_parses_and_dispatches():
+@pytest.mark.parametrize("module", ["crashval.cli", "crashval.cli_commands"])
+def test_the_command_only_parses_and_dispatches(module):
     # Everything it calls is crashval's API or a printing helper; it stays short.
-    text = MODULES["crashval.cli"].read_text()
+    text = MODULES[module].read_text()
     assert len(text.splitlines()) < 250
     assert not any(t.startswith(("crashval.engines.", "crashval.comparisons.verify", "crashval.comparisons.sweep."))
-                   for t, _, _ in GRAPH["crashval.cli"])
+                   for t, _, _ in GRAPH[module])
+
+
+def test_the_entry_point_imports_nothing_heavy_before_its_ctrl_c_guard():
+    # Its module-level imports are the standard library's; crashval's come inside main.
+    assert not [t for t, _, deferred in GRAPH["crashval.cli"] if not deferred]
+    assert not GRAPH["crashval"]  # the package's names load on first use
