@@ -7,7 +7,7 @@ from __future__ import annotations
 import xml.etree.ElementTree as ET
 from typing import Any
 
-from ..render.html import escape, html_table
+from ..render.html import Html, bullets, html_table
 from ..render.numbers import number, shown
 from ..render.summary import table
 from .check import Case
@@ -68,15 +68,15 @@ def markdown(cases: list[Case], baseline_path: str, doc: dict[str, Any], version
     return "\n".join(out)
 
 
-def check_html(cases: list[Case], baseline_path: str, versions: list[str], scenario: list[str]) -> str:
+def check_html(cases: list[Case], baseline_path: str, versions: list[str], scenario: list[str]) -> Html:
     """The check's verdict, changes and moved quantities, for the top of the HTML report."""
     moved = [c for c in cases if not c.ok]
-    parts = [f"<h2 id='check'>Check against the baseline</h2><p class='verdict {'fail' if moved else 'pass'}'>"
-             + (f"FAIL: {len(moved)} of {len(cases)} moved" if moved else f"PASS: all {len(cases)} held")
-             + f" (baseline <code>{escape(baseline_path)}</code>; grey dotted lines in figures 1, 2 and 4)</p>"]
-    parts.append("<ul>" + "".join(f"<li>{escape(x)}</li>" for x in versions + scenario) + "</ul>" if versions or scenario
-                 else "<p>Versions and scenario as in the baseline.</p>")
+    parts = [Html("<h2 id='check'>Check against the baseline</h2><p class='verdict {}'>{} (baseline <code>{}</code>; "
+                  "grey dotted lines in figures 1, 2 and 4)</p>").format(
+        "fail" if moved else "pass",
+        f"FAIL: {len(moved)} of {len(cases)} moved" if moved else f"PASS: all {len(cases)} held", baseline_path)]
+    parts.append(bullets(versions + scenario) if versions or scenario
+                 else Html("<p>Versions and scenario as in the baseline.</p>"))
     if moved:
-        parts.append(html_table(CELL_HEADER, [[escape(x) for x in cells(c)] for c in moved],
-                                numeric_from=len(CELL_HEADER)))
-    return "\n".join(parts)
+        parts.append(html_table(CELL_HEADER, [cells(c) for c in moved], numeric_from=len(CELL_HEADER)))
+    return Html("\n").join(parts)

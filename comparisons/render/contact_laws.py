@@ -7,7 +7,7 @@ from pathlib import Path
 
 from ..studies.restitution import RestitutionRow, loops
 from .figures import DPI, fixed_layout, plt
-from .html import escape, figure_html, html_table
+from .html import Html, figure_html, html_table
 from .numbers import number
 
 LOOP_E = 0.5
@@ -52,13 +52,13 @@ def section(rows: list[RestitutionRow], folder: Path) -> tuple[str, str, str]:
     """(id, title, html) of the methods page's section, its figures written into `folder`."""
     restitution_figure(rows, folder / "methods_restitution.png")
     loops_figure(folder / "methods_contact_loops.png")
-    cells = [[f"<code>{escape(r.law)}</code>", number(r.nominal, 2), number(r.closed_form, 6), number(r.continuous, 8),
+    cells = [[Html("<code>{}</code>").format(r.law), number(r.nominal, 2), number(r.closed_form, 6), number(r.continuous, 8),
               number(r.reference, 6), f"{r.reference_error:.1e}", f"{r.tolerance:.1e}",
               number(r.energy_balance_error_pct, 3), f"{r.first_force_ratio:.1e}"] for r in rows]
     table = html_table(["law", "nominal e", "e_eff, closed form", "e_eff, DOP853", "e_eff, reference (1e-5 s)",
                         "|reference - closed form|", "stated bound", "energy balance error (%)",
                         "first force / peak"], cells)
-    text = ("<p>One mass (the seed's front mass, 93.3 kg, at 12 m/s) strikes the wall once, under each law "
+    text = Html("<p>One mass (the seed's front mass, 93.3 kg, at 12 m/s) strikes the wall once, under each law "
             "(reference.contact) at each nominal e. For every law of the Hunt-Crossley family the effective "
             "restitution has a closed form, r - ln(1 + r) = a - ln(1 + a) with a = chi v_in and e_eff = -r / a, "
             "whatever the stiffness and exponent: the table holds it against the event-located DOP853 solve and "

@@ -59,13 +59,21 @@ def _monotonic(x: np.ndarray) -> bool:
     return len(x) < 2 or bool(np.all(np.diff(x) >= 0))
 
 
+def plain(text: object) -> str:
+    """`text` (from an input: a run's name, a setting, a scenario's or a test's name) drawn as
+    it is: a pair of $ in it would be parsed as mathtext, and a name such as "$\\frac$"
+    stopped the figure's save with a ParseException. (Mathtext is not turned off: the log
+    axes' tick labels are written in it.)"""
+    return str(text).replace("$", r"\$")
+
+
 def label(traj: Trajectory) -> str:
     """Legend text: the run name and the settings that matter."""
     s = traj.settings
     detail = s.get("method") or s.get("solver") or s.get("contact") or ""
     if s.get("start") == "staggered":
         detail += ", staggered start"
-    return f"{traj.name} ({detail}, dt {s.get('dt', traj.dt):g} s)"
+    return plain(f"{traj.name} ({detail}, dt {s.get('dt', traj.dt):g} s)")
 
 
 def style(i: int) -> dict:
@@ -115,7 +123,7 @@ BASELINE_STYLE = {"color": "grey", "linestyle": (0, (1, 1.5)), "linewidth": 2.6,
 def _baseline(ax, overlay, history: str) -> None:
     """Draw each baseline run's `history` (10 kHz) behind the runs, grey dotted."""
     for name, h in (overlay or {}).items():
-        _plot(ax, h["t"], h[history], label=f"baseline: {name}", zorder=0, **BASELINE_STYLE)
+        _plot(ax, h["t"], h[history], label=plain(f"baseline: {name}"), zorder=0, **BASELINE_STYLE)
 
 
 def _per_mass(model, trajs, quantity: str, ylabel: str, title: str, overlay=None):
@@ -208,7 +216,7 @@ def space_time(model: Model, trajs: dict[str, Trajectory]):
     ax.set_xlabel("time (s)")
     ax.set_ylabel("mass index (1 = front)")
     ax.set_zlabel("displacement (m)")
-    ax.set_title(f"{ref.name}: displacement", fontsize=10)
+    ax.set_title(plain(f"{ref.name}: displacement"), fontsize=10)
     for k, name in enumerate(others):
         a = fig.add_subplot(grid[k, 1])
         diff = trajs[name].x - trajs[name].x[0] - (ref.x - ref.x[0])
@@ -217,7 +225,7 @@ def space_time(model: Model, trajs: dict[str, Trajectory]):
                          extent=[ref.t[0], ref.t[-1], 0.5, model.n + 0.5], interpolation="nearest")
         cbar = fig.colorbar(image, ax=a)
         cbar.set_label("m", fontsize=8)
-        a.set_title(f"{name} - {ref.name}: max |diff| {scale:.2e} m", fontsize=9)
+        a.set_title(plain(f"{name} - {ref.name}: max |diff| {scale:.2e} m"), fontsize=9)
         a.set_ylabel("mass index")
         a.yaxis.set_major_locator(matplotlib.ticker.MaxNLocator(integer=True))
         if k == len(others) - 1:
@@ -262,7 +270,7 @@ def differences(model: Model, trajs: dict[str, Trajectory]):
         dx = traj.x[:, 0] - ref.x[:, 0]
         for ax, d, unit in ((axes[k, 0], df, "N"), (axes[k, 1], dx, "m")):
             _plot(ax, traj.t, d, **style(names.index(name)))
-            ax.set_ylabel(f"{name}\n({unit})", fontsize=9)
+            ax.set_ylabel(plain(f"{name}\n({unit})"), fontsize=9)
             ax.set_title(f"max |diff| {np.max(np.abs(d)):.2e} {unit}", fontsize=9)
             ax.ticklabel_format(axis="y", style="sci", scilimits=(-2, 3))
     axes[0, 0].set_title("wall force: run - reference (N)\n" + axes[0, 0].get_title(), fontsize=9)

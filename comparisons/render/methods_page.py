@@ -17,8 +17,8 @@ from crashval.reference import Model, Trajectory, energies
 from .. import forked
 from ..studies import restitution
 from . import contact_laws, work_precision
-from .figures import DPI, fixed_layout, keep, legend_below, plt
-from .html import bullets, escape, figure_html, html_table, page
+from .figures import DPI, fixed_layout, keep, legend_below, plain, plt
+from .html import Html, bullets, figure_html, html_table, page
 from .numbers import number
 
 
@@ -54,7 +54,7 @@ def _loglog(study: dict[str, Any], pick, xlabel: str, ylabel: str, title: str, a
         if y.shape != x.shape:  # not defined for this run
             continue
         good = y > 0
-        ax.loglog(x[good], y[good], label=name, **run_style(names, name))
+        ax.loglog(x[good], y[good], label=plain(name), **run_style(names, name))
     ax.set_xlabel(xlabel)
     ax.set_ylabel(ylabel)
     ax.set_title(title, fontsize=10)
@@ -123,7 +123,7 @@ def energy_figure(model: Model, trajs: dict[str, Trajectory], path: Path) -> dic
         err = 100 * (e.total - e.kinetic[0]) / e.kinetic[0]
         largest[name] = float(np.max(np.abs(err)))
         idx = keep(err)  # each bin's extremes: no peak a pixel could show is lost
-        ax.plot(traj.t[idx], err[idx], label=f"{name} (max {largest[name]:.2g} %)",
+        ax.plot(traj.t[idx], err[idx], label=plain(f"{name} (max {largest[name]:.2g} %)"),
                 **{**run_style(names, name), "marker": None})
     ax.set_yscale("symlog", linthresh=1e-6)
     ax.set_xlabel("time (s)")
@@ -162,7 +162,7 @@ def build(model: Model, seed: dict[str, Any], smooth: dict[str, Any], stability:
     rows = []
     for name, entry in seed.items():
         free = smooth.get(name, {}).get("histories", {}).get("displacement_max", {})
-        rows.append([f"<code>{escape(name)}</code>", escape(nominal_order(name)), _fmt(free.get("order")),
+        rows.append([Html("<code>{}</code>").format(name), nominal_order(name), _fmt(free.get("order")),
                      _fmt(entry["histories"]["displacement_max"]["order"]),
                      _fmt(entry["histories"]["wall_force_max"]["order"]),
                      _fmt(entry["metrics"]["peak_contact_force_kN"]["order"]),
@@ -176,9 +176,9 @@ def build(model: Model, seed: dict[str, Any], smooth: dict[str, Any], stability:
     gci_rows = []
     for name, entry in seed.items():
         g = entry["metrics"]["peak_contact_force_kN"]["gci"]
-        gci_rows.append([f"<code>{escape(name)}</code>", _fmt(g.get("p")), _fmt(g.get("extrapolated"), 9),
+        gci_rows.append([Html("<code>{}</code>").format(name), _fmt(g.get("p")), _fmt(g.get("extrapolated"), 9),
                          _fmt(g.get("gci_fine21")), _fmt(g.get("asymptotic_ratio")),
-                         escape(g.get("note", "oscillatory" if g.get("oscillatory") else ""))])
+                         g.get("note", "oscillatory" if g.get("oscillatory") else "")])
     gci_table = _table(["run", "observed p", "extrapolated peak force (kN)", "GCI_fine (21)",
                         "GCI_32 / (r^p GCI_21)", "note"], gci_rows)
 
@@ -186,16 +186,16 @@ def build(model: Model, seed: dict[str, Any], smooth: dict[str, Any], stability:
     for case, c in stability["cases"].items():
         for method, r in c["methods"].items():
             if "observed_s" in r:
-                st_rows.append([escape(case), f"<code>{escape(method)}</code>", _fmt(r["predicted_s"], 6),
+                st_rows.append([case, Html("<code>{}</code>").format(method), _fmt(r["predicted_s"], 6),
                                 _fmt(r["observed_s"], 6), f"{100 * (r['observed_over_predicted'] - 1):+.3f} %",
                                 _fmt(r["omega_h_at_limit"], 4)])
             elif "bounded" in r:
-                st_rows.append([escape(case), f"<code>{escape(method)}</code>", "none (unconditionally stable)",
+                st_rows.append([case, Html("<code>{}</code>").format(method), "none (unconditionally stable)",
                                 f"bounded at {r['bounded_at_s']:g} s: {r['bounded']}", "",
                                 f"rho(G) = {r['spectral_radius_at']:.6f}"])
         for run, r in c.get("engines", {}).items():  # an engine's run beside its method's predicted limit
-            observed = _fmt(r["observed_s"], 6) if "observed_s" in r else escape(r.get("unsupported", r.get("note", "")))
-            st_rows.append([escape(case), f"<code>{escape(run)}</code> (as <code>{escape(r['predicted_as'])}</code>)",
+            observed = _fmt(r["observed_s"], 6) if "observed_s" in r else r.get("unsupported", r.get("note", ""))
+            st_rows.append([case, Html("<code>{}</code> (as <code>{}</code>)").format(run, r["predicted_as"]),
                             _fmt(r.get("predicted_s"), 6), observed,
                             f"{100 * (r['observed_over_predicted'] - 1):+.3f} %" if "observed_s" in r else "",
                             _fmt(r.get("omega_h_at_limit"), 4)])
@@ -229,38 +229,41 @@ def build(model: Model, seed: dict[str, Any], smooth: dict[str, Any], stability:
     say.append(f"Stability is a property of the step, not of accuracy: semi-implicit Euler stays bounded up to "
                f"{se['observed_s']:.5g} s on the bonded-wall model (omega_max dt = {se['omega_h_at_limit']:.4g}), "
                f"{se['observed_s'] / model.step:.0f} times the seed's step, yet at that step it is far from accurate.")
-    intro = ("<p>A time step is how far a method jumps at once. A smaller step costs more work and, in a convergent "
-             "method, gives a smaller error; the <i>order</i> says how fast: halving the step divides the error by "
-             "2 for order 1, 4 for order 2, 16 for order 4. "
-             + ("Errors here are against the exact solution of the same model, sampled on each run's own grid."
-                if first == 0 else "This model has no exact solution (crush laws or an occupant's one-sided belt), "
-                "so an error here is a run's change from its next finer step, compared on the coarser grid: for a "
-                "method of order p it shrinks by 2^p per halving just as an error does, but the finest step has none.")
-             + "</p>" + bullets([escape(s) for s in say])
-             + ("<p>Left out (the engine cannot make this model): " + escape("; ".join(
-                 f"{name}: {why}" for name, why in unsupported.items())) + ".</p>" if unsupported else ""))
+    intro = (Html("<p>A time step is how far a method jumps at once. A smaller step costs more work and, in a "
+                  "convergent method, gives a smaller error; the <i>order</i> says how fast: halving the step "
+                  "divides the error by 2 for order 1, 4 for order 2, 16 for order 4. ")
+             + (Html("Errors here are against the exact solution of the same model, sampled on each run's own grid.")
+                if first == 0 else Html("This model has no exact solution (crush laws or an occupant's one-sided "
+                "belt), so an error here is a run's change from its next finer step, compared on the coarser grid: "
+                "for a method of order p it shrinks by 2^p per halving just as an error does, but the finest step "
+                "has none."))
+             + Html("</p>") + bullets(say)
+             + (Html("<p>Left out (the engine cannot make this model): {}.</p>").format("; ".join(
+                 f"{name}: {why}" for name, why in unsupported.items())) if unsupported else ""))
     sections = [
-        ("order", "Observed order", f"<p>Steps: {escape(', '.join(f'{h:g}' for h in steps))} s (scenario); "
-         f"{escape(', '.join(f'{h:g}' for h in smooth_steps))} s (contact-free). The order is from the two finest "
-         "steps.</p>" + order_table
+        ("order", "Observed order", Html("<p>Steps: {} s (scenario); {} s (contact-free). The order is from the two "
+                                         "finest steps.</p>").format(", ".join(f"{h:g}" for h in steps),
+                                                                     ", ".join(f"{h:g}" for h in smooth_steps))
+         + order_table
          + figure_html(folder / "methods_convergence.png", f"Errors against {against}, log-log, with slopes 1, 2, 4.")),
         ("gci", "Grid Convergence Index of the peak wall force",
-         "<p>Celik et al. (2008): from the three finest steps, the observed order p, the extrapolated value, "
-         "GCI_fine = 1.25 |relative change| / (r^p - 1), and the asymptotic-range check GCI_32 / (r^p GCI_21), "
-         "near 1 in the asymptotic range.</p>" + gci_table),
+         Html("<p>Celik et al. (2008): from the three finest steps, the observed order p, the extrapolated value, "
+              "GCI_fine = 1.25 |relative change| / (r^p - 1), and the asymptotic-range check GCI_32 / (r^p GCI_21), "
+              "near 1 in the asymptotic range.</p>") + gci_table),
         ("work", "Work and precision",
          figure_html(folder / "methods_work_precision.png", "Each run's wall-force error against its wall time.")),
         ("energy", "Energy behaviour",
          figure_html(folder / "methods_energy.png", "Energy error over the run at the finest step.")),
         ("stability", "Stability",
-         f"<p>omega_max = {stability['omega_max_rad_per_s']:.2f} rad/s with the wall spring, "
-         f"{stability['omega_max_without_wall_rad_per_s']:.2f} rad/s without. The seed's wall acts only in "
-         "contact, so the limit is measured on two linear versions of the model: the wall bonded, and the "
-         f"free chain. Observed: bisection on the step, a run of {stability['observe_steps']} steps counted as "
-         f"diverged when its energy exceeds {stability['divergence_factor']:.0e} x its initial energy or turns "
-         "non-finite.</p>" + st_table
-         + "<p>Exudyn's velocity Verlet (velocity-verlet-half-step) is predicted as semi-implicit Euler: it is "
-         "that method on a shifted grid, and carries a state that a one-step matrix of (x, v) does not see.</p>"),
+         Html("<p>omega_max = {:.2f} rad/s with the wall spring, {:.2f} rad/s without. The seed's wall acts only in "
+              "contact, so the limit is measured on two linear versions of the model: the wall bonded, and the "
+              "free chain. Observed: bisection on the step, a run of {} steps counted as diverged when its energy "
+              "exceeds {:.0e} x its initial energy or turns non-finite.</p>").format(
+             stability["omega_max_rad_per_s"], stability["omega_max_without_wall_rad_per_s"],
+             stability["observe_steps"], stability["divergence_factor"]) + st_table
+         + Html("<p>Exudyn's velocity Verlet (velocity-verlet-half-step) is predicted as semi-implicit Euler: it "
+                "is that method on a shifted grid, and carries a state that a one-step matrix of (x, v) does not "
+                "see.</p>")),
     ]
     if adaptive and any(adaptive["cases"].values()):
         sections.insert(3, work_precision.section({"scenario": seed, "contact-free": smooth}, adaptive,

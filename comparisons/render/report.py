@@ -10,7 +10,7 @@ from crashval.reference import DEFINITIONS
 from crashval.reference.scenario import to_toml
 
 from .causes import causes
-from .html import bullets, escape, figure_html, html_table, page
+from .html import Html, bullets, figure_html, html_table, join, page
 from .numbers import number
 from .summary import RATING_HEADER, comparison_notes, rating_rows, run_rows, scenario_line, verdict
 
@@ -45,15 +45,15 @@ SECTIONS = {"summary": "Summary in the seed's terms", "metrics": "Every metric",
 
 
 def _seed_terms(results: Any) -> str:
-    rows = [[escape(name)] + [number(r.metrics.get(k)) if r.metrics else escape(r.status.value) for k, _ in SEED_TERMS]
+    rows = [[name] + [number(r.metrics.get(k)) if r.metrics else r.status.value for k, _ in SEED_TERMS]
             for name, r in results.runs.items()]
     return html_table(["run"] + [f"{label} ({DEFINITIONS[k][0]})" for k, label in SEED_TERMS], rows)
 
 
 def _all_metrics(results: Any) -> str:
     runs = results.runs
-    rows = [[f"<code>{escape(k)}</code>", escape(unit), escape(definition)]
-            + [number(r.metrics[k]) if k in r.metrics else escape(r.status.value) for r in runs.values()]
+    rows = [[Html("<code>{}</code>").format(k), unit, definition]
+            + [number(r.metrics[k]) if k in r.metrics else r.status.value for r in runs.values()]
             for k, (unit, definition) in DEFINITIONS.items()]
     return html_table(["metric", "unit", "definition"] + list(runs), rows, numeric_from=3)
 
@@ -79,40 +79,41 @@ def _cell(entry: Any) -> tuple[str, str]:
 def _comparison(results: Any) -> str:
     others = [n for n in results.runs if n != "reference"]
     if not others:
-        return "<p>Only the reference ran: nothing to compare.</p>"
-    rows = [[f"<code>{escape(key)}</code>"]
+        return Html("<p>Only the reference ran: nothing to compare.</p>")
+    rows = [[Html("<code>{}</code>").format(key)]
             + [_cell(results.comparison[n][key]) if key in results.comparison.get(n, {})
-               else (escape(results.runs[n].status.value), "num bad") for n in others] for key in DEFINITIONS]
-    legend = ("<p class='small'>Each cell: verdict, relative difference from the reference / relative "
+               else (results.runs[n].status.value, "num bad") for n in others] for key in DEFINITIONS]
+    legend = Html("<p class='small'>Each cell: verdict, relative difference from the reference / relative "
               "tolerance. Colour: dark green under a tenth of the tolerance, light green under half, "
               "amber up to the tolerance, red outside it.</p>")
     out = [legend, html_table(["metric"] + others, rows), _bases(results)]
     if results.ratings:
-        out += ["<h3>Time-history ratings</h3>",
-                "<p>ISO/TS 18571 (crashval's implementation, tested equal to TU Graz's objective_rating_metrics) "
+        out += [Html("<h3>Time-history ratings</h3>"),
+                Html("<p>ISO/TS 18571 (crashval's implementation, tested equal to TU Graz's objective_rating_metrics) "
                 "of each run's wall force, front displacement and rear velocity against the reference's, "
                 "resampled at 10 kHz; grades: excellent "
                 "&gt; 0.94, good &gt; 0.8, fair &gt; 0.58, else poor. Errors are normalised by the reference's "
-                "largest value.</p>", html_table(RATING_HEADER, rating_rows(results.ratings), numeric_from=2)]
+                "largest value.</p>"), html_table(RATING_HEADER, rating_rows(results.ratings), numeric_from=2)]
     fragile = comparison_notes(results)
     if fragile:
-        out.append(bullets([escape(n) for n in fragile]))
-    return "".join(out)
+        out.append(bullets(fragile))
+    return join(out)
 
 
 def _bases(results: Any) -> str:
-    items = [f"<b>{escape(n)}</b> ({escape(r.tolerance_basis.kind)}, safety {r.tolerance_basis.safety:g}): "
-             f"{escape(r.tolerance_basis.reason)}." for n, r in results.runs.items() if r.tolerance_basis]
+    items = [Html("<b>{}</b> ({}, safety {:g}): {}.").format(n, r.tolerance_basis.kind, r.tolerance_basis.safety,
+                                                            r.tolerance_basis.reason)
+             for n, r in results.runs.items() if r.tolerance_basis]
     if not items:
-        return ""
-    return ("<p>tolerance = safety &times; |predicted &minus; reference| + 10<sup>&minus;6</sup> &times; |reference| "
+        return Html("")
+    return (Html("<p>tolerance = safety &times; |predicted &minus; reference| + 10<sup>&minus;6</sup> &times; |reference| "
             "+ floor (10<sup>&minus;9</sup> in the metric's unit; dt/2 for times). <i>Predicted</i> is the "
-            "reference's own reproduction of the engine's known difference.</p>" + bullets(items))
+            "reference's own reproduction of the engine's known difference.</p>") + bullets(items))
 
 
 def _causes(results: Any) -> str:
-    items = [f"<b>{escape(name)}: {escape(head)}</b> {escape(detail)}" for name, head, detail in causes(results)]
-    return bullets(items) if items else "<p>No other runs.</p>"
+    items = [Html("<b>{}: {}</b> {}").format(name, head, detail) for name, head, detail in causes(results)]
+    return bullets(items) if items else Html("<p>No other runs.</p>")
 
 
 def _figures(results: Any, folder: Path, baseline: dict[str, Any] | None, meanwhile) -> tuple[str, Any]:
@@ -121,35 +122,33 @@ def _figures(results: Any, folder: Path, baseline: dict[str, Any] | None, meanwh
     shown = {n: r.trajectory for n, r in results.runs.items() if r.ok and r.trajectory is not None}
     overlay = {n: r["histories"] for n, r in baseline["runs"].items()} if baseline else None
     if not shown:
-        return "<p>No run finished: nothing to plot.</p>", meanwhile()
+        return Html("<p>No run finished: nothing to plot.</p>"), meanwhile()
     from . import figures  # matplotlib on use: the commands that draw nothing need not import it
 
     images, extra = figures.render(model, shown, folder, overlay, meanwhile)
-    return "".join(figure_html(folder / name, CAPTIONS[name]) for name in images), extra
+    return join(figure_html(folder / name, CAPTIONS[name]) for name in images), extra
 
 
 def _facts(results: Any) -> str:
     # The versions and settings are wrapping text, not numbers: no "num" class for them.
-    rows = [[escape(n), escape(status), wall, (escape(versions), ""), (escape(settings), "")]
-            for n, status, wall, versions, settings in run_rows(results)]
+    rows = [[n, status, wall, (versions, ""), (settings, "")] for n, status, wall, versions, settings in run_rows(results)]
     return (html_table(["run", "status", "wall time (s)", "versions", "settings"], rows, numeric_from=2)
-            + f"<p>crashval {escape(results.crashval_version)}, run {escape(results.created)}. Reproduce: "
-            f"<code>{escape(results.command or 'crashval run')}</code></p>"
-            + f"<p>Scenario:</p><pre>{escape(to_toml(results.model))}</pre>")
+            + Html("<p>crashval {}, run {}. Reproduce: <code>{}</code></p><p>Scenario:</p><pre>{}</pre>").format(
+                results.crashval_version, results.created, results.command or "crashval run", to_toml(results.model)))
 
 
 def build(results: Any, folder: Path, sections: list[Callable[[Any, Path], tuple[str, str, str]]] = (),
-          lead_html: str = "", baseline: dict[str, Any] | None = None) -> Path:
+          lead_html: Html | str = "", baseline: dict[str, Any] | None = None) -> Path:
     """Write the figures (PNG) and index.html of `results` into `folder`; return the index
     path. `sections`: extensions' sections, (results, folder) -> (id, title, HTML), after
-    the figures; `lead_html` leads the page (a check's verdict); `baseline`
+    the figures; `lead_html` leads the page (a check's verdict: Html, or it is shown as text); `baseline`
     (regression.read's document) has its histories overlaid in the time-history figures."""
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     model = results.model
-    lead = [f"<p>{escape(model.description[0].upper() + model.description[1:])}.</p>" if model.description else "",
-            f"<p>{escape(scenario_line(results))}</p>", lead_html,
-            f"<p class='verdict {'pass' if results.ok else 'fail'}'>{escape(verdict(results))}</p>"]
+    lead = [Html("<p>{}.</p>").format(model.description[0].upper() + model.description[1:]) if model.description
+            else "", Html("<p>{}</p>").format(scenario_line(results)), lead_html,
+            Html("<p class='verdict {}'>{}</p>").format("pass" if results.ok else "fail", verdict(results))]
     figures_html, extensions = _figures(results, folder, baseline, lambda: [make(results, folder) for make in sections])
     body = {"summary": _seed_terms(results), "metrics": _all_metrics(results), "comparison": _comparison(results),
             "causes": _causes(results), "figures": figures_html}
@@ -157,5 +156,5 @@ def build(results: Any, folder: Path, sections: list[Callable[[Any, Path], tuple
     parts += extensions
     parts.append(("facts", SECTIONS["facts"], _facts(results)))
     index = folder / "index.html"
-    index.write_text(page(f"crashval: {model.name}", parts, lead="".join(lead), nav=True))
+    index.write_text(page(f"crashval: {model.name}", parts, lead=join(lead), nav=True))
     return index

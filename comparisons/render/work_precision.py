@@ -15,8 +15,8 @@ import numpy as np
 
 from crashval.reference.integrators import EVALUATIONS, family
 
-from .figures import DPI, fixed_layout, legend_below, plt
-from .html import bullets, escape, figure_html
+from .figures import DPI, fixed_layout, legend_below, plain, plt
+from .html import Html, bullets, figure_html
 
 CASES = (("scenario", "wall_force_max", "max |F - F_true| / max F_true"),
          ("contact-free", "displacement_max", "max |u - u_true| / max |u_true|"))
@@ -35,7 +35,7 @@ def _draw(ax, x, y, label: str, style: dict) -> None:
     x, y = np.asarray(x, dtype=float), np.asarray([np.nan if v is None else v for v in y], dtype=float)
     good = np.isfinite(y) & (y > 0) & np.isfinite(x)
     if good.any():
-        ax.loglog(x[good], y[good], label=label, **style)
+        ax.loglog(x[good], y[good], label=plain(label), **style)
 
 
 def figure(sweeps: dict[str, dict], adaptive: dict[str, Any], duration: float, path: Path) -> None:
@@ -78,12 +78,12 @@ def steps_figure(record: dict[str, Any], path: Path) -> None:
     for a, b in record["contact"]:
         ax.axvspan(a, b, color="tab:orange", alpha=0.15, linewidth=0)
     t, h = np.asarray(record["t"]), np.asarray(record["h"])
-    ax.semilogy(t - h / 2, h, ".-", color="tab:blue", markersize=3, linewidth=0.8, label=record["run"])
+    ax.semilogy(t - h / 2, h, ".-", color="tab:blue", markersize=3, linewidth=0.8, label=plain(record["run"]))
     ax.axvspan(0, 0, color="tab:orange", alpha=0.15, label="the wall pushes (truth)")
     ax.set_xlabel("time (s)")
     ax.set_ylabel("accepted step (s)")
-    ax.set_title(f"Where the steps go: {record['run']}, {len(t)} steps, {record['rejected']} rejected, "
-                 f"{record['kinks_located']} kinks located", fontsize=10)
+    ax.set_title(plain(f"Where the steps go: {record['run']}, {len(t)} steps, {record['rejected']} rejected, "
+                       f"{record['kinks_located']} kinks located"), fontsize=10)
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=8, loc="lower right")
     fixed_layout(fig, 1, 1, left=1.0, bottom=0.7, top=0.4)
@@ -148,10 +148,10 @@ def sayings(sweeps: dict[str, dict], adaptive: dict[str, Any], duration: float) 
 def section(sweeps: dict[str, dict], adaptive: dict[str, Any], duration: float, folder: Path) -> tuple[str, str, str]:
     """(id, title, html) of the section, its two figures written into `folder`."""
     figure(sweeps, adaptive, duration, folder / "methods_adaptive_work.png")
-    html = "<p>" + escape("An error-controlled method chooses each step itself: it estimates the error of a step "
-                          "from two solutions of different order, takes the step if that is below rtol, and sizes the "
-                          "next from it. The scenario's step then only samples the output.") + "</p>"
-    html += bullets([escape(s) for s in sayings(sweeps, adaptive, duration)])
+    html = Html("<p>{}</p>").format("An error-controlled method chooses each step itself: it estimates the error of "
+                                    "a step from two solutions of different order, takes the step if that is below "
+                                    "rtol, and sizes the next from it. The scenario's step then only samples the output.")
+    html += bullets(sayings(sweeps, adaptive, duration))
     html += figure_html(folder / "methods_adaptive_work.png", "Error against force evaluations and wall time.")
     record = adaptive.get("steps_taken")
     if record:
@@ -166,6 +166,6 @@ def section(sweeps: dict[str, dict], adaptive: dict[str, Any], duration: float, 
             words += (f" Median step while the wall pushes: {np.median(h[inside]):.2g} s; in free flight: "
                       f"{np.median(h[~inside]):.2g} s. The smallest steps sit where a contact begins or ends, "
                       "where the located kinks cut the step short.")
-        html += "<p>" + escape(words) + "</p>" + figure_html(folder / "methods_adaptive_steps.png",
+        html += Html("<p>{}</p>").format(words) + figure_html(folder / "methods_adaptive_steps.png",
                                                               "Accepted step size over time; shaded: in contact.")
     return ("adaptive", "Error control: adaptive steps", html)

@@ -12,7 +12,7 @@ from typing import Any
 
 from crashval.reference import Model, load_preset, solve
 
-from ..render.html import bullets, escape, figure_html, html_table
+from ..render.html import Html, bullets, figure_html, html_table
 from ..validation import processing
 from ..validation.testdata import read
 from ..validation.validate import model_histories, validate
@@ -75,12 +75,12 @@ def _figure(model: Model, folder: Path) -> Path:
     return path
 
 
-def section_html(data: dict[str, Any], model: Model, folder: Path) -> str:
+def section_html(data: dict[str, Any], model: Model, folder: Path) -> Html:
     """The table, the figure and what they say."""
     def cell(value):
         return "" if value is None else f"{value:.4g}"
 
-    rows = [[escape(name), cell(v["test"]), cell(v["seed"]), cell(v["seed_at_test"])]
+    rows = [[name, cell(v["test"]), cell(v["seed"]), cell(v["seed_at_test"])]
             for name, v in data["measures"].items()]
     m, r = data["measures"], data["ratings"]
     test, seed, at = (m["max_dynamic_crush_mm"][k] for k in ("test", "seed", "seed_at_test"))
@@ -99,8 +99,8 @@ def section_html(data: dict[str, Any], model: Model, folder: Path) -> str:
         "what crashval validate holds to it (reports/validation/).",
     ]
     figure = _figure(model, folder)
-    return ("<h3>The seed's car against a real crash test</h3>"
-            + html_table(["measure", f"test {escape(data['test'])}", "the seed as it runs",
+    return (Html("<h3>The seed's car against a real crash test</h3>")
+            + html_table(["measure", f"test {data['test']}", "the seed as it runs",
                           "the seed at the test's mass and speed"], rows)
             + figure_html(figure, f"{data['title']}: barrier force and compartment pulse, the seed's car beside it.")
-            + bullets([escape(p) for p in plain]))
+            + bullets(plain))

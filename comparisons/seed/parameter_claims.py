@@ -114,13 +114,15 @@ def figure(data: dict[str, Any]):
     """Three panels, one per claim: the metrics the claim speaks of against its parameter."""
     import matplotlib.pyplot as plt
 
+    from ..render.figures import plain
+
     fig, axes = plt.subplots(1, 3, figsize=(15, 4.2))
     panels = [("peak_deceleration_g", "max_crush_mm"), ("coefficient_of_restitution", "energy_dissipated_pct"),
               ("peak_deceleration_g", "max_crush_mm")]
     for ax, (name, sweep), (left, right) in zip(axes, data.items(), panels):
         x = sweep["values"]
         ax.plot(x, sweep["metrics"][left], "o-", color="tab:blue")
-        ax.set_xlabel(name)
+        ax.set_xlabel(plain(name))  # a key of results.json: text, not mathtext
         ax.set_ylabel(left, color="tab:blue")
         twin = ax.twinx()
         twin.plot(x, sweep["metrics"][right], "s--", color="tab:red")

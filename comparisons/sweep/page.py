@@ -10,7 +10,7 @@ import numpy as np
 
 from crashval.reference import DEFINITIONS
 
-from ..render.html import escape, figure_html, html_table, page
+from ..render.html import Html, figure_html, html_table, join, page
 from ..status import Status
 
 MAP_METRICS = ("max_crush_mm", "peak_deceleration_g", "energy_absorbed_pct", "coefficient_of_restitution")
@@ -85,7 +85,7 @@ def map_figure(rows: list[dict], params: list[str], grid: bool):
 
 
 def build(rows: list[dict], params: list[str], meta: dict[str, str], folder: Path, command: str,
-          verify_html: str = "") -> Path:
+          verify_html: Html | str = "") -> Path:
     """Write the figures and index.html into `folder`; return the index path. `verify_html`:
     the engines' verification across the space (sweep.verify.html), if it ran."""
     import matplotlib.pyplot as plt
@@ -115,21 +115,20 @@ def build(rows: list[dict], params: list[str], meta: dict[str, str], folder: Pat
     for r in rows:
         statuses[r["status"]] = statuses.get(r["status"], 0) + 1
     failed = [r for r in rows if r["status"] != Status.OK]
-    lead = (f"<p><code>{escape(command)}</code></p><p>"
-            + escape(", ".join(f"{k}: {v}" for k, v in sorted(statuses.items()))) + ". Sampling: "
-            + escape(meta.get("sample", "")) + "; varied: " + escape(meta.get("vary", "")) + ".</p>"
+    lead = Html("<p><code>{}</code></p><p>{}. Sampling: {}; varied: {}.</p>").format(
+        command, ", ".join(f"{k}: {v}" for k, v in sorted(statuses.items())), meta.get("sample", ""),
+        meta.get("vary", "")) + Html(
             "<p class='small'>The reference's batch kernel accumulates every metric but the CFC-filtered peaks "
             "and the OLC, which need whole histories: they are empty unless the sweep ran with "
             "<code>--all-metrics</code>.</p>")
     sections = [("engines", "Engines across the space", verify_html)] if verify_html else []
-    sections.append(("metrics", "", "".join(figure_html(folder / name, caption) for name, caption in images)
-                     or "<p>No metric varies over the finished variants: nothing to plot.</p>"))
+    sections.append(("metrics", "", join(figure_html(folder / name, caption) for name, caption in images)
+                     or Html("<p>No metric varies over the finished variants: nothing to plot.</p>")))
     if failed:
         table = html_table(["idx"] + params + ["status", "reason"],
-                           [[str(r["idx"])] + [f"{r[p]:.6g}" for p in params] + [escape(r["status"]),
-                                                                                 escape(r["reason"] or "")]
+                           [[str(r["idx"])] + [f"{r[p]:.6g}" for p in params] + [r["status"], r["reason"] or ""]
                             for r in failed[:200]], numeric_from=1)
-        more = f"<p>... and {len(failed) - 200} more (all in the database).</p>" if len(failed) > 200 else ""
+        more = Html("<p>... and {} more (all in the database).</p>").format(len(failed) - 200) if len(failed) > 200 else ""
         sections.append(("failed", "Variants that did not finish", table + more))
     index = folder / "index.html"
     index.write_text(page("crashval sweep", sections, lead=lead, heading=f"crashval sweep: {len(rows)} variants"))

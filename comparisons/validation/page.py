@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 
-from ..render.html import bullets, escape, figure_html, html_table, page
+from ..render.html import Html, bullets, figure_html, html_table, join, page
 from . import processing
 from .validate import ValidationResult, table_rows
 
@@ -53,15 +53,16 @@ def _figures(result: ValidationResult, folder: Path) -> list[tuple[str, str]]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from ..render.figures import fixed_layout
+    from ..render.figures import fixed_layout, plain
 
     th, mh = result.test_histories, result.model_histories
     ms = 1e3 * th.t
     out = []
     fig, axes = plt.subplots(1, 2, figsize=(14, 5), dpi=100)
     if th.barrier_n is not None:
-        axes[0].plot(ms, -th.cfc60("barrier_n") / 1e3, "k-", lw=2, label=f"test {result.test.name}, load-cell sum")
-        axes[0].plot(ms, -mh.cfc60("barrier_n") / 1e3, "--", color="tab:blue", lw=1.8, label=f"model {result.model.name}")
+        axes[0].plot(ms, -th.cfc60("barrier_n") / 1e3, "k-", lw=2, label=plain(f"test {result.test.name}, load-cell sum"))
+        axes[0].plot(ms, -mh.cfc60("barrier_n") / 1e3, "--", color="tab:blue", lw=1.8,
+                     label=plain(f"model {result.model.name}"))
         axes[0].set_ylabel("barrier force, CFC 60 (kN)")
     for side, style in (("left_g", ":"), ("right_g", "-.")):
         if getattr(th, side) is not None:
@@ -128,17 +129,17 @@ def write(result: ValidationResult, folder: Path, command: str = "") -> None:
     (folder / RESULTS).write_text(json.dumps(to_dict(result), indent=1, default=_plain) + "\n")
     images = _figures(result, folder)
     test = result.test
-    lead = (f"<p><code>{escape(command)}</code></p>" if command else "") + (
-        f"<p>{escape(test.title)}: {test.mass_kg:g} kg at {test.speed_mps * 3.6:.2f} km/h. {escape(test.provenance)}."
-        f"</p><p>Model {escape(result.model.name)}, run on the reference at the test's mass and speed. ISO/TS 18571 "
-        "ratings on CFC 60 histories, 0 to 0.15 s from first contact.</p>")
+    lead = (Html("<p><code>{}</code></p>").format(command) if command else Html("")) + Html(
+        "<p>{}: {:g} kg at {:.2f} km/h. {}.</p><p>Model {}, run on the reference at the test's mass and speed. "
+        "ISO/TS 18571 ratings on CFC 60 histories, 0 to 0.15 s from first contact.</p>").format(
+        test.title, test.mass_kg, test.speed_mps * 3.6, test.provenance, result.model.name)
     sections = [
         ("ratings", "Ratings", html_table(["pair", "test", "model", "ISO/TS 18571", "grade", "verdict"],
-                                          [[escape(c) for c in row] for row in ratings_rows(result)], numeric_from=3)),
+                                          ratings_rows(result), numeric_from=3)),
         ("measures", "Measures", html_table(["measure", "unit", "test", "model", "model - test", "test left/right spread"],
-                                            [[escape(c) for c in row] for row in table_rows(result)], numeric_from=2)
-         + bullets([f"<code>{escape(n)}</code>: {escape(d)}" for n, (_, d) in processing.MEASURES.items()])),
-        ("figures", "Test and model", "".join(figure_html(folder / name, caption) for name, caption in images)),
+                                            table_rows(result), numeric_from=2)
+         + bullets([Html("<code>{}</code>: {}").format(n, d) for n, (_, d) in processing.MEASURES.items()])),
+        ("figures", "Test and model", join(figure_html(folder / name, caption) for name, caption in images)),
     ]
     verdict = "every held rating met" if result.ok else "a held rating NOT met"
     (folder / "index.html").write_text(page(f"crashval validate: {test.name}", sections, lead=lead,
