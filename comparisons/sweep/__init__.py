@@ -38,14 +38,15 @@ class SweepResult:
 
     @property
     def ok(self) -> bool:
-        """No engine outside tolerance (a sweep's diverged variants are results, not failures)."""
-        return self.verification is None or self.verification.outside == 0
+        """No engine outside tolerance or unfinished on a verified variant (a sweep's diverged
+        variants are results, not failures)."""
+        return self.verification is None or self.verification.ok
 
 
 def _check(model: Model, vary: list[str], how: str, out: Path, db: Path, csv: str | None, dask: str | None,
-           chunk_size: int, count: int, runs: list[str], force: bool) -> list[Vary]:
+           chunk_size: int, count: int, runs: list[str], force: bool, meta: dict[str, str]) -> list[Vary]:
     """The request's varies; ModelError naming the option for anything it cannot run, before
-    anything is written."""
+    anything is written (a --db it refuses is read, never opened to write)."""
     if not vary:
         raise ModelError("--vary", "give at least one KEY=START:STOP:COUNT")
     varies = [parse_vary(text, model) for text in vary]
@@ -66,7 +67,7 @@ def _check(model: Model, vary: list[str], how: str, out: Path, db: Path, csv: st
         raise ModelError("--db", f"{db} is a folder; give a file name")
     output_folder(str(db.absolute().parent), db.parent, "--db")
     try:
-        check_file(db)
+        check_file(db, [v.name for v in varies], meta)
     except ValueError as exc:
         raise ModelError("--db", str(exc)) from None
     if dask and dask != "local" and "://" not in dask and ":" not in dask:
@@ -92,11 +93,11 @@ def sweep(model: Model, vary: list[str], how: str = "grid", out: str | Path | No
     requested = runs or engines.default_runs()
     out = output_folder(out, default_out(model.name, suffix="-sweep"))
     db = Path(db) if db else out / "sweep.sqlite"
-    varies = _check(model, vary, how, out, db, csv, dask, chunk_size, count, requested, force)
-    runs = [n for n in dict.fromkeys(engines.canonical(n) for n in requested) if n != "reference"]
-    db.parent.mkdir(parents=True, exist_ok=True)
     meta = {"scenario": to_toml(model), "vary": " ".join(vary), "sample": how,
             "metrics": "all" if all_metrics else "accumulated"}
+    varies = _check(model, vary, how, out, db, csv, dask, chunk_size, count, requested, force, meta)
+    runs = [n for n in dict.fromkeys(engines.canonical(n) for n in requested) if n != "reference"]
+    db.parent.mkdir(parents=True, exist_ok=True)
     try:
         store = Store(db, [v.name for v in varies], meta)
     except (ValueError, sqlite3.Error) as exc:

@@ -39,33 +39,68 @@ def _quote(name: str) -> str:
 TABLES = {"sweep": ["name", "value"], "variants": ["key", "idx"]}  # ours, by their first columns
 
 
-def check_file(path: str | Path) -> None:
-    """ValueError unless `path` is new, empty, or a database only crashval's sweeps wrote
-    (read only: a file that is refused is left as it was)."""
+def _read_only(path: Path) -> sqlite3.Connection:
+    """`path` opened for reading without a byte written beside it or in it: immutable, as
+    a cleanly closed file is (mode=ro on a WAL file creates its -shm and -wal and leaves
+    them); with a -wal or -journal beside it (a writer was killed, or is writing) only
+    mode=ro sees the last commits, and those files are there already."""
+    beside = any(path.with_name(path.name + end).exists() for end in ("-wal", "-journal"))
+    return sqlite3.connect(f"{path.resolve().as_uri()}?{'mode=ro' if beside else 'immutable=1'}", uri=True)
+
+
+def check_file(path: str | Path, params: list[str] | None = None, meta: dict[str, str] | None = None) -> None:
+    """ValueError unless `path` is missing, an empty file, or a file only crashval's sweeps
+    wrote, with every column it writes (the `params` and every metric) and numbers in its
+    number columns, holding `meta`'s sweep if any. Read only, and before anything opens it
+    to write: a file that is refused is left as it was, byte for byte."""
     path = Path(path)
-    if not path.exists() or path.stat().st_size == 0:
+    if not path.exists():
+        return
+    if not path.is_file():  # sqlite would write a -journal beside a device (/dev/null-journal)
+        raise ValueError(f"{path} is not a regular file; give a file name")
+    if path.stat().st_size == 0:
         return
     try:
-        db = sqlite3.connect(f"{path.resolve().as_uri()}?mode=ro", uri=True)
+        db = _read_only(path)
     except sqlite3.Error as exc:
         raise ValueError(f"{path} cannot be opened as SQLite ({exc})") from None
     try:
         names = [row[0] for row in db.execute("SELECT name FROM sqlite_master WHERE type = 'table'")]
         tables = {n: [c[1] for c in db.execute(f"PRAGMA table_info({_quote(n)})")] for n in names}
+        if any(n not in TABLES or tables[n][:len(TABLES[n])] != TABLES[n] for n in tables):
+            raise ValueError(f"{path} is a database crashval did not write (tables: {', '.join(sorted(tables))}); "
+                             "give another --db")
+        numbers = (params or []) + list(DEFINITIONS)
+        wanted = {"sweep": TABLES["sweep"], "variants": TABLES["variants"] + numbers + ["status", "reason"]}
+        for name, columns in tables.items():
+            missing = [c for c in wanted[name] if c not in columns]
+            if missing:
+                raise ValueError(f"{path}: its table {name} lacks the columns {', '.join(missing)} (a schema cut "
+                                 "short, or written by another crashval); give another --db")
+        if "variants" in tables:
+            typed = " OR ".join(f"typeof({_quote(c)}) NOT IN ('real', 'integer', 'null')" for c in numbers)
+            (wrong,) = db.execute(f"SELECT COUNT(*) FROM variants WHERE {typed}").fetchone()
+            if wrong:
+                raise ValueError(f"{path}: {wrong} of its variants hold text where a number belongs; give another --db")
+        held = dict(db.execute("SELECT name, value FROM sweep")) if "sweep" in tables else {}
     except sqlite3.DatabaseError as exc:
         raise ValueError(f"{path} is not an SQLite database ({exc}); give another --db") from None
     finally:
         db.close()
-    if any(n not in TABLES or tables[n][:len(TABLES[n])] != TABLES[n] for n in tables):
-        raise ValueError(f"{path} is a database crashval did not write (tables: {', '.join(sorted(tables))}); "
-                         "give another --db")
+    if meta is not None and held and held != meta:
+        raise ValueError(_another_sweep(path, held, meta))
+
+
+def _another_sweep(path: Path, held: dict[str, str], meta: dict[str, str]) -> str:
+    differs = sorted(k for k in set(held) | set(meta) if held.get(k) != meta.get(k))
+    return f"{path} holds another sweep (its {', '.join(differs)} differ); give another --db or delete it"
 
 
 class Store:
     """An open sweep file; `meta` (str -> str) must match what the file already holds."""
 
     def __init__(self, path: str | Path, params: list[str], meta: dict[str, str]):
-        check_file(path)
+        check_file(path, params, meta)
         self.path, self.params = Path(path), list(params)
         self.metrics = list(DEFINITIONS)
         self.db = sqlite3.connect(self.path)
@@ -75,11 +110,9 @@ class Store:
         self.db.execute(f"CREATE TABLE IF NOT EXISTS variants (key TEXT PRIMARY KEY, idx INTEGER, {columns}, "
                         "status TEXT, reason TEXT)")
         held = dict(self.db.execute("SELECT name, value FROM sweep"))
-        if held and held != meta:
-            differs = sorted(k for k in set(held) | set(meta) if held.get(k) != meta.get(k))
+        if held and held != meta:  # written since check_file read it
             self.db.close()
-            raise ValueError(f"{self.path} holds another sweep (its {', '.join(differs)} differ); "
-                             "give another --db or delete it")
+            raise ValueError(_another_sweep(self.path, held, meta))
         with self.db:
             self.db.executemany("INSERT OR IGNORE INTO sweep VALUES (?, ?)", sorted(meta.items()))
 

@@ -1,20 +1,23 @@
 """Engines across a sweep's space: variants spread over the finished ones, each run on the
-engines and compared with the reference's single run under the derived tolerances."""
+engines and compared with the reference's single run under the derived tolerances. An
+engine that does not finish a variant (it fails, as an external program can, is
+unsupported or diverges) is a result of the verification, as in `crashval run`."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import dataclasses
+from dataclasses import dataclass, field
 
 import numpy as np
 
-from crashval import engines
 from crashval.reference import Model, compute, solve
 from crashval.reference.scenario import to_dict
 
-from ..render.html import escape, html_table
+from ..render.html import Html, bullets, html_table
 from ..render.summary import table
 from ..status import Status
 from ..verify.compare import compare
+from ..verify.runs import run_one
 from .spec import Vary, build
 
 
@@ -31,14 +34,33 @@ class Spread:
 
 
 @dataclass(frozen=True)
+class Failure:
+    """A run that did not finish some of the verified variants: how it ended on the first,
+    at which variant and why, and on how many."""
+
+    status: str
+    at: str
+    reason: str
+    count: int
+
+
+@dataclass(frozen=True)
 class Verification:
+    """failures: run -> Failure, for each run that did not finish a verified variant."""
+
     runs: tuple[str, ...]
     picked: int
     spreads: dict[tuple[str, str], Spread]
+    failures: dict[str, Failure] = field(default_factory=dict)
 
     @property
     def outside(self) -> int:
         return sum(s.outside for s in self.spreads.values())
+
+    @property
+    def ok(self) -> bool:
+        """Every verified variant finished on every run, every value within tolerance."""
+        return self.outside == 0 and not self.failures
 
     HEADER = ("run", "metric", "largest relative difference", "largest difference / tolerance", "at",
               "outside tolerance")
@@ -51,14 +73,21 @@ class Verification:
         return (f"Verified {self.picked} variants spread over the sweep on {', '.join(self.runs)} against the "
                 "reference's single run, each under its derived tolerance: per run and metric the largest "
                 "difference, and where its ratio to the tolerance peaks. "
-                + (f"{self.outside} metric values outside tolerance." if self.outside else "Every value within tolerance."))
+                + (f"{self.outside} metric values outside tolerance." if self.outside else "Every value within tolerance.")
+                + (f" {len(self.failures)} of the runs did not finish every variant." if self.failures else ""))
+
+    def failed(self) -> list[str]:
+        """A line per run that did not finish a variant: how, where first, and why."""
+        return [f"{name}: {f.status} on {f.count} of {self.picked} variants, first at {f.at}: {f.reason}"
+                for name, f in sorted(self.failures.items())]
 
     def text(self) -> str:
-        return self.intro() + "\n\n" + table(list(self.HEADER), self.rows())
+        lines = "".join(f"\n- {line}" for line in self.failed())
+        return self.intro() + lines + "\n\n" + table(list(self.HEADER), self.rows())
 
-    def html(self) -> str:
-        return f"<p>{escape(self.intro())}</p>" + html_table(
-            list(self.HEADER), [[escape(c) for c in row] for row in self.rows()], numeric_from=2)
+    def html(self) -> Html:
+        return (Html("<p>{}</p>").format(self.intro()) + (bullets(self.failed()) if self.failures else "")
+                + html_table(list(self.HEADER), self.rows(), numeric_from=2))
 
 
 def verify(model: Model, varies: list[Vary], rows: list[dict], count: int, runs: list[str]) -> Verification:
@@ -68,14 +97,21 @@ def verify(model: Model, varies: list[Vary], rows: list[dict], count: int, runs:
     picks = [ok[int(i)] for i in np.unique(np.linspace(0, len(ok) - 1, min(count, len(ok))).round())] if ok else []
     base = to_dict(model)
     worst: dict[tuple[str, str], dict] = {}
+    failures: dict[str, Failure] = {}
     for row in picks:
         params = {v.name: row[v.name] for v in varies}
+        at = ", ".join(f"{k} = {v:.4g}" for k, v in params.items())
         variant = build(base, varies, params)
         ref_traj = solve(variant)
         ref = compute(variant, ref_traj)
         for name in runs:
-            traj = engines.run(variant, name)
-            for key, e in compare(variant, name, ref, compute(variant, traj), ref_traj, traj).items():
+            run = run_one(variant, name)
+            if not run.ok:
+                first = failures.get(name)
+                failures[name] = (Failure(run.status.value, at, run.error or "", 1) if first is None
+                                  else dataclasses.replace(first, count=first.count + 1))
+                continue
+            for key, e in compare(variant, name, ref, run.metrics, ref_traj, run.trajectory).items():
                 if e.tolerance is None:
                     continue
                 w = worst.setdefault((name, key), {"rel": 0.0, "ratio": -1.0, "at": "", "outside": 0})
@@ -83,5 +119,5 @@ def verify(model: Model, varies: list[Vary], rows: list[dict], count: int, runs:
                 w["outside"] += not e.ok
                 ratio = e.abs_diff / e.tolerance
                 if ratio > w["ratio"]:
-                    w.update(ratio=ratio, at=", ".join(f"{k} = {v:.4g}" for k, v in params.items()))
-    return Verification(tuple(runs), len(picks), {k: Spread(**w) for k, w in worst.items()})
+                    w.update(ratio=ratio, at=at)
+    return Verification(tuple(runs), len(picks), {k: Spread(**w) for k, w in worst.items()}, failures)

@@ -96,21 +96,78 @@ class FitResult:
     stages: list[str]
 
 
+SEGMENT_KEYS = (*calibrate.PER_SEGMENT, "vehicle.crush.deflection")  # KEY@A:B: segments A to B-1
+CRUSH_KEYS = ("vehicle.crush.yield_force", "vehicle.crush.hardening", "vehicle.crush.deflection")
+
+
 def expand(model: Model, vary: list[str]) -> list[str]:
-    """The keys with KEY@each turned into one key per segment (per mass for vehicle.masses);
-    ModelError naming --vary for a key fit does not know."""
+    """The keys with KEY@each turned into one key per segment (per mass for vehicle.masses;
+    per segment with a crush law for a crush key); ModelError naming --vary, before any
+    run, for a key fit does not know or one that changes nothing on this car (applies)."""
     out = []
     for key in vary:
         base, _, group = key.partition("@")
         if base not in KEYS:
             raise ModelError("--vary", f"{key!r}: fit varies {', '.join(KEYS)} (KEY@A:B a group, KEY@each each)")
-        count = len(model.masses) if base == "vehicle.masses" else len(model.masses) - 1
-        out += [f"{base}@{i}:{i + 1}" for i in range(count)] if group == "each" else [key]
+        applies(model, key)  # as given: a refusal names what was asked for
+        if group == "each":
+            count = model.n if base == "vehicle.masses" else model.n - 1
+            out += [f"{base}@{i}:{i + 1}" for i in range(count)
+                    if base not in CRUSH_KEYS or model.crush[i] is not None]
+        else:
+            out.append(key)
     if len(set(out)) != len(out):
         raise ModelError("--vary", "a key is given twice")
-    for key in out:
-        calibrate.split(key)  # a malformed group names --vary
     return out
+
+
+def applies(model: Model, key: str) -> None:
+    """ModelError naming --vary and the key unless a factor on it changes `model` as a fit
+    runs it (validate.at_test: at the test's speed, the chain rescaled to the test's mass)."""
+    def refuse(why: str) -> None:
+        raise ModelError("--vary", f"{key!r}: {why}")
+
+    base, sep, group = key.partition("@")
+    if base == "impact.speed":
+        refuse("a fit runs at the test's closing speed, whatever the scenario's; fit varies "
+               + ", ".join(k for k in KEYS if k != base))
+    if sep and base not in SEGMENT_KEYS + ("vehicle.masses",):
+        refuse(f"groups (KEY@A:B, KEY@each) are for {', '.join(SEGMENT_KEYS + ('vehicle.masses',))}; "
+               f"{base} is one value: vary it whole")
+    if base == "vehicle.masses":
+        if model.n < 2:
+            refuse("a one-mass car is rescaled to the test's mass: no distribution of masses to vary")
+        if group == "each":
+            return
+        span = calibrate.split(key)[1] if sep else slice(0, model.n)
+        if span.stop > model.n:
+            refuse(f"masses are 0 to {model.n - 1} (KEY@A:B: masses A to B-1)")
+        if span.stop - span.start >= model.n:
+            refuse("the whole chain is rescaled to the test's mass: vary a group of masses (KEY@A:B) or each "
+                   "(KEY@each)")
+        return
+    if base not in SEGMENT_KEYS:
+        if base == "wall.restitution" and not model.wall_restitution:
+            refuse(f"this car's {model.wall_law} wall has no restitution above 0 to vary (the hunt-crossley "
+                   "family's laws take one)")
+        if base == "wall.exponent" and model.wall_law == "kelvin-voigt":
+            refuse("a kelvin-voigt wall is linear; set [wall] law to hertz or the hunt-crossley family to vary "
+                   "its exponent")
+        return
+    if model.n < 2:
+        refuse("a one-mass car has no segment to vary; the wall's keys apply (wall.stiffness, wall.damping)")
+    if group == "each":
+        covered = range(model.n - 1)
+    else:
+        span = calibrate.split(key)[1] or slice(0, model.n - 1)
+        if span.stop > model.n - 1:
+            refuse(f"segments are 0 to {model.n - 2} (KEY@A:B: segments A to B-1)")
+        covered = range(span.start, span.stop)
+    if base in CRUSH_KEYS and not any(model.crush and model.crush[i] is not None for i in covered):
+        refuse("this car has no [[vehicle.crush]] law" + (f" on segments {covered.start} to {covered.stop - 1}"
+                                                           if model.has_crush else "") + " to vary")
+    if base == "vehicle.damping" and not any(model.damping[i] for i in covered):
+        refuse("this car's dampers are 0 N s/m there: a factor on them changes nothing")
 
 
 def apply(model: Model, factors: dict[str, float]) -> Model:

@@ -1,0 +1,179 @@
+"""Smaller defects in what crashval receives: an external engine failing in a sweep's
+verification, a --db it refuses (left as it was, byte for byte) or that is not a file, and
+fit keys that do not apply to the car (refused before any run)."""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import os
+import sqlite3
+from pathlib import Path
+
+import pytest
+
+from crashval import engines, reference
+from crashval.cli import main
+from crashval.comparisons.validation import fit
+
+SMALL = """
+name = "small"
+[vehicle]
+masses = [300.0, 200.0, 500.0]
+length = 2.0
+stiffness = 4.0e5
+damping = 200.0
+[impact]
+speed = 10.0
+[wall]
+stiffness = 2.0e6
+[time]
+duration = 0.02
+step = 1.0e-5
+"""
+ONE_MASS = """
+name = "one"
+[vehicle]
+masses = [1500.0]
+stiffness = 1.0
+damping = 0.0
+[impact]
+speed = 15.0
+[wall]
+stiffness = 5.0e6
+[time]
+duration = 0.02
+step = 1.0e-5
+"""
+
+
+@pytest.fixture
+def small(tmp_path) -> Path:
+    path = tmp_path / "small.toml"
+    path.write_text(SMALL)
+    return path
+
+
+def _sweep(scenario: Path, out: Path, *more: str, vary: str = "impact.speed=8:12:2") -> list[str]:
+    return ["sweep", str(scenario), "--vary", vary, "--out", str(out), *more]
+
+
+def test_a_failing_external_engine_is_a_failed_run_of_the_sweeps_verification(small, tmp_path, capsys):
+    # Was a traceback: the verification ran each engine bare, and ProgramFailed escaped.
+    (tmp_path / "engines.toml").write_text('[engines.x]\ncommand = ["false", "{input}", "{output}"]\n')
+    try:
+        code = main(_sweep(small, tmp_path / "o", "--verify", "1", "--engines", "external:x",
+                           "--engines-file", str(tmp_path / "engines.toml")))
+    finally:
+        engines.unregister("external:x")
+    out, err = capsys.readouterr()
+    assert code == 1 and "Traceback" not in err, err
+    line = next(line for line in out.splitlines() if line.startswith("- external:x"))
+    assert line.startswith("- external:x: failed on 1 of 1 variants, first at impact.speed = ") and "exited with 1" in line
+    assert "exited with 1" in (tmp_path / "o" / "index.html").read_text()
+
+
+def _state(path: Path) -> tuple:
+    """A file's bytes and mtime, and what its folder holds (no -wal, -shm or -journal left)."""
+    return path.read_bytes(), path.stat().st_mtime_ns, sorted(os.listdir(path.parent))
+
+
+def _crashval_db(small: Path, tmp_path: Path) -> Path:
+    """The database of a two-variant sweep, as crashval wrote it."""
+    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
+        assert main(_sweep(small, tmp_path / "first")) == 0
+    db = tmp_path / "db" / "sweep.sqlite"
+    db.parent.mkdir()
+    db.write_bytes((tmp_path / "first" / "sweep.sqlite").read_bytes())
+    return db
+
+
+def _foreign(path: Path, statements: list[str]) -> Path:
+    """A database in SQLite's default (rollback journal) mode, made by `statements`."""
+    path.parent.mkdir(exist_ok=True)
+    with contextlib.closing(sqlite3.connect(path)) as db, db:
+        for sql in statements:
+            db.execute(sql)
+    return path
+
+
+def _damaged(how: str, small: Path, tmp_path: Path) -> Path:
+    if how == "another sweep":
+        return _crashval_db(small, tmp_path)  # refused for the other --vary of the test's command line
+    if how == "another sweep, rollback journal":  # WAL was switched on, a table added, then it was refused
+        return _foreign(tmp_path / "db" / "f.sqlite", ["CREATE TABLE sweep (name TEXT PRIMARY KEY, value TEXT)",
+                                                       "INSERT INTO sweep VALUES ('scenario', 'another')"])
+    if how == "truncated schema":  # was a traceback at the first write
+        return _foreign(tmp_path / "db" / "f.sqlite", ["CREATE TABLE sweep (name TEXT PRIMARY KEY, value TEXT)",
+                                                       "CREATE TABLE variants (key TEXT PRIMARY KEY, idx INTEGER)"])
+    db = _crashval_db(small, tmp_path)
+    with contextlib.closing(sqlite3.connect(db)) as con, con:  # "text in a number column"
+        con.execute("UPDATE variants SET \"impact.speed\" = 'fast' WHERE idx = 0")
+    return db
+
+
+@pytest.mark.parametrize("how, words", [
+    ("another sweep", "holds another sweep (its vary differ)"),
+    ("another sweep, rollback journal", "holds another sweep"),
+    ("truncated schema", "its table variants lacks the columns impact.speed, "),
+    ("text in a number column", "1 of its variants hold text where a number belongs"),
+])
+def test_a_refused_db_is_left_as_it_was(small, tmp_path, refused, how, words):
+    db = _damaged(how, small, tmp_path)
+    before = _state(db)
+    err = refused(_sweep(small, tmp_path / "o", "--db", str(db), vary="impact.speed=8:12:3"), "--db", tmp_path / "o")
+    assert words in err and str(db) in err, err
+    assert _state(db) == before
+
+
+def test_a_db_that_is_not_a_regular_file_is_refused_before_it_is_opened(small, tmp_path, refused):
+    # sqlite wrote /dev/null-journal beside /dev/null, and would block on a FIFO.
+    fifo = tmp_path / "fifo"
+    os.mkfifo(fifo)
+    journal = Path("/dev/null-journal")
+    there = journal.exists()
+    for db in (Path("/dev/null"), fifo):
+        err = refused(_sweep(small, tmp_path / "o", "--db", str(db)), "--db", tmp_path / "o")
+        assert f"{db} is not a regular file" in err
+    assert journal.exists() == there and sorted(os.listdir(tmp_path)) == ["fifo", "small.toml"]
+
+
+@pytest.mark.parametrize("car, key, words", [
+    (["--preset", "seed"], "vehicle.crush.yield_force", "this car has no [[vehicle.crush]] law to vary"),
+    (["--preset", "seed"], "vehicle.crush.deflection@each", "no [[vehicle.crush]] law"),
+    (["{one}"], "vehicle.stiffness", "a one-mass car has no segment to vary"),
+    (["{one}"], "vehicle.masses@each", "a one-mass car is rescaled to the test's mass"),
+    (["--preset", "kamal-like"], "impact.speed@each", "a fit runs at the test's closing speed"),
+    (["--preset", "kamal-like"], "impact.speed", "fit varies vehicle.stiffness, "),
+    (["--preset", "kamal-like"], "wall.damping@each", "groups (KEY@A:B, KEY@each) are for vehicle.stiffness"),
+    (["--preset", "seed"], "vehicle.stiffness@0:99", "segments are 0 to 13"),
+    (["--preset", "kamal-like"], "vehicle.masses@3:9", "masses are 0 to 4"),
+    (["--preset", "kamal-like"], "vehicle.masses", "vary a group of masses (KEY@A:B) or each (KEY@each)"),
+    (["--preset", "kamal-like"], "wall.restitution", "wall has no restitution above 0"),
+    (["--preset", "kamal-like"], "wall.exponent", "a kelvin-voigt wall is linear"),
+    (["{one}"], "vehicle.damping@each", "a one-mass car has no segment to vary"),
+])
+def test_a_fit_key_that_does_not_apply_to_the_car_is_refused_before_any_run(tmp_path, refused, monkeypatch, car,
+                                                                           key, words):
+    # Each ran a search (minutes on the seed's 15 masses) that could change nothing.
+    def searched(*args, **kwargs):
+        raise AssertionError("fit searched")
+
+    monkeypatch.setattr(fit, "fit", searched)
+    monkeypatch.setattr(fit, "solve", searched)
+    (tmp_path / "one.toml").write_text(ONE_MASS)
+    car = [a.replace("{one}", str(tmp_path / "one.toml")) for a in car]
+    err = refused(["fit", "nhtsa-10146", *car, "--vary", key, "--out", str(tmp_path / "f.toml")], "--vary",
+                  tmp_path / "f.toml")
+    assert f"{key!r}: " in err and words in err, err
+
+
+def test_the_documented_fit_keys_still_apply():
+    # The command in camry-2018-ncap's header: 22 factors on kamal-like, none refused.
+    header = [line[1:].strip() for line in reference.preset_text("camry-2018-ncap").splitlines() if line.startswith("#")]
+    start = next(i for i, line in enumerate(header) if line.startswith("crashval fit"))
+    argv = " ".join(header[start:start + 3]).split()
+    keys = [argv[i + 1] for i, a in enumerate(argv) if a == "--vary"]
+    assert len(fit.expand(reference.load_preset("kamal-like"), keys)) == 22
+    assert fit.expand(reference.load_preset("seed-plastic"), ["vehicle.crush.hardening@2:5", "vehicle.masses@0:7"]) \
+        == ["vehicle.crush.hardening@2:5", "vehicle.masses@0:7"]
