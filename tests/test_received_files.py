@@ -569,3 +569,30 @@ def test_a_received_results_folder_is_rendered_in_it_alone(finished, tmp_path_fa
             (r / name).symlink_to({"victim": root / "victim.txt", "outside": root / "outside"}.get(what, what))
     _guarded(["report", str(r)], root, None)
     assert list((root / "outside").iterdir()) == []
+
+
+@pytest.mark.parametrize("path, value, words", [
+    (("runs", "reference", "wall_time_s"), "fast", "runs.reference.wall_time_s must be of type float | None"),
+    (("runs", "reference", "settings"), ["a list"], "runs.reference.settings must be of type dict"),
+    (("stability", "stable_step_s"), "1e-3", "stability must be of type dict[str, float]"),
+    (("comparison", "exudyn", "peak_contact_force_kN", "abs_diff"), "0.1", "comparison.exudyn.peak_contact_force_kN"),
+    (("ratings", "exudyn", "wall_force", "corridor"), {"x": 1}, "ratings.exudyn.wall_force.corridor"),
+    (("scenario", "vehicle", "stiffness"), -1, "scenario is not a valid scenario"),
+    (("seed_claims", 0, "values"), "oops", "holds material crashval did not write"),  # an extension's material
+])
+def test_a_results_json_of_the_wrong_types_is_one_line_and_nothing_written(seed_report, tmp_path, capsys, path, value,
+                                                                           words):
+    import shutil
+
+    folder = shutil.copytree(seed_report, tmp_path / "r")
+    doc = json.loads((folder / "results.json").read_text())
+    where = doc
+    for key in path[:-1]:
+        where = where[key]
+    where[path[-1]] = value
+    (folder / "results.json").write_text(json.dumps(doc))
+    before = _snapshot(*folder.iterdir())
+    capsys.readouterr()
+    assert main(["report", str(folder)]) == 2
+    assert words in _one_line(capsys.readouterr().err)
+    assert _snapshot(*folder.iterdir()) == before

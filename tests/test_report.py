@@ -154,7 +154,8 @@ def _damaged(doc, how):
 
 @pytest.mark.parametrize("how, words", [
     ("a list", "the document must be a JSON object"), ("no comparison", "comparison must map"),
-    ("no runs", "runs must hold the reference's run"), ("a metric that is text", "runs.exudyn.metrics must map"),
+    ("no runs", "runs must hold the reference's run"),
+    ("a metric that is text", "runs.exudyn.metrics must be of type dict[str, float | None]"),
     ("an unknown status", "runs.exudyn.status must be one of"), ("a truncated npz", "BadZipFile"),
 ])
 def test_report_of_a_damaged_run_folder_names_what_is_wrong_and_writes_nothing(seed_report, tmp_path, refused,

@@ -30,6 +30,7 @@ from .. import extensions
 from ..publish import publish
 from ..render import report, summary
 from ..status import Status
+from . import shapes
 
 SCHEMA_VERSION = 2
 TRAJECTORIES = "trajectories.npz"
@@ -111,7 +112,9 @@ class Rating:
 
 
 def _check_document(doc: Any, path: Path) -> None:
-    """ModelError naming the file and the field where a results.json is not one."""
+    """ModelError naming the file and the field where a results.json is not one: each
+    field of the typed results of the type it declares (shapes.mismatch), the scenario a
+    valid one."""
     def bad(field: str, why: str) -> None:
         raise ModelError("results_dir", f"{path}: {field} {why}")
 
@@ -124,13 +127,26 @@ def _check_document(doc: Any, path: Path) -> None:
     for name, run in runs.items():
         if not isinstance(run, dict) or run.get("status") not in statuses:
             bad(f"runs.{name}.status", f"must be one of {', '.join(sorted(statuses))}")
-        metrics = run.get("metrics", {})
-        if not isinstance(metrics, dict) or any(v is not None and (isinstance(v, bool) or not isinstance(v, (int, float)))
-                                                for v in metrics.values()):
-            bad(f"runs.{name}.metrics", "must map metric names to numbers or null")
-    comparison = doc.get("comparison")
-    if not isinstance(comparison, dict) or not set(comparison) <= set(runs):
-        bad("comparison", "must map names of its runs to their metric comparisons")
+        if problem := shapes.mismatch(Run, run, skip=("trajectory",)):
+            bad(f"runs.{name}.{problem.split(':')[0]}", f"must be of type {problem.split(': ', 1)[1]}")
+    for key, hint in (("comparison", MetricComparison), ("ratings", Rating)):
+        table = doc.get(key, {} if key == "ratings" else None)  # ratings came with schema 2
+        if not isinstance(table, dict) or not set(table) <= set(runs):
+            bad(key, f"must map names of its runs to their {hint.__name__} entries")
+        for name, entries in table.items():
+            for entry, value in (entries.items() if isinstance(entries, dict) else [("", None)]):
+                if not isinstance(value, dict) or (problem := shapes.mismatch(hint, value)):
+                    field = f"{key}.{name}.{entry}" + (f".{problem.split(':')[0]}" if isinstance(value, dict) else "")
+                    bad(field, f"is not one of crashval's {hint.__name__} entries"
+                        + (f" (type {problem.split(': ', 1)[1]})" if isinstance(value, dict) else ""))
+    if problem := shapes.mismatch(Results, doc, skip=("runs", "comparison", "ratings", "extensions")):
+        bad(problem.split(":")[0], f"must be of type {problem.split(': ', 1)[1]}")
+    try:
+        from_dict(doc["scenario"], str(doc["scenario"].get("name", "scenario")))
+    except (KeyError, AttributeError):
+        bad("scenario", "must be a scenario table")
+    except ModelError as exc:
+        bad("scenario", f"is not a valid scenario ({exc})")
 
 
 def _run_dict(run: Run) -> dict[str, Any]:
@@ -264,7 +280,13 @@ class Results:
         report there whole; return its path."""
         # Asked of this very run folder: one an older crashval wrote has no manifest, and its
         # files are then left as they are while the report's are renamed in (publish's force).
-        publish(folder, {"report": lambda staging: self._report(staging, lead_html, baseline)}, force=True)
+        try:
+            publish(folder, {"report": lambda staging: self._report(staging, lead_html, baseline)}, force=True)
+        except (TypeError, ValueError, KeyError, AttributeError, IndexError) as exc:
+            # Read back from a file (Results.read checks the typed fields; an extension's
+            # material and a run's settings are the file's word): nothing is written.
+            raise ModelError("results_dir", f"{folder}: results.json holds material crashval did not write "
+                             f"({type(exc).__name__}: {str(exc)[:200]})") from None
         return Path(folder) / "index.html"
 
     def _report(self, folder: Path, lead_html: str, baseline: dict[str, Any] | None) -> None:
