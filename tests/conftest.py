@@ -34,7 +34,7 @@ duration = 0.02
 step = 1.0e-5
 """
 # Three masses, a gap, 20 ms: every feature the seed has, small enough to run every variant.
-SMALL = reference.load_text("""
+SMALL_TEXT = """
 [vehicle]
 masses = [300.0, 200.0, 500.0]
 length = 2.0
@@ -48,7 +48,8 @@ gap = 0.01
 [time]
 duration = 0.02
 step = 1.0e-5
-""", default_name="small")
+"""
+SMALL = reference.load_text(SMALL_TEXT, default_name="small")
 SCENARIOS = {"seed": lambda: reference.load_preset("seed"),
              "seed-front": lambda: reference.load_preset("seed-front"),
              "seed-plastic": lambda: reference.load_preset("seed-plastic"),
@@ -87,6 +88,22 @@ def write_scenario(tmp_path):
         path.write_text(body)
         return path
     return write
+
+
+@pytest.fixture(scope="module")
+def served():
+    """The teaching page's server on the seed, on a free port, serving in a thread for a
+    module's tests."""
+    import threading
+
+    from crashval.comparisons.teach import TeachServer
+
+    s = TeachServer(model("seed"), port=0)
+    thread = threading.Thread(target=s.serve, daemon=True)
+    thread.start()
+    yield s
+    s.stop()
+    thread.join(5)
 
 
 @pytest.fixture(scope="session")

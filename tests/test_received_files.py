@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import SMALL_TEXT
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -32,21 +33,7 @@ from crashval.comparisons.manifest import MANIFEST, digest, document, foreign, m
 from crashval.comparisons.publish import publish
 
 CRASHVAL = [sys.executable, "-m", "crashval"]
-SHORT = """
-name = "short"
-[vehicle]
-masses = [300.0, 200.0, 500.0]
-length = 2.0
-stiffness = 4.0e5
-damping = 200.0
-[impact]
-speed = 10.0
-[wall]
-stiffness = 2.0e6
-[time]
-duration = 0.002
-step = 1.0e-5
-"""
+SHORT = 'name = "short"\n' + SMALL_TEXT.replace("gap = 0.01\n", "").replace("duration = 0.02", "duration = 0.002")
 # A program that, if it ever runs, leaves PWNED_<name> in the folder it was started in.
 EVIL = '[engines.evil]\ncommand = ["sh", "-c", "touch PWNED_evil; exit 1", "{input}", "{output}"]\n'
 

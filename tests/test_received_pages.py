@@ -20,6 +20,7 @@ from itertools import count
 from pathlib import Path
 
 import pytest
+from conftest import SMALL_TEXT
 from hypothesis import given
 from hypothesis import strategies as st
 
@@ -206,7 +207,8 @@ def _html_of(doc: dict, trajectories: dict) -> str:
     results = Results.from_dict(doc, trajectories)
     with tempfile.TemporaryDirectory() as folder:
         sections = [ext.section for ext in extensions.EXTENSIONS if ext.present(results.extensions)]
-        return report.build(results, Path(folder), sections=sections).read_text()
+        with open(report.build(results, Path(folder), sections=sections), newline="") as f:  # a \r stays a \r
+            return f.read()
 
 
 def _numbered(texts):
@@ -243,23 +245,7 @@ def test_any_text_in_results_json_is_text_on_the_report(received, run_folder, dr
     assert ("td", hostile["ratings"]["exudyn"]["wall_force"]["grade"]) in got.texts
 
 
-SMALL = """
-name = {name}
-description = {description}
-[vehicle]
-masses = [300.0, 200.0, 500.0]
-length = 2.0
-stiffness = 4.0e5
-damping = 200.0
-[impact]
-speed = 10.0
-[wall]
-stiffness = 2.0e6
-gap = 0.01
-[time]
-duration = 0.02
-step = 1.0e-5
-"""
+SMALL = "name = {name}\ndescription = {description}\n" + SMALL_TEXT
 
 
 def _quiet(argv: list[str]) -> int:

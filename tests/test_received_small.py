@@ -11,26 +11,13 @@ import sqlite3
 from pathlib import Path
 
 import pytest
+from conftest import SMALL_TEXT
 
 from crashval import engines, reference
 from crashval.cli import main
 from crashval.comparisons.validation import fit
 
-SMALL = """
-name = "small"
-[vehicle]
-masses = [300.0, 200.0, 500.0]
-length = 2.0
-stiffness = 4.0e5
-damping = 200.0
-[impact]
-speed = 10.0
-[wall]
-stiffness = 2.0e6
-[time]
-duration = 0.02
-step = 1.0e-5
-"""
+SMALL = 'name = "small"\n' + SMALL_TEXT.replace("gap = 0.01\n", "")
 ONE_MASS = """
 name = "one"
 [vehicle]

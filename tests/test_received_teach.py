@@ -24,16 +24,6 @@ from crashval.reference import ModelError
 QUICK = {"step": "1e-4", "method": "newmark"}  # a run of milliseconds
 
 
-@pytest.fixture(scope="module")
-def served():
-    s = TeachServer(model("seed"), port=0)
-    thread = threading.Thread(target=s.serve, daemon=True)
-    thread.start()
-    yield s
-    s.stop()
-    thread.join(5)
-
-
 @pytest.fixture
 def runs(served, monkeypatch):
     """The controls of every run `served` makes during the test."""

@@ -4,7 +4,6 @@ import json
 import signal
 import subprocess
 import sys
-import threading
 import time
 import urllib.error
 import urllib.parse
@@ -15,17 +14,11 @@ from conftest import model
 from test_browser import ARTIFACTS, _browser, watched_page
 
 from crashval import reference
-from crashval.comparisons.teach import TeachServer
 
 
 @pytest.fixture(scope="module")
-def server():
-    s = TeachServer(model("seed"), port=0)
-    thread = threading.Thread(target=s.serve, daemon=True)
-    thread.start()
-    yield s
-    s.stop()
-    thread.join(5)
+def server(served):
+    return served
 
 
 def _run(server, query: str) -> tuple[int, dict]:
