@@ -16,6 +16,9 @@ from .manifest import MANIFEST, foreign
 __all__ = ["MANIFEST", "REPORTS", "check_out", "default_out", "output_file", "output_folder", "safe_name"]
 
 REPORTS = Path("reports")  # every command's default output root
+# An output's name, in bytes: a file system's 255 less what a staging name adds to it
+# (.NAME.crashval-PID-XXXXXXXX-old-), so a name that fits is never refused after the work.
+MAX_NAME_BYTES = 200
 
 
 def safe_name(name: str) -> str:
@@ -38,6 +41,7 @@ def output_folder(given: str | Path | None, default: Path, option: str = "--out"
     if given == "":
         raise ModelError(option, "give a folder name (leave the option out for the default)")
     out = Path(given) if given else default
+    _check_name(out, option)
     if (link := _nowhere(out)) is not None:
         raise ModelError(option, f"{out}: {link} is a symbolic link that leads nowhere (a loop or a missing target)")
     if out.exists() and not out.is_dir():
@@ -69,6 +73,7 @@ def output_file(given: str | Path | None, option: str, special: bool = True) -> 
     where = path.absolute().parent
     if given == "" or path.is_dir():
         raise ModelError(option, f"{given!r} is a folder; give a file name")
+    _check_name(path, option)
     if (link := _nowhere(path)) is not None:
         raise ModelError(option, f"{path}: {link} is a symbolic link that leads nowhere (a loop or a missing target)")
     kind = kind_of(path)
@@ -78,6 +83,13 @@ def output_file(given: str | Path | None, option: str, special: bool = True) -> 
     if not where.is_dir() or not os.access(where, os.W_OK | os.X_OK):
         raise ModelError(option, f"{path}: the folder {where} does not exist or is not writable")
     return path
+
+
+def _check_name(path: Path, option: str) -> None:
+    for part in path.parts:
+        if len(os.fsencode(part)) > MAX_NAME_BYTES:
+            raise ModelError(option, f"a name of {len(os.fsencode(part))} bytes ({part[:20]}...); up to "
+                             f"{MAX_NAME_BYTES} a name")
 
 
 def kind_of(path: Path) -> str | None:

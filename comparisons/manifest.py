@@ -9,8 +9,10 @@ entry counts only when it holds up:
   symbolic link on the way could lead out of the folder);
 - the file there is a regular file (not a link, device or FIFO);
 - its content is the one crashval wrote: the SHA-256 the manifest records (`sha256`) for
-  the file, or, for an owner whose file changes after it is written (the sweep's SQLite
-  database, KINDS), the magic bytes of that kind of file.
+  the file; for an owner whose file changes after it is written (the sweep's SQLite
+  database, KINDS), the magic bytes of that kind of file and no other name (hard link) for
+  it, since crashval writes into it; for an entry of a manifest written before crashval
+  recorded hashes, a file not changed since the manifest was.
 
 Anything else in the folder is a foreign file, kept unless the user passes --force (and
 even then never removed). Staging folders a command is writing are crashval's by their
@@ -63,37 +65,54 @@ def digest(path: Path) -> str:
     return h.hexdigest()
 
 
-def _raw(out: Path) -> tuple[dict, dict]:
-    path = Path(out) / MANIFEST
+def _regular(path: Path) -> os.stat_result | None:
     try:
-        if not stat.S_ISREG(os.lstat(path).st_mode) or os.lstat(path).st_size > MAX_MANIFEST_BYTES:
-            return {}, {}
+        found = os.lstat(path)
+    except OSError:
+        return None
+    return found if stat.S_ISREG(found.st_mode) else None
+
+
+def _raw(out: Path) -> tuple[dict, dict | None, int]:
+    """(files, sha256 or None when the manifest records none, its mtime in ns)."""
+    path = Path(out) / MANIFEST
+    found = _regular(path)
+    try:
+        if found is None or found.st_size > MAX_MANIFEST_BYTES:
+            return {}, {}, 0
         doc = json.loads(path.read_bytes())
-        files, hashes = doc["files"], doc.get("sha256", {})
-        return (files, hashes) if isinstance(files, dict) and isinstance(hashes, dict) else ({}, {})
+        files, hashes = doc["files"], doc.get("sha256")
+        if isinstance(files, dict) and (hashes is None or isinstance(hashes, dict)):
+            return files, hashes, found.st_mtime_ns
     except (OSError, ValueError, KeyError, TypeError, AttributeError, RecursionError):
-        return {}, {}
+        pass
+    return {}, {}, 0
 
 
-def _holds(path: Path, owner: str, recorded: object) -> bool:
+def _holds(path: Path, owner: str, recorded: object, hashes: dict | None, written_ns: int) -> bool:
     try:
         if owner in KINDS:
             with open(path, "rb") as f:
-                return f.read(len(KINDS[owner])) == KINDS[owner]
+                return os.fstat(f.fileno()).st_nlink == 1 and f.read(len(KINDS[owner])) == KINDS[owner]
+        if hashes is None:  # a manifest from before the hashes: the file as it was then
+            return os.lstat(path).st_mtime_ns <= written_ns
         return isinstance(recorded, str) and digest(path) == recorded
     except OSError:
         return False
 
 
 def verified(out: Path) -> dict[str, tuple[str, str | None]]:
-    """The manifest's entries that hold up (the module's rules): {name: (owner, sha256 or
-    None for a KINDS owner)}. A missing or unreadable manifest holds none."""
-    files, hashes = _raw(out)
+    """The manifest's entries that hold up (the module's rules): {name: (owner, sha256, or
+    None for a KINDS owner and for a manifest from before the hashes)}. A missing or
+    unreadable manifest holds none."""
+    files, hashes, written_ns = _raw(out)
     entries: dict[str, tuple[str, str | None]] = {}
     for name, owner in files.items():
         path = entry_path(Path(out), name)
-        if path is not None and isinstance(owner, str) and _holds(path, owner, hashes.get(name)):
-            entries[name] = (owner, None if owner in KINDS else hashes[name])
+        if path is not None and isinstance(owner, str) and _holds(path, owner, (hashes or {}).get(name), hashes,
+                                                                  written_ns):
+            recorded = None if owner in KINDS else hashes[name] if hashes is not None else digest(path)
+            entries[name] = (owner, recorded)
     return entries
 
 
@@ -120,14 +139,16 @@ def is_staging(path: Path) -> bool:
 
 
 def files_in(folder: Path) -> set[str]:
-    """Every file below `folder` (links included, not followed), as paths relative to it,
-    less crashval's staging folders."""
+    """Every file below `folder` (links included, not followed) and every empty folder
+    ("NAME/"), as paths relative to it, less crashval's staging folders."""
     found: set[str] = set()
     for root, dirs, names in os.walk(folder):
         dirs[:] = [d for d in dirs if not is_staging(Path(root) / d)]
         base = Path(root).relative_to(folder)
         found.update((base / n).as_posix() for n in names)
         found.update((base / d).as_posix() for d in dirs if os.path.islink(Path(root) / d))
+        if not dirs and not names and base != Path("."):
+            found.add(base.as_posix() + "/")  # a user's empty folder is theirs too
     return found
 
 
@@ -135,5 +156,5 @@ def foreign(out: Path) -> str | None:
     """A file in the folder `out` that is not crashval's (None if there is none)."""
     if not Path(out).is_dir():
         return None
-    ours = set(manifest(out)) | {MANIFEST, MARKER}
+    ours = set(manifest(out)) | {name for name in (MANIFEST, MARKER) if _regular(Path(out) / name)}
     return next((f for f in sorted(files_in(Path(out))) if f not in ours), None)

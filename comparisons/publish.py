@@ -17,6 +17,8 @@ import threading
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
+from crashval.reference import ModelError
+
 from . import interrupts
 from .files import check_out, kind_of
 from .manifest import KINDS, MANIFEST, MARKER, STAGING, digest, document, entry_path, files_in, is_staging, verified
@@ -82,18 +84,20 @@ def _staging(parent: Path, name: str) -> Path:
     return folder
 
 
-def replace_file(path: Path, fill: Callable[[object], object], mode: str = "wb") -> None:
+def replace_file(path: Path, fill: Callable[[object], object], mode: str = "wb", follow: bool = True) -> None:
     """Write one file whole or not at all: `fill(f)` writes into a staging folder beside
     `path`, and the file is then renamed into place. A character device or FIFO at `path`
     (/dev/null, /dev/stdout, a pipe) is written into instead, never replaced; a link to a
-    regular file replaces the file it names, and the link stays."""
+    regular file replaces the file it names, and the link stays. Not `follow` (a file of
+    crashval's own, such as a manifest, in a folder that may come from anyone): a link
+    there is replaced itself, nothing is written through it."""
     path = Path(path)
-    kind = kind_of(path)
+    kind = kind_of(path) if follow or not path.is_symlink() else None
     if kind in ("character device", "FIFO"):
         return _write_into(path, fill, mode)
     if kind is not None:
         raise OSError(errno.EINVAL, f"is a {kind}, not a file crashval can write", str(path))
-    if path.is_symlink():
+    if path.is_symlink() and follow:
         path = Path(os.path.realpath(path))
     with held(path):
         remove_stale(path.parent)
@@ -116,8 +120,11 @@ def _write_into(path: Path, fill: Callable[[object], object], mode: str) -> None
             raise OSError(exc.errno, "a FIFO that nothing reads", str(path)) from None
         raise OSError(exc.errno, exc.strerror, str(path)) from None
     os.set_blocking(fd, True)
-    with open(fd, mode) as f:
-        fill(f)
+    try:
+        with open(fd, mode) as f:
+            fill(f)
+    except OSError as exc:  # /dev/full: named by the file the user gave, not "output"
+        raise OSError(exc.errno, exc.strerror, str(path)) from None
 
 
 def write_text(path: str | Path, text: str) -> None:
@@ -146,7 +153,7 @@ def _alive(pid: int) -> bool:
 
 
 def publish(out: str | Path, parts: dict[str, Callable[[Path], object]], force: bool = False,
-            whole: bool = True) -> Path:
+            whole: bool = True, rebuild: bool = False) -> Path:
     """Write an output folder whole: each `parts[owner](staging)` writes its files into a
     staging folder beside `out`; the files of other owners already in `out` are linked in,
     and the staging folder then takes out's place in one atomic exchange (renameat2), so
@@ -156,8 +163,13 @@ def publish(out: str | Path, parts: dict[str, Callable[[Path], object]], force: 
     command stands in and when not `whole` (a folder with a database in use), the new
     files are renamed in one by one and nothing else is touched. Whose files are whose is
     the manifest's claim as checked (manifest.py): a file outside `out`, or one whose
-    content is not what crashval wrote, is never replaced or removed. Returns `out`."""
+    content is not what crashval wrote, is never replaced or removed: renaming in over one is
+    refused before anything moves (ModelError naming `option`), unless `rebuild` (`crashval
+    report`, whose purpose is to replace index.html and its figures by their names). `out`
+    a link to a folder: the folder it names is written. Returns `out`."""
     out = Path(out)
+    if out.is_symlink():  # the link stays a link; what is swapped is the folder it names
+        out = Path(os.path.realpath(out))
     with held(out):
         theirs = check_out(out, force)  # one walk of the folder: the check and the mode both use it
         in_place = out.is_dir() and (not whole or theirs is not None
@@ -181,7 +193,7 @@ def publish(out: str | Path, parts: dict[str, Callable[[Path], object]], force: 
                 os.chmod(path, (0o777 if path.is_dir() else 0o666) & ~umask())  # mkdtemp's 0700 is for no one else
             if in_place:
                 _move_in(staging, out, [f for f, e in old.items() if e[0] in parts and f not in written],
-                         [*written, MANIFEST])
+                         [*written, MANIFEST], set(old) | ({*written} if rebuild else set()))
             else:
                 for f in set(entries) - set(written):
                     _link(out / f, staging / f)
@@ -203,17 +215,25 @@ def claim(out: Path, files: list[str], owner: str) -> None:
     as a database: an owner of manifest.KINDS) in out's manifest."""
     with held(out):
         entries = {**verified(out), **{f: (owner, None if owner in KINDS else digest(Path(out) / f)) for f in files}}
-        write_text(Path(out) / MANIFEST, document(entries))
+        replace_file(Path(out) / MANIFEST, lambda f: f.write(document(entries)), "w", follow=False)
 
 
-def _move_in(staging: Path, out: Path, dropped: list[str], new: list[str]) -> None:
-    for f in new:  # every folder on the way must be a real one, checked before anything moves
+def _move_in(staging: Path, out: Path, dropped: list[str], new: list[str], replaceable: set[str]) -> None:
+    """Rename the `new` files from `staging` into `out` and remove the `dropped` ones; each
+    place checked before anything moves: real folders on the way, and nothing there but a
+    file of `replaceable` (crashval's own), the manifest, or nothing."""
+    for f in new:
         here = out
         for part in f.split("/")[:-1]:
             here = here / part
             if os.path.lexists(here) and not stat.S_ISDIR(os.lstat(here).st_mode):
-                raise OSError(errno.ENOTDIR, "is not a real folder (a link or a file); crashval writes only into "
-                              "real folders", str(here))
+                raise ModelError("--out", f"{here} is not a real folder (a link or a file); crashval writes only into "
+                                 "real folders")
+        target = out / f
+        if os.path.lexists(target) and (stat.S_ISDIR(os.lstat(target).st_mode) or
+                                        (f not in replaceable and f != MANIFEST)):
+            raise ModelError("--out", f"{target} is not crashval's, where it would write {f}; move it aside or give "
+                             "another folder (--force keeps your files, it never replaces them)")
     for f in dropped:
         if (path := entry_path(out, f)) is not None:
             path.unlink()

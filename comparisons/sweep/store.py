@@ -54,10 +54,14 @@ def check_file(path: str | Path, params: list[str] | None = None, meta: dict[str
     number columns, holding `meta`'s sweep if any. Read only, and before anything opens it
     to write: a file that is refused is left as it was, byte for byte."""
     path = Path(path)
+    if path.is_symlink():  # sqlite would write the file it names, wherever that is
+        raise ValueError(f"{path} is a symbolic link; give the database's own path")
     if not path.exists():
         return
     if not path.is_file():  # sqlite would write a -journal beside a device (/dev/null-journal)
         raise ValueError(f"{path} is not a regular file; give a file name")
+    if path.stat().st_nlink > 1:  # another name for it may be outside the folder: written there too
+        raise ValueError(f"{path} has {path.stat().st_nlink} names (hard links); give a database of its own")
     if path.stat().st_size == 0:
         return
     try:

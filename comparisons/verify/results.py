@@ -33,6 +33,7 @@ from ..status import Status
 from . import shapes
 
 SCHEMA_VERSION = 2
+MAX_RUNS = 500  # in one results.json: a run is an engine's variant, and crashval's run makes about ten
 TRAJECTORIES = "trajectories.npz"
 
 
@@ -123,6 +124,8 @@ def _check_document(doc: Any, path: Path) -> None:
     runs = doc.get("runs")
     if not isinstance(runs, dict) or "reference" not in runs:
         bad("runs", "must hold the reference's run")
+    if len(runs) > MAX_RUNS:  # each is drawn: 20,000 of them (2.5 MB) held the report for minutes
+        bad("runs", f"holds {len(runs)} runs; up to {MAX_RUNS}")
     statuses = {s.value for s in Status}
     for name, run in runs.items():
         if not isinstance(run, dict) or run.get("status") not in statuses:
@@ -253,7 +256,7 @@ class Results:
                 results = cls.from_dict(doc, load_trajectories(npz))
         except ModelError:
             raise
-        except (ValueError, KeyError, TypeError, OSError, EOFError, zipfile.BadZipFile) as exc:
+        except (ValueError, KeyError, TypeError, OSError, EOFError, zipfile.BadZipFile, RecursionError) as exc:
             raise ModelError("results_dir", f"{folder} holds an unreadable run ({type(exc).__name__}: {exc})") from None
         missing = [n for n, r in results.runs.items() if r.ok and r.trajectory is None]
         if missing:
@@ -281,7 +284,8 @@ class Results:
         # Asked of this very run folder: one an older crashval wrote has no manifest, and its
         # files are then left as they are while the report's are renamed in (publish's force).
         try:
-            publish(folder, {"report": lambda staging: self._report(staging, lead_html, baseline)}, force=True)
+            publish(folder, {"report": lambda staging: self._report(staging, lead_html, baseline)}, force=True,
+                    rebuild=True)
         except (TypeError, ValueError, KeyError, AttributeError, IndexError) as exc:
             # Read back from a file (Results.read checks the typed fields; an extension's
             # material and a run's settings are the file's word): nothing is written.
