@@ -1,7 +1,14 @@
 """`python -m crashval`: the same command as `crashval`."""
 
+import os
 import sys
 
-from .cli import main
+# `python -m` puts the current folder first on sys.path, so a received folder one stands in
+# would have its modules and entry points (an evil-1.0.dist-info there) imported as if
+# installed; the `crashval` script does not, and neither does this.
+if sys.path and sys.path[0] in ("", os.getcwd()):
+    del sys.path[0]
+
+from .cli import main  # noqa: E402 - after the path is mended
 
 sys.exit(main())

@@ -75,6 +75,7 @@ class Program:
     folder: str = "."
     version: tuple[str, ...] = ()
     shipped: bool = False
+    quote: str = ""  # "octave": the paths go into the command inside '...' (Octave's string: ' doubled)
 
     @property
     def engine(self) -> str:
@@ -136,7 +137,10 @@ def run(model: Model, program: Program) -> Trajectory:
     with tempfile.TemporaryDirectory(prefix="crashval-external-") as tmp:
         source, target = Path(tmp) / "scenario.json", Path(tmp) / "trajectory.csv"
         source.write_text(json.dumps(scenario_json(model), indent=1) + "\n")
-        argv = [arg.replace("{input}", str(source)).replace("{output}", str(target)) for arg in program.command]
+        placed = {k: str(p).replace("'", "''") if program.quote == "octave" else str(p)
+                  for k, p in (("{input}", source), ("{output}", target))}  # a ' in TMPDIR ends no string
+        argv = [arg.replace("{input}", placed["{input}"]).replace("{output}", placed["{output}"])
+                for arg in program.command]
         _call(program, argv)
         if not target.exists():
             raise ProgramFailed(f"external program {program.name!r} exited 0 but wrote no CSV ({{output}})")
@@ -322,6 +326,8 @@ def load(path: str | Path) -> dict[str, Program]:
         table = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ModelError("--engines-file", f"{path}: not TOML ({exc})") from None
+    except RecursionError:
+        raise ModelError("--engines-file", f"{path}: not TOML (nested too deep)") from None
     defined = table.get("engines")
     if not isinstance(defined, dict) or not defined:
         raise ModelError("engines", f"{path}: no [engines.NAME] table")
@@ -386,4 +392,4 @@ OCTAVE_FOLDER = Path(__file__).resolve().parent / "octave"
 # protocol asks).
 OCTAVE = Program("octave", ("octave-cli", "--quiet", "--no-window-system", "--norc", "--eval",
                             "seed_crash('{input}', '{output}')"), timeout_s=600.0, method="seed", folder=str(OCTAVE_FOLDER),
-                 version=("octave-cli", "--version"), shipped=True)
+                 version=("octave-cli", "--version"), shipped=True, quote="octave")
