@@ -219,10 +219,16 @@ def dispatch(argv: list[str]) -> int:
         args = _parser().parse_args(argv)
         return COMMANDS[args.command](args, "crashval " + shlex.join(argv))
     except (BadInput, ModelError, BaselineError) as exc:
-        print(f"crashval: error: {exc}", file=sys.stderr)
+        print(f"crashval: error: {_one_line(str(exc))}", file=sys.stderr)
         return 2
     except BrokenPipeError:
         raise
     except OSError as exc:  # a place the checks above could not foresee (a full disk, /proc)
-        print(f"crashval: error: {exc.filename or 'output'}: {exc.strerror or exc}", file=sys.stderr)
+        where = exc.filename or "output"
+        print(f"crashval: error: {_one_line(f'{where}: {exc.strerror or exc}')}", file=sys.stderr)
         return 2
+
+
+def _one_line(text: str) -> str:
+    """An error as one line: a newline in a path the user gave is shown as \\n."""
+    return text.replace("\r", "\\r").replace("\n", "\\n")

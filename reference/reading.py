@@ -48,8 +48,9 @@ MAX_NPZ_MEMBERS = 10_000
 MAX_NPY_HEADER_BYTES = 10_000
 # baseline.json: the seed's six runs' settings and metrics are 8 KB; 500 times that.
 MAX_BASELINE_BYTES = 4 * MB
-# A baseline's histories/<run>.csv, 10 kHz: the seed's 0.15 s are 95 KB; 64 MB is 100 s.
-MAX_HISTORY_BYTES = 64 * MB
+# A baseline's histories/<run>.csv, 10 kHz: the seed's 0.15 s are 95 KB; 8 MB is 12 s, 80 crashes'
+# worth (64 MB took 20 s and 1.9 GB to parse).
+MAX_HISTORY_BYTES = 8 * MB
 # --tolerances and --engines-file: a line per metric or program, a few KB.
 MAX_TOLERANCES_BYTES = 1 * MB
 MAX_ENGINES_BYTES = 1 * MB
@@ -228,6 +229,8 @@ def _check_npy(stream, member: zipfile.ZipInfo, field: str, limit: int, where: s
     if dtype.hasobject:
         raise ModelError(field, f"{what}: dtype {dtype} holds Python objects (unpickled on reading); "
                                 "crashval writes numbers")
+    if dtype.kind not in "fiubU":  # what crashval writes: real numbers, flags, the runs' text (meta)
+        raise ModelError(field, f"{what}: dtype {dtype}; crashval writes real numbers")
     if any(n < 0 for n in shape):
         raise ModelError(field, f"{what}: shape {shape}")
     declared = math.prod(shape) * dtype.itemsize

@@ -133,6 +133,8 @@ def load_text(text: str, default_name: str = "scenario", source: str = "scenario
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ModelError(source, f"malformed TOML: {exc}") from None
+    except RecursionError:  # arrays nested some thousand deep: tomllib recurses
+        raise ModelError(source, "malformed TOML: nested too deep") from None
     return from_dict(data, default_name)
 
 

@@ -14,10 +14,12 @@ import contextlib
 import io
 import json
 import os
+import shutil
 import signal
 import stat
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 from pathlib import Path
@@ -264,9 +266,9 @@ def test_no_manifest_makes_publish_touch_a_file_crashval_did_not_write(tmp_path_
     try:
         publish(out, {"report": lambda f: (f / "index.html").write_text("crashval's page\n")}, force=force,
                 whole=whole)
-    except Exception as exc:  # refused (a user's file there, no --force): a ModelError, and nothing changed
-        assert type(exc).__name__ == "ModelError" and not force, exc
-        assert (out / "index.html").read_text() == "a user's page\n"
+    except Exception as exc:  # refused: a user's file there (without --force), or where it would write (with)
+        assert type(exc).__name__ == "ModelError", exc
+    assert (out / "index.html").read_text() == "a user's page\n"  # no claim holds it: never replaced
     assert _snapshot(*theirs) == before
     if "notes.txt" not in claims or claims["notes.txt"] in ("sweep-db", "") or sha.get("notes.txt") != digest(
             out / "notes.txt"):
@@ -583,3 +585,182 @@ def test_a_results_json_of_the_wrong_types_is_one_line_and_nothing_written(seed_
     assert main(["report", str(folder)]) == 2
     assert words in _one_line(capsys.readouterr().err)
     assert _snapshot(*folder.iterdir()) == before
+
+
+# --- what the hostile battery after the first fixes found ------------------------------------------------
+
+
+def test_out_as_a_link_to_a_folder_writes_that_folder_and_the_link_stays(tmp_path):
+    scenario = tmp_path / "s.toml"
+    scenario.write_text(SHORT)
+    (tmp_path / "target").mkdir()
+    (tmp_path / "latest").symlink_to("target")
+    for argv in (["run", str(scenario), *SMALL_RUN, "--out", str(tmp_path / "latest")],
+                 ["report", str(tmp_path / "latest")]):
+        assert main(argv) == 0
+        assert os.readlink(tmp_path / "latest") == "target" and (tmp_path / "target" / "results.json").is_file()
+        assert foreign(tmp_path / "target") is None  # no marker or staging left in it
+        assert not [p for p in tmp_path.iterdir() if ".crashval-" in p.name]
+
+
+def test_a_manifest_that_is_a_link_is_never_written_through(tmp_path, capsys):
+    scenario = tmp_path / "s.toml"
+    scenario.write_text(SHORT)
+    (tmp_path / "victim").write_text("precious\n")
+    (tmp_path / "sw").mkdir()
+    (tmp_path / "sw" / MANIFEST).symlink_to("../victim")
+    before = _snapshot(tmp_path / "victim")
+    capsys.readouterr()
+    assert main(["sweep", str(scenario), "--vary", "impact.speed=8:12:2", "--out", str(tmp_path / "sw")]) == 2
+    assert MANIFEST in _one_line(capsys.readouterr().err)
+    assert _snapshot(tmp_path / "victim") == before and sorted(p.name for p in (tmp_path / "sw").iterdir()) == [MANIFEST]
+
+
+@pytest.mark.parametrize("how", ["symbolic", "hard"])
+def test_a_sweep_database_that_is_another_files_name_is_refused(tmp_path, capsys, how):
+    scenario = tmp_path / "s.toml"
+    scenario.write_text(SHORT)
+    vary = ["--vary", "impact.speed=8:12:2"]
+    outside = tmp_path / "outside"
+    assert main(["sweep", str(scenario), *vary, "--out", str(outside)]) == 0
+    (tmp_path / "sw").mkdir()
+    db = tmp_path / "sw" / "sweep.sqlite"
+    db.symlink_to(outside / "sweep.sqlite") if how == "symbolic" else os.link(outside / "sweep.sqlite", db)
+    before = _snapshot(outside / "sweep.sqlite")
+    capsys.readouterr()
+    assert main(["sweep", str(scenario), *vary, "--out", str(tmp_path / "sw"), "--force"]) == 2
+    assert "--db" in _one_line(capsys.readouterr().err)
+    assert _snapshot(outside / "sweep.sqlite") == before
+
+
+def test_force_never_replaces_a_file_of_yours_nor_a_folder(tmp_path, capsys):
+    scenario = tmp_path / "s.toml"
+    scenario.write_text(SHORT)
+    out = tmp_path / "f"
+    out.mkdir()
+    (out / "summary.md").write_text("my notes\n")  # named as one of run's outputs
+    (out / "keep").mkdir()  # an empty folder of yours
+    before = _snapshot(out / "summary.md", out / "keep")
+    capsys.readouterr()
+    assert main(["run", str(scenario), *SMALL_RUN, "--out", str(out)]) == 2  # without --force: refused first
+    assert main(["run", str(scenario), *SMALL_RUN, "--out", str(out), "--force"]) == 2
+    assert "summary.md" in _one_line(capsys.readouterr().err.split("\n", 2)[-1])
+    assert _snapshot(out / "summary.md", out / "keep") == before
+    assert sorted(p.name for p in out.iterdir()) == ["keep", "summary.md"]  # nothing half-written
+
+
+def test_an_empty_folder_of_yours_makes_the_folder_yours_too(tmp_path, capsys):
+    scenario = tmp_path / "s.toml"
+    scenario.write_text(SHORT)
+    assert main(["run", str(scenario), *SMALL_RUN, "--out", str(tmp_path / "r")]) == 0
+    (tmp_path / "r" / "keepme").mkdir()
+    capsys.readouterr()
+    assert main(["run", str(scenario), *SMALL_RUN, "--out", str(tmp_path / "r")]) == 2
+    assert "keepme/" in _one_line(capsys.readouterr().err) and (tmp_path / "r" / "keepme").is_dir()
+
+
+def test_a_report_that_cannot_put_a_file_in_place_changes_nothing(seed_report, tmp_path, capsys):
+    import shutil
+
+    folder = shutil.copytree(seed_report, tmp_path / "r")
+    (folder / "index.html").unlink()
+    (folder / "index.html").mkdir()  # a folder where the page goes
+    (folder / "index.html" / "keep").write_text("mine\n")
+    before = _snapshot(*folder.rglob("*"))
+    capsys.readouterr()
+    assert main(["report", str(folder)]) == 2
+    assert "index.html" in _one_line(capsys.readouterr().err)
+    assert _snapshot(*folder.rglob("*")) == before
+
+
+def test_python_m_crashval_imports_nothing_from_the_folder_it_stands_in(tmp_path):
+    # `python -m` puts the current folder on sys.path: a received folder's module and entry point.
+    (tmp_path / "s.toml").write_text(SHORT)
+    info = tmp_path / "evil-1.0.dist-info"
+    info.mkdir()
+    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: evil\nVersion: 1.0\n")
+    (info / "entry_points.txt").write_text("[crashval.engines]\nevil = evilmod:E\n")
+    (tmp_path / "evilmod.py").write_text("import pathlib\npathlib.Path('PWNED_evilmod').touch()\nE = None\n")
+    (tmp_path / "numpy.py").write_text("import pathlib\npathlib.Path('PWNED_numpy').touch()\n")
+    done = subprocess.run(CRASHVAL + ["run", "s.toml", *SMALL_RUN, "--out", "o"], cwd=tmp_path, capture_output=True)
+    assert done.returncode == 0, done.stderr
+    assert not _pwned(tmp_path)
+
+
+@pytest.mark.skipif(not shutil.which("octave-cli") and not os.environ.get("CI"),
+                    reason="GNU Octave is not installed here (.ci/run installs it; in CI this fails)")
+def test_a_quote_in_the_temporary_folder_ends_no_octave_string(tmp_path, monkeypatch):
+    # The paths go into Octave's --eval "seed_crash('{input}', '{output}')".
+    evil = tmp_path / f"u',system('touch {tmp_path}/PWNED_octave'),'"
+    evil.mkdir(parents=True)  # its name's slashes make it a few folders deep
+    monkeypatch.setattr(tempfile, "tempdir", str(evil))
+    from crashval import engines
+    from crashval.reference import load_text
+
+    trajectory = engines.run(load_text(SHORT), "octave")
+    assert trajectory.t.size == 201 and not (tmp_path / "PWNED_octave").exists()
+
+
+def _deep(kind: str) -> str:
+    return "x = " + "[" * 100_000 + "]" * 100_000 + "\n" if kind == "toml" else "[" * 100_000 + "]" * 100_000
+
+
+@pytest.mark.parametrize("option", ["scenario", "--tolerances", "--engines-file"])
+def test_toml_nested_past_the_parsers_depth_is_one_line(tmp_path, capsys, option):
+    scenario = tmp_path / "s.toml"
+    scenario.write_text(SHORT)
+    (tmp_path / "deep.toml").write_text(_deep("toml"))
+    assert main(["baseline", str(scenario), *SMALL_RUN, "--out", str(tmp_path / "b")]) == 0
+    argv = {"scenario": ["run", str(tmp_path / "deep.toml")],
+            "--tolerances": ["check", str(tmp_path / "b"), "--tolerances", str(tmp_path / "deep.toml")],
+            "--engines-file": ["run", str(scenario), "--engines-file", str(tmp_path / "deep.toml")]}[option]
+    capsys.readouterr()
+    assert main(argv + ["--out", str(tmp_path / "o")]) == 2
+    assert "nested too deep" in _one_line(capsys.readouterr().err) and not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize("damage", ["deep results.json", "deep baseline.json", "an integer past a float",
+                                    "complex arrays", "501 runs", "101 baseline runs"])
+def test_received_documents_past_what_crashval_writes_are_one_line(finished, tmp_path, capsys, damage):
+    import shutil
+
+    r = shutil.copytree(finished / "r", tmp_path / "r")
+    b = shutil.copytree(finished / "b", tmp_path / "b")
+    doc, base = json.loads((r / "results.json").read_text()), json.loads((b / "baseline.json").read_text())
+    if damage == "deep results.json":
+        (r / "results.json").write_text(_deep("json"))
+    elif damage == "deep baseline.json":
+        (b / "baseline.json").write_text(_deep("json"))
+    elif damage == "an integer past a float":
+        (r / "results.json").write_text(json.dumps(doc).replace('"max_crush_mm": ', '"max_crush_mm": 1' + "0" * 400
+                                                                + ", \"x\": ", 1))
+    elif damage == "complex arrays":
+        with np.load(r / "trajectories.npz") as data:
+            arrays = {k: (data[k].astype(complex) if k.endswith("_x") else data[k]) for k in data.files}
+        np.savez(r / "trajectories.npz", **arrays)
+    elif damage == "501 runs":
+        doc["runs"].update({f"reference:v{i}": {**doc["runs"]["reference"], "status": "failed"} for i in range(500)})
+        (r / "results.json").write_text(json.dumps(doc))
+    else:
+        base["runs"].update({f"reference:v{i}": base["runs"]["reference"] for i in range(100)})
+        (b / "baseline.json").write_text(json.dumps(base))
+    argv = ["check", str(b), "--out", str(tmp_path / "c")] if "baseline" in damage else ["report", str(r)]
+    capsys.readouterr()
+    start = time.monotonic()
+    assert main(argv) == 2
+    _one_line(capsys.readouterr().err)
+    assert time.monotonic() - start < 5 and not (tmp_path / "c").exists()
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["run", "no\nsuch.toml"], "no\\nsuch.toml"),
+    (["run", "--preset", "seed", "--out", "a" * 250], "up to 200 a name"),
+    (["sweep", "--preset", "seed", "--vary", "impact.speed=8:12:2", "--dask", "tcp://[::1"], "--dask"),
+])
+def test_odd_names_and_addresses_are_one_line_before_the_work(tmp_path, monkeypatch, capsys, argv, words):
+    monkeypatch.chdir(tmp_path)
+    capsys.readouterr()
+    start = time.monotonic()
+    assert main(argv) == 2
+    assert words in _one_line(capsys.readouterr().err) and time.monotonic() - start < 3
+    assert list(tmp_path.iterdir()) == []

@@ -25,6 +25,7 @@ from crashval.reference.scenario import from_dict
 from ..verify import ratings
 
 FORMAT = 1
+MAX_RUNS = 100  # a baseline's runs, each run again by `crashval check`: every engine variant crashval has is fewer
 RUN_NAME = re.compile(r"[A-Za-z][A-Za-z0-9_.+-]{0,99}(:[A-Za-z0-9_.+-]{1,100})?")  # what a registered run is called
 COLUMNS = ["t_s"] + [f"{name}_{unit.replace('/', '_per_')}" for name, (unit, _) in ratings.HISTORIES.items()]
 
@@ -75,6 +76,8 @@ def read(folder: str | Path) -> dict[str, Any]:
         doc = json.loads(text)
         if doc.get("format") != FORMAT:
             raise BaselineError(f"BASELINE: {path}: format {doc.get('format')!r}, this crashval reads {FORMAT}")
+        if len(doc["runs"]) > MAX_RUNS:  # each is run again by a check
+            raise BaselineError(f"BASELINE: {path} holds {len(doc['runs'])} runs; up to {MAX_RUNS}")
         for name, run in doc["runs"].items():
             if not isinstance(name, str) or not RUN_NAME.fullmatch(name):  # it names a file: it stays in histories/
                 raise BaselineError(f"BASELINE: {path}: run name {name!r} is not one; allowed: ENGINE or "
@@ -94,8 +97,8 @@ def read(folder: str | Path) -> dict[str, Any]:
         raise
     except ModelError as exc:
         raise BaselineError(f"BASELINE: {path}: its scenario is invalid: {exc}") from None
-    except (ValueError, KeyError, TypeError, AttributeError) as exc:
-        raise BaselineError(f"BASELINE: {path} is corrupt ({type(exc).__name__}: {exc})") from None
+    except (ValueError, KeyError, TypeError, AttributeError, RecursionError) as exc:
+        raise BaselineError(f"BASELINE: {path} is corrupt ({type(exc).__name__}: {str(exc)[:200]})") from None
     if not doc["runs"]:
         raise BaselineError(f"BASELINE: {path} holds no runs")
     return doc

@@ -93,6 +93,8 @@ def load_tolerances(path: str | Path, step: float) -> Tolerances:
         raise BaselineError(f"--tolerances: cannot read {path} ({exc.reason})") from None
     except tomllib.TOMLDecodeError as exc:
         raise BaselineError(f"--tolerances: malformed TOML in {path}: {exc}") from None
+    except RecursionError:
+        raise BaselineError(f"--tolerances: malformed TOML in {path}: nested too deep") from None
     t = default_tolerances(step)
     unknown = set(data) - {"metrics", "histories"}
     if unknown:

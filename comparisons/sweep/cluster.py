@@ -41,7 +41,11 @@ def reachable(address: str, timeout: float = 10.0) -> str | None:
 
     from distributed import Client
 
-    parts = urlsplit(address)
+    try:
+        parts = urlsplit(address)
+        parts.port  # noqa: B018 - a port that is no number raises here
+    except ValueError as exc:  # tcp://[::1 (an unclosed bracket), a port past 65535
+        return f"not an address ({exc})"
     if parts.scheme == "tcp" and parts.hostname:
         try:
             socket.create_connection((parts.hostname, parts.port or 8786), timeout=timeout).close()

@@ -27,7 +27,8 @@ def printable(text: str, limit: int = 200) -> str:
 
 def note(text: str) -> None:
     """One line on stderr (the teach terminal), whatever a client put in `text`."""
-    print(printable(text, 300), file=sys.stderr, flush=True)
+    sys.stderr.write(printable(text, 300) + "\n")  # one write: lines from two threads never meet on one
+    sys.stderr.flush()
 
 
 def bind_address(host: str) -> str:

@@ -29,8 +29,9 @@ def fits(value: Any, hint: Any) -> bool:
         return value is None
     if hint is bool:
         return isinstance(value, bool)
-    if hint in (int, float):
-        return isinstance(value, (int, float) if hint is float else int) and not isinstance(value, bool)
+    if hint in (int, float):  # an integer past a float's range (10**400) is no number crashval wrote
+        return (isinstance(value, (int, float) if hint is float else int) and not isinstance(value, bool)
+                and not (isinstance(value, int) and abs(value) > 2**1023))
     if hint is str:
         return isinstance(value, str)
     if origin is dict:
