@@ -181,6 +181,10 @@ COMMANDS = {  # each writes `out` first, then again over the planted folder
     "sweep": (["sweep", "{s}", "--vary", "impact.speed=8:12:2", "--out", "{o}"],  # resumed: no --force asked
               ["sweep", "{s}", "--vary", "impact.speed=8:12:2", "--out", "{o}"]),
     "check": (["run", "{s}", *SMALL_RUN, "--out", "{o}"], ["check", "{b}", "--out", "{o}", "--force"]),
+    "converge": (["converge", "{s}", "--runs", "reference", "--out", "{o}"],
+                 ["converge", "{s}", "--runs", "reference", "--out", "{o}", "--force"]),
+    "validate": (["validate", "nhtsa-10146", "--preset", "camry-2018-ncap", "--out", "{o}"],
+                 ["validate", "nhtsa-10146", "--preset", "camry-2018-ncap", "--out", "{o}", "--force"]),
 }
 
 
