@@ -23,8 +23,10 @@ def _handler(signum, frame):
 
 
 @contextlib.contextmanager
-def guard():
-    """Within: SIGINT is recorded as well as raised (main thread only; restored after);
+def guard(last: bool = False):
+    """Within: SIGINT is recorded as well as raised (main thread only; restored after, or,
+    when `last`, the process's own command, ignored after: what remains is the interpreter's
+    exit, and a Ctrl-C there would end the process by the signal, exit -2, with no word);
     leaving normally after a swallowed Ctrl-C raises it. A SIGINT the command was started
     ignoring (a shell's background job: `crashval run &`) stays ignored. The record is
     cleared on the way out, so nothing after the command sees it."""
@@ -36,7 +38,7 @@ def guard():
     try:
         yield
     finally:
-        signal.signal(signal.SIGINT, previous)
+        signal.signal(signal.SIGINT, signal.SIG_IGN if last else previous)
         interrupted = _INTERRUPTED.is_set()
         _INTERRUPTED.clear()
     if interrupted:

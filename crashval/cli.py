@@ -56,13 +56,14 @@ class _Printable(io.TextIOBase):
 def main(argv: list[str] | None = None) -> int:
     """The command: its exit code. Everything heavy is imported inside the Ctrl-C guard, so
     a Ctrl-C from the first import on is "crashval: interrupted" and 130."""
+    last = argv is None  # the process's own command (not a call from Python): nothing follows it
     argv = sys.argv[1:] if argv is None else list(argv)
     streams = sys.stdout, sys.stderr
     sys.stdout, sys.stderr = _Printable(sys.stdout), _Printable(sys.stderr)
     try:
         from crashval.comparisons import interrupts  # the standard library alone
 
-        with interrupts.guard():  # a Ctrl-C ends the command even if a finalizer swallowed it
+        with interrupts.guard(last):  # a Ctrl-C ends the command even if a finalizer swallowed it
             from crashval import cli_commands  # numpy, numba, the engines
 
             return cli_commands.dispatch(argv)

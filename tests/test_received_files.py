@@ -422,20 +422,43 @@ def test_control_characters_never_reach_the_terminal(tmp_path, capsys):
 
 @pytest.mark.slow
 def test_ctrl_c_at_any_moment_is_one_line_and_130(tmp_path):
-    # From 0.1 s on, while Python is still importing numpy and numba, to the report's rendering.
+    # From 0.1 s on, while Python is still importing numpy and numba, to the report's rendering
+    # and past the command's end (a Ctrl-C during the interpreter's exit ended it by the signal,
+    # exit -2, with no word: a finished command now exits with its own code).
     rng = np.random.default_rng(27)
     moments = [0.1, 0.15, 0.25, *rng.uniform(0.3, 4.0, 5)]
+    outcomes = []
     for i, at in enumerate(moments):
         proc = subprocess.Popen(CRASHVAL + ["run", "--preset", "seed", "--engines", "reference", "--out",
                                             str(tmp_path / f"o{i}")], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
         time.sleep(at)
         proc.send_signal(signal.SIGINT)
-        _, err = proc.communicate(timeout=60)
+        out, err = proc.communicate(timeout=60)
         text = err.decode()
-        assert proc.returncode == 130, (at, text)
-        assert text.strip().splitlines()[-1] == "crashval: interrupted" and text.count("interrupted") == 1, (at, text)
         assert "Traceback" not in text and "Exception ignored" not in text, (at, text)
-        assert not (tmp_path / f"o{i}").exists() or foreign(tmp_path / f"o{i}") is None  # whole or nothing
+        if proc.returncode == 0:  # it had finished: whole, and said so
+            assert b"Wrote " in out and "interrupted" not in text, (at, text)
+            assert foreign(tmp_path / f"o{i}") is None and (tmp_path / f"o{i}" / "index.html").is_file()
+        else:
+            assert proc.returncode == 130, (at, proc.returncode, text)
+            assert text.strip().splitlines()[-1] == "crashval: interrupted" and text.count("interrupted") == 1, text
+            assert not (tmp_path / f"o{i}").exists() or foreign(tmp_path / f"o{i}") is None  # whole or nothing
+        outcomes.append(proc.returncode)
+    assert outcomes.count(130) >= 5, outcomes  # not vacuous: most were interrupted
+
+
+def test_a_ctrl_c_after_the_command_is_done_ends_nothing():
+    # What CI caught: a SIGINT while the interpreter exits, after main returned, killed the
+    # process by the signal (exit -2, no word). The command's own main leaves it ignored.
+    code = ("import os, signal, sys, time\n"
+            "sys.argv = ['crashval', 'presets']\n"
+            "from crashval.cli import main\n"
+            "code = main()\n"
+            "os.kill(os.getpid(), signal.SIGINT)\n"
+            "time.sleep(0.2)\n"
+            "print('exit', code)\n")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0 and done.stdout.strip().endswith("exit 0") and not done.stderr, done
 
 
 def _whole_run_folder(out: Path) -> str:
