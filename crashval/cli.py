@@ -69,6 +69,10 @@ def main(argv: list[str] | None = None) -> int:
             return cli_commands.dispatch(argv)
     except KeyboardInterrupt:  # Ctrl-C: what was written is whole (files are renamed into place)
         print("crashval: interrupted", file=sys.stderr)
+        if last:  # nothing of the command is left to finish: the interpreter's exit is skipped, where a
+            sys.stdout.flush()  # pending interrupt could still end the process by the signal (exit -2)
+            sys.stderr.flush()
+            os._exit(130)
         return 130
     except BrokenPipeError:  # the reader left (`crashval presets | head`): no traceback
         os.dup2(os.open(os.devnull, os.O_WRONLY), streams[0].fileno())
