@@ -9,7 +9,7 @@ import stat
 import tempfile
 from pathlib import Path
 
-from crashval.reference import ModelError
+from crashval.reference import ModelError, reading
 
 from .manifest import MANIFEST, foreign
 
@@ -41,9 +41,7 @@ def output_folder(given: str | Path | None, default: Path, option: str = "--out"
     if given == "":
         raise ModelError(option, "give a folder name (leave the option out for the default)")
     out = Path(given) if given else default
-    _check_name(out, option)
-    if (link := _nowhere(out)) is not None:
-        raise ModelError(option, f"{out}: {link} is a symbolic link that leads nowhere (a loop or a missing target)")
+    _check_path(out, option)
     if out.exists() and not out.is_dir():
         raise ModelError(option, f"{out} exists and is not a folder")
     if out.is_dir() and (not os.access(out, os.W_OK | os.X_OK) or not out.stat().st_mode & stat.S_IWUSR):
@@ -73,35 +71,38 @@ def output_file(given: str | Path | None, option: str, special: bool = True) -> 
     where = path.absolute().parent
     if given == "" or path.is_dir():
         raise ModelError(option, f"{given!r} is a folder; give a file name")
-    _check_name(path, option)
-    if (link := _nowhere(path)) is not None:
-        raise ModelError(option, f"{path}: {link} is a symbolic link that leads nowhere (a loop or a missing target)")
+    _check_path(path, option)
     kind = kind_of(path)
-    if kind is not None and not (special and kind in ("character device", "FIFO")):
-        raise ModelError(option, f"{path} is a {kind}; give a regular file's name"
+    if kind is not None and not (special and kind in WRITTEN_INTO):
+        raise ModelError(option, f"{path} is {kind}; give a regular file's name"
                          + (" (or a character device or FIFO, written into)" if special else ""))
     if not where.is_dir() or not os.access(where, os.W_OK | os.X_OK):
         raise ModelError(option, f"{path}: the folder {where} does not exist or is not writable")
     return path
 
 
-def _check_name(path: Path, option: str) -> None:
+def _check_path(path: Path, option: str) -> None:
+    """ModelError naming `option` for what would fail only after the work: a name too long
+    for a staging name beside it, a link on the way that leads nowhere."""
     for part in path.parts:
         if len(os.fsencode(part)) > MAX_NAME_BYTES:
             raise ModelError(option, f"a name of {len(os.fsencode(part))} bytes ({part[:20]}...); up to "
                              f"{MAX_NAME_BYTES} a name")
+    if (link := _nowhere(path)) is not None:
+        raise ModelError(option, f"{path}: {link} is a symbolic link that leads nowhere (a loop or a missing target)")
+
+
+WRITTEN_INTO = ("a character device", "a FIFO")  # an output of these kinds is written into, never replaced
 
 
 def kind_of(path: Path) -> str | None:
-    """What `path` (links followed) is when it exists and is not a regular file: "character
-    device", "FIFO", "block device", "socket"; None for a regular file or nothing there."""
+    """What `path` (links followed) is when it exists and is neither a regular file nor a
+    folder, in reading.kind's words ("a FIFO", ...); None otherwise (or nothing there)."""
     try:
         mode = os.stat(path).st_mode
     except OSError:
         return None
-    kinds = [(stat.S_ISCHR, "character device"), (stat.S_ISFIFO, "FIFO"), (stat.S_ISBLK, "block device"),
-             (stat.S_ISSOCK, "socket")]
-    return next((name for test, name in kinds if test(mode)), None)
+    return None if stat.S_ISDIR(mode) else reading.kind(mode)
 
 
 def default_out(name: str, prefix: str = "", suffix: str = "", under: Path = REPORTS) -> Path:

@@ -20,7 +20,7 @@ from pathlib import Path
 from crashval.reference import ModelError
 
 from . import interrupts
-from .files import check_out, kind_of
+from .files import WRITTEN_INTO, check_out, kind_of
 from .manifest import KINDS, MANIFEST, MARKER, STAGING, digest, document, entry_path, files_in, is_staging, verified
 
 
@@ -93,10 +93,10 @@ def replace_file(path: Path, fill: Callable[[object], object], mode: str = "wb",
     there is replaced itself, nothing is written through it."""
     path = Path(path)
     kind = kind_of(path) if follow or not path.is_symlink() else None
-    if kind in ("character device", "FIFO"):
+    if kind in WRITTEN_INTO:
         return _write_into(path, fill, mode)
     if kind is not None:
-        raise OSError(errno.EINVAL, f"is a {kind}, not a file crashval can write", str(path))
+        raise OSError(errno.EINVAL, f"is {kind}, not a file crashval can write", str(path))
     if path.is_symlink() and follow:
         path = Path(os.path.realpath(path))
     with held(path):

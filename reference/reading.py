@@ -82,17 +82,18 @@ class Unreadable(ModelError):
         super().__init__(field, f"{path}: {reason}" if errno is not None else f"{path} is {reason}")
 
 
-def _kind(mode: int) -> str | None:
-    """What a file that is not a regular one is; None for a regular file."""
+def kind(mode: int) -> str | None:
+    """What a file that is not a regular one is ("a FIFO", "a character device", ...), by
+    its st_mode; None for a regular file."""
     if stat.S_ISREG(mode):
         return None
     return next((name for test, name in _KINDS if test(mode)), "a special file")
 
 
 def _refuse_kind(path, field: str, mode: int) -> None:
-    kind = _kind(mode)
-    if kind is not None:
-        raise Unreadable(field, path, f"{kind}; give a regular file")
+    found = kind(mode)
+    if found is not None:
+        raise Unreadable(field, path, f"{found}; give a regular file")
 
 
 def _refuse_size(path, field: str, size: int, limit: int, what: str) -> None:
@@ -371,4 +372,4 @@ class _Bounded:
 __all__ = ["MAX_BASELINE_BYTES", "MAX_ENGINES_BYTES", "MAX_HISTORY_BYTES", "MAX_NPY_HEADER_BYTES", "MAX_NPZ_MEMBERS",
            "MAX_PULSE_BYTES", "MAX_RESULTS_BYTES", "MAX_TAR_HEADER_BYTES", "MAX_TEST_BYTES", "MAX_TEST_FILES",
            "MAX_TEST_FILE_BYTES", "MAX_TOLERANCES_BYTES", "MAX_TRAJECTORIES_BYTES", "MAX_XZ_MEMORY", "Unreadable",
-           "check_npz", "open_file", "read_bytes", "read_tar", "read_text"]
+           "check_npz", "kind", "open_file", "read_bytes", "read_tar", "read_text"]

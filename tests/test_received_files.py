@@ -31,7 +31,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from crashval.cli import main
-from crashval.comparisons.manifest import MANIFEST, digest, document, foreign, manifest
+from crashval.comparisons.manifest import MANIFEST, digest, document, foreign, manifest, verified
 from crashval.comparisons.publish import publish
 
 CRASHVAL = [sys.executable, "-m", "crashval"]
@@ -207,13 +207,7 @@ def test_a_received_manifest_never_reaches_outside_its_folder(tmp_path, command,
     assert _snapshot(*map(Path, before)) == before
     kept = manifest(out)
     assert not {"notes.txt", "linked/v.txt", "../victim.txt"} & set(kept)  # the planted claims are not crashval's
-    assert all(digest(out / f) == h for f, (o, h) in _verified(out).items() if h)
-
-
-def _verified(out: Path) -> dict:
-    from crashval.comparisons.manifest import verified
-
-    return verified(out)
+    assert all(digest(out / f) == h for f, (o, h) in verified(out).items() if h)
 
 
 def test_a_received_manifest_in_the_folder_the_command_stands_in(tmp_path, monkeypatch):
