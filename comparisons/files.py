@@ -110,10 +110,10 @@ def default_out(name: str, prefix: str = "", suffix: str = "", under: Path = REP
     return under / f"{prefix}{safe_name(name)}{suffix}"
 
 
-def check_out(out: Path, force: bool = False, option: str = "--out") -> str | None:
+def check_out(out: Path, force: bool = False, option: str = "--out", entries: dict | None = None) -> str | None:
     """ModelError naming `option` if `out` holds a file crashval did not write, unless
-    `force`; else that file (None if there is none)."""
-    theirs = foreign(out)
+    `force`; else that file (None if there is none). `entries`: as manifest.foreign."""
+    theirs = foreign(out, entries)
     if theirs and not force:
         raise ModelError(option, f"{out} holds files crashval did not write ({theirs}, ...); give a new or empty "
                          "folder, or --force to replace only crashval's own files there")

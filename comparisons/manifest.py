@@ -152,9 +152,11 @@ def files_in(folder: Path) -> set[str]:
     return found
 
 
-def foreign(out: Path) -> str | None:
-    """A file in the folder `out` that is not crashval's (None if there is none)."""
+def foreign(out: Path, entries: dict[str, tuple[str, str | None]] | None = None) -> str | None:
+    """A file in the folder `out` that is not crashval's (None if there is none); `entries`,
+    out's verified() if the caller has it already (each check reads every file)."""
     if not Path(out).is_dir():
         return None
-    ours = set(manifest(out)) | {name for name in (MANIFEST, MARKER) if _regular(Path(out) / name)}
+    ours = set(verified(out) if entries is None else entries)
+    ours |= {name for name in (MANIFEST, MARKER) if _regular(Path(out) / name)}
     return next((f for f in sorted(files_in(Path(out))) if f not in ours), None)

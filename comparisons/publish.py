@@ -171,10 +171,10 @@ def publish(out: str | Path, parts: dict[str, Callable[[Path], object]], force: 
     if out.is_symlink():  # the link stays a link; what is swapped is the folder it names
         out = Path(os.path.realpath(out))
     with held(out):
-        theirs = check_out(out, force)  # one walk of the folder: the check and the mode both use it
+        old = verified(out)  # one reading of every file: the check, the mode and the kept entries use it
+        theirs = check_out(out, force, entries=old)
         in_place = out.is_dir() and (not whole or theirs is not None
                                      or Path.cwd().resolve().is_relative_to(out.resolve()))
-        old = verified(out)
         parent = out.absolute().parent
         remove_stale(out if in_place else parent)
         staging = _staging(out if in_place else parent, out.name)
