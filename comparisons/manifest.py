@@ -10,9 +10,11 @@ entry counts only when it holds up:
 - the file there is a regular file (not a link, device or FIFO);
 - its content is the one crashval wrote: the SHA-256 the manifest records (`sha256`) for
   the file; for an owner whose file changes after it is written (the sweep's SQLite
-  database, KINDS), the magic bytes of that kind of file and no other name (hard link) for
-  it, since crashval writes into it; for an entry of a manifest written before crashval
-  recorded hashes, a file not changed since the manifest was.
+  database, KINDS), the magic bytes of that kind of file (or no byte yet) and no other name
+  (hard link) for it, since crashval writes into it; for an entry of a manifest written
+  before crashval recorded hashes, a file not changed since the manifest was;
+- the files SQLite keeps beside such a database (its -wal, -shm and -journal, COMPANIONS)
+  are the database's when it holds up, checked the same way by their own magic bytes.
 
 Anything else in the folder is a foreign file, kept unless the user passes --force (and
 even then never removed). Staging folders a command is writing are crashval's by their
@@ -32,6 +34,14 @@ MANIFEST = ".crashval-manifest.json"
 MARKER = ".crashval-staging"  # inside a staging folder: crashval made it (a name alone is not proof)
 STAGING = re.compile(r"^\..*\.crashval-(\d+)-")  # publish's temporary names: .NAME.crashval-PID-...
 KINDS = {"sweep-db": b"SQLite format 3\x00"}  # owners of a file that changes after it is written
+# SQLite's own files beside a database (sqlite.org/fileformat.html, walformat.html): the
+# write-ahead log (magic 0x377f0682 or 0x377f0683), its shared-memory index (iVersion
+# 3007000 in the machine's byte order, or zeros before it is set up) and the rollback
+# journal. A writer killed at any moment leaves them, and the -wal holds commits the
+# database file does not have yet: they are the database's, kept and moved with it.
+COMPANIONS = {"sweep-db": {"-wal": (b"\x37\x7f\x06\x82", b"\x37\x7f\x06\x83"),
+                           "-shm": ((3007000).to_bytes(4, "little"), (3007000).to_bytes(4, "big"), bytes(4)),
+                           "-journal": (b"\xd9\xd5\x05\xf9", bytes(4))}}
 MAX_MANIFEST_BYTES = 4 << 20  # tens of thousands of entries; a larger one is not crashval's
 _UNSAFE = re.compile(r"[\x00-\x1f\x7f\\]")
 
@@ -92,8 +102,7 @@ def _raw(out: Path) -> tuple[dict, dict | None, int]:
 def _holds(path: Path, owner: str, recorded: object, hashes: dict | None, written_ns: int) -> bool:
     try:
         if owner in KINDS:
-            with open(path, "rb") as f:
-                return os.fstat(f.fileno()).st_nlink == 1 and f.read(len(KINDS[owner])) == KINDS[owner]
+            return _starts(path, (KINDS[owner],))
         if hashes is None:  # a manifest from before the hashes: the file as it was then
             return os.lstat(path).st_mtime_ns <= written_ns
         return isinstance(recorded, str) and digest(path) == recorded
@@ -101,10 +110,32 @@ def _holds(path: Path, owner: str, recorded: object, hashes: dict | None, writte
         return False
 
 
+def _starts(path: Path, magics: tuple[bytes, ...]) -> bool:
+    """Whether the regular file `path`, of one name only, is empty (a writer killed before
+    its first write) or begins with one of `magics`."""
+    with open(path, "rb") as f:
+        head = f.read(max(map(len, magics)))
+        return os.fstat(f.fileno()).st_nlink == 1 and (not head or any(head.startswith(m) for m in magics))
+
+
+def _companions(out: Path, entries: dict[str, tuple[str, str | None]]) -> dict[str, tuple[str, None]]:
+    """The COMPANIONS beside `entries`' databases that hold up, as entries of their owner."""
+    found = {}
+    for name, (owner, _) in entries.items():
+        for end, magics in COMPANIONS.get(owner, {}).items():
+            path = entry_path(Path(out), name + end)
+            try:
+                if path is not None and _starts(path, magics):
+                    found[name + end] = (owner, None)
+            except OSError:
+                pass
+    return found
+
+
 def verified(out: Path) -> dict[str, tuple[str, str | None]]:
-    """The manifest's entries that hold up (the module's rules): {name: (owner, sha256, or
-    None for a KINDS owner and for a manifest from before the hashes)}. A missing or
-    unreadable manifest holds none."""
+    """The manifest's entries that hold up (the module's rules), and the COMPANIONS of its
+    databases: {name: (owner, sha256, or None for a KINDS owner and its companions and for a
+    manifest from before the hashes)}. A missing or unreadable manifest holds none."""
     files, hashes, written_ns = _raw(out)
     entries: dict[str, tuple[str, str | None]] = {}
     for name, owner in files.items():
@@ -113,7 +144,7 @@ def verified(out: Path) -> dict[str, tuple[str, str | None]]:
                                                                   written_ns):
             recorded = None if owner in KINDS else hashes[name] if hashes is not None else digest(path)
             entries[name] = (owner, recorded)
-    return entries
+    return {**entries, **_companions(Path(out), entries)}
 
 
 def manifest(out: Path) -> dict[str, str]:
@@ -122,8 +153,10 @@ def manifest(out: Path) -> dict[str, str]:
 
 
 def document(entries: dict[str, tuple[str, str | None]]) -> str:
-    """The manifest's text for {name: (owner, sha256 or None)}."""
-    names = sorted(entries)
+    """The manifest's text for {name: (owner, sha256 or None)}; a database's COMPANIONS are
+    left out, found beside it at each reading (SQLite makes and removes them)."""
+    names = sorted(n for n, (owner, _) in entries.items() if not any(
+        n.endswith(end) and entries.get(n[:-len(end)], ("",))[0] == owner for end in COMPANIONS.get(owner, {})))
     doc = {"files": {n: entries[n][0] for n in names},
            "sha256": {n: entries[n][1] for n in names if entries[n][1] is not None}}
     return json.dumps(doc, indent=1) + "\n"

@@ -14,6 +14,7 @@ import pytest
 
 from crashval import reference
 from crashval.cli import main
+from crashval.comparisons.manifest import foreign, manifest
 from crashval.comparisons.sweep import chunk, spec
 from crashval.reference import DEFINITIONS, batch
 from crashval.reference.scenario import to_dict
@@ -173,37 +174,71 @@ def _contents(path):
         return (sorted(db.execute("SELECT * FROM sweep")), sorted(db.execute("SELECT * FROM variants")))
 
 
-SWEEP = ["sweep", "--preset", "seed", "--vary", "vehicle.stiffness*=0.5:2:30", "--vary", "impact.speed=8:20:20",
-         "--vary", "vehicle.damping=100:2000:4", "--chunk", "100"]
+SWEEP = ["sweep", "--preset", "seed", "--vary", "vehicle.stiffness=4e5:1.6e6:25", "--vary", "impact.speed=8:20:20",
+         "--vary", "vehicle.damping=100:2000:20"]  # issue 28's: 10,000 variants, 500 a transaction
 
 
 @pytest.mark.slow
-def test_killed_five_times_and_resumed_gives_the_uninterrupted_contents(tmp_path):
+def test_killed_five_times_and_resumed_in_its_own_folder_gives_the_uninterrupted_contents(tmp_path):
     # The acceptance line: SIGKILL at random moments (seeded), five times, then a run to the
-    # end; the file must hold exactly what one uninterrupted run writes.
-    whole, resumed = tmp_path / "whole.sqlite", tmp_path / "resumed.sqlite"
+    # end, each in the same folder with the database where the sweep puts it (OUT/sweep.sqlite,
+    # with SQLite's -wal and -shm beside it after a kill); the file must hold exactly what one
+    # uninterrupted run writes. The moments: from the process's start (before the store
+    # exists, while it is made) and from its first progress line (during commits).
     cmd = [sys.executable, "-m", "crashval"]
     env = dict(os.environ, PYTHONUNBUFFERED="1")
-    out = ["--out", str(tmp_path / "o")]
-    # The uninterrupted run beside the killed ones (its own folder and database; 2 cores).
-    uninterrupted = subprocess.Popen(cmd + SWEEP + ["--out", str(tmp_path / "w"), "--db", str(whole)], env=env,
+    out = tmp_path / "o"
+    # The uninterrupted run beside the killed ones (its own folder; 2 cores).
+    uninterrupted = subprocess.Popen(cmd + SWEEP + ["--out", str(tmp_path / "w")], env=env,
                                      stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     rng = np.random.default_rng(2026)
-    stored = []
-    for _ in range(5):
-        proc = subprocess.Popen(cmd + SWEEP + out + ["--db", str(resumed)], env=env, stdout=subprocess.DEVNULL,
+    stored, left = [], set()
+    for attempt in range(5):
+        proc = subprocess.Popen(cmd + SWEEP + ["--out", str(out)], env=env, stdout=subprocess.DEVNULL,
                                 stderr=subprocess.PIPE, text=True)
-        # Kill once it is writing: after its first progress line, at a random moment.
-        proc.stderr.readline()
-        time.sleep(rng.uniform(0.0, 0.4))
+        if attempt:  # once it is writing: after its first progress line
+            line = proc.stderr.readline()
+            assert "error" not in line, line  # a refusal of its own folder ends here, not in the kill
+            time.sleep(rng.uniform(0.0, 1.0))
+        else:
+            time.sleep(rng.uniform(0.5, 3.0))
         proc.send_signal(signal.SIGKILL)
         proc.wait()
-        stored.append(len(_contents(resumed)[1]))
-    assert 0 < stored[0] < 2400 and stored == sorted(stored)  # killed mid-sweep, never losing rows
-    assert subprocess.run(cmd + SWEEP + out + ["--db", str(resumed)], env=env, capture_output=True).returncode == 0
+        left |= {p.name for p in out.iterdir()} if out.exists() else set()
+        stored.append(len(_contents(out / "sweep.sqlite")[1]) if (out / "sweep.sqlite").exists() else 0)
+    assert {"sweep.sqlite-wal", "sweep.sqlite-shm"} <= left  # the kills left SQLite's files behind
+    assert 0 < stored[-1] < 10000 and stored == sorted(stored)  # killed mid-sweep, never losing rows
+    done = subprocess.run(cmd + SWEEP + ["--out", str(out)], env=env, capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
     assert uninterrupted.wait() == 0
-    assert _contents(resumed) == _contents(whole)
-    assert len(_contents(whole)[1]) == 2400
+    assert _contents(out / "sweep.sqlite") == _contents(tmp_path / "w" / "sweep.sqlite")
+    assert len(_contents(out / "sweep.sqlite")[1]) == 10000
+
+
+def test_a_killed_writers_companions_are_the_stores(tmp_path):
+    # A -wal holding a commit the database file lacks, and its -shm, as a killed writer leaves
+    # them: the folder holds no file crashval did not write, the sweep resumes there, and what
+    # the -wal holds counts. A copy under another name, or other bytes under its name, do not.
+    out = tmp_path / "o"
+    argv = ["sweep", "--preset", "seed", "--vary", "impact.speed=8:20:3", "--out", str(out)]
+    assert main(argv) == 0
+    db = out / "sweep.sqlite"
+    child = ("import sqlite3, os, sys; db = sqlite3.connect(sys.argv[1]); db.execute('PRAGMA journal_mode=WAL');"
+             "db.execute('PRAGMA wal_autocheckpoint=0');"
+             "db.execute('DELETE FROM variants WHERE idx = 1'); db.commit(); os._exit(0)")
+    subprocess.run([sys.executable, "-c", child, str(db)], check=True)
+    assert (out / "sweep.sqlite-wal").stat().st_size > 0 and (out / "sweep.sqlite-shm").exists()
+    assert foreign(out) is None
+    assert manifest(out)["sweep.sqlite-wal"] == "sweep-db"
+    assert len(_contents(db)[1]) == 2  # the deletion is in the -wal alone
+    assert main(argv) == 0 and len(_contents(db)[1]) == 3  # resumed in its folder: the deleted variant again
+    subprocess.run([sys.executable, "-c", child, str(db)], check=True)
+    (out / "sweep.sqlite-wal.bak").write_bytes((out / "sweep.sqlite-wal").read_bytes())  # a name alone is not enough
+    assert foreign(out) == "sweep.sqlite-wal.bak"
+    (out / "sweep.sqlite-wal.bak").unlink()
+    (out / "sweep.sqlite-shm").unlink()
+    (out / "sweep.sqlite-shm").write_text("not SQLite's")  # the companion's name, another content
+    assert foreign(out) == "sweep.sqlite-shm"
 
 
 @pytest.mark.slow

@@ -98,12 +98,12 @@ def sweep(model: Model, vary: list[str], how: str = "grid", out: str | Path | No
     varies = _check(model, vary, how, out, db, csv, dask, chunk_size, count, requested, force, meta)
     runs = [n for n in dict.fromkeys(engines.canonical(n) for n in requested) if n != "reference"]
     db.parent.mkdir(parents=True, exist_ok=True)
+    if db.resolve().parent == out.resolve():  # claimed first: a kill once SQLite has made its files leaves them ours
+        claim(out, [db.name], "sweep-db")
     try:
         store = Store(db, [v.name for v in varies], meta)
     except (ValueError, sqlite3.Error) as exc:
         raise ModelError("--db", str(exc)) from None
-    if db.resolve().parent == out.resolve():
-        claim(out, [db.name], "sweep-db")
     try:
         counts = chunk.run(model, varies, how, store, dask=dask, chunk=chunk_size, histories=all_metrics,
                            progress=progress)
