@@ -103,3 +103,18 @@ def test_a_stalled_search_is_polished_on_its_largest_residual(monkeypatch):
         result = calibrate(m, targets, keys)
         worst[polished] = max(abs(result.metrics[k] / t - 1) for k, t in targets.items())
     assert worst[module.POLISHED] < worst[0] - 0.01, worst  # a percentage point lower, at least
+
+
+def test_a_diverged_run_is_infeasible_never_the_answer():
+    # Issue 28, item 2: at a step of 2 ms the seed's wall diverges once its stiffness is about
+    # 30 times larger (omega dt past 2), and a diverged run's metrics are numbers (3600 kN at
+    # 30 times, 12000 at 100). A search that took them ended on a diverged car (its peak
+    # force 6.8e91 kN); it must end on the best car that runs, here below the target.
+    import dataclasses
+
+    coarse = dataclasses.replace(reference.load_preset("seed"), step=2e-3)
+    result = calibrate(coarse, {"peak_contact_force_kN": 3600.0}, ["wall.stiffness"])
+    from crashval.reference.metrics import divergence_time
+
+    assert divergence_time(result.model, reference.solve(result.model)) is None
+    assert not result.all_met and 0 < result.metrics["peak_contact_force_kN"] < 3600

@@ -142,6 +142,29 @@ def test_a_csv_pulse_is_a_test(tmp_path, histories, test10146):
     assert after > before
 
 
+@pytest.mark.parametrize("channel", [93, 94])
+def test_a_fit_that_steps_into_invalid_cars_ends_with_a_valid_one(tmp_path, test10146, channel):
+    # Issue 28, item 2: the command below on a crossmember of test 10146 cut to a CSV (93 the
+    # left, the acceptance line's; on 94, the right, the search used to end on a car with a
+    # crush slope steeper than its elastic one and exit 2 after searching). An invalid car
+    # met on the way is infeasible: the command ends with the best valid car, exit 0 or 1.
+    c = test10146.channels[channel]
+    path = tmp_path / f"crossmember-{channel}.csv"
+    keep = (c.t >= 0) & (c.t <= 0.2)
+    path.write_text("t_s,accel_g\n" + "\n".join(f"{t:.5f},{a:.6g}" for t, a in zip(c.t[keep], c.values[keep])) + "\n")
+    out, err = tmp_path / "fitted.toml", io.StringIO()
+    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(err):
+        code = main(["fit", str(path), "--mass-kg", "1330", "--speed-kmh", "56.2", "--preset", "kamal-like",
+                     "--vary", "vehicle.stiffness", "--vary", "vehicle.crush.yield_force", "--vary", "vehicle.damping",
+                     "--out", str(out)])
+    assert code in (0, 1), err.getvalue()
+    fitted = reference.load_file(out)  # a valid scenario, whole
+    pulse = testdata.read(path, mass_kg=1330, speed_kmh=56.2)
+    before, after = (next(r.ratings["overall"] for r in validate(m, pulse).ratings if r.name == "pulse")
+                     for m in (reference.load_preset("kamal-like"), fitted))
+    assert after > before  # measured: 0.603 to 0.710 (93), 0.575 to 0.670 (94)
+
+
 def _refused(argv, tmp_path, field):
     err = io.StringIO()
     out = tmp_path / "out"

@@ -5,7 +5,10 @@ a whole, or a group of segments alone: KEY@A:B, segments A to B-1, 0 the front),
 wall damping of 0, on the critical damping of the front mass on the wall,
 2 sqrt(k_w m_front) (N s/m, at the scenario's k_w). The factors are found by
 scipy.optimize.least_squares on their logarithms, with residuals metric / target - 1, so
-every target counts in relative terms.
+every target counts in relative terms. A point where the model is invalid (a hardening
+above the elastic slope) or its run diverges is infeasible, never an error: every residual
+is INFEASIBLE there, larger than any a valid point gives in practice (a metric 1000 times
+its target), and the search ends at the best valid point, the scenario's own values at worst.
 """
 
 from __future__ import annotations
@@ -30,6 +33,7 @@ SOBOL_STARTS = 16
 DIFF_STEP = 1e-4  # the finite differences' relative step on the log factors
 POLISH_EVALUATIONS = 300  # Nelder-Mead's, from an end where least squares stalled
 POLISHED = 3  # the best stalled ends polished, when no start met every target
+INFEASIBLE = 1e3  # each residual of an invalid model or a diverged run
 
 
 def wall_damping_scale(model: Model) -> float:
@@ -203,10 +207,14 @@ def calibrate(model: Model, targets: dict[str, float], keys: list[str]) -> Calib
                 rows.append(len(candidates) - 1)
             except ModelError:  # outside what the model allows (a hardening above the elastic slope)
                 rows.append(None)
-        got = [metrics for metrics, _ in batch.run(candidates, histories)]
-        return [np.full(len(targets), 1e3) if row is None else
-                np.array([(got[row][m] if got[row][m] is not None else np.nan) / t - 1 for m, t in targets.items()])
-                for row in rows]
+        got = batch.run(candidates, histories)
+        out = []
+        for row in rows:
+            metrics, diverged = got[row] if row is not None else ({}, 0.0)
+            r = np.array([(metrics.get(m) if metrics.get(m) is not None else np.nan) / t - 1
+                          for m, t in targets.items()])
+            out.append(r if diverged is None and np.all(np.isfinite(r)) else np.full(len(targets), INFEASIBLE))
+        return out
 
     last: dict = {}
 
@@ -253,6 +261,8 @@ def calibrate(model: Model, targets: dict[str, float], keys: list[str]) -> Calib
             best = (float(polish.fun), np.clip(polish.x, lower, upper), f"{end[2]}; then Nelder-Mead")
         if best[0] <= TOLERANCE / 2:
             break
+    if best[0] >= INFEASIBLE:  # no search left the infeasible points: the scenario as it is
+        best = (best[0], np.zeros(n), f"{best[2]}; every end infeasible, the scenario's own values kept")
     factors = dict(zip(keys, np.exp(best[1])))
     calibrated = apply(model, factors)
     got = compute(calibrated, solve(calibrated))

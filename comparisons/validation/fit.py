@@ -20,8 +20,11 @@ The objective, in two stages over the factors' logarithms within FACTOR_BOUNDS:
 2. from the best, a Nelder-Mead polish of the ISO/TS 18571 rating itself: the smallest
    overall rating of the held pairs, maximised, less a penalty where the velocity change
    or the maximum dynamic crush leaves its tolerance (HELD_MEASURES).
-A factor that makes the model invalid (a crush slope above the elastic one) is a point of
-no value (the residuals' worst), never an error.
+A point where the model is invalid (a crush slope above the elastic one, a mass or a
+stiffness the model refuses) or its run diverges is infeasible, never an error: the least
+squares see the residuals' worst there, the rating INFEASIBLE, below every valid point's;
+the seeded starts and the hops are drawn again (DRAWS times at most) until they are valid,
+and the search ends at the best valid point it met, the model's own values at worst.
 
 Where the search ends depends on the machine's rounding: a yield onset that moves by one
 step changes a finite-difference derivative by far more than rounding, so two machines'
@@ -76,6 +79,9 @@ SEED = 0
 # tolerances: the acceptance of issue 14), each point outside costing PENALTY x its excess.
 HELD_MEASURES = {"delta_v_kmh": 0.02, "max_dynamic_crush_mm": 0.05}
 PENALTY = 10.0
+# The rating of an infeasible point: below -PENALTY, the lowest a valid one is held at.
+INFEASIBLE = -2.0 * PENALTY
+DRAWS = 100  # random starts and hops drawn again while they land on an invalid model
 # Neighbouring masses may not pass each other: a crushed segment keeps at least STACK_UP of
 # its length (the stacked-up material), and each fraction of a length past it costs as
 # OVERLAP_WEIGHT residuals (least squares) and PENALTY (the polish). Without it a fit can
@@ -264,7 +270,7 @@ def fit(model: Model, test: CrashTest, vary: list[str], engine_mass: int | None 
     def rating(log_factors: np.ndarray) -> float:
         got = histories(np.clip(log_factors, lower, upper))
         if got is None:
-            return 0.0
+            return INFEASIBLE
         h, overlap = got
         overall = [iso18571(theirs.t, targets[name], h.cfc60(PAIRS[name][0]))["overall"] for name in held]
         ours = processing.measures(h)
@@ -294,10 +300,28 @@ def fit(model: Model, test: CrashTest, vary: list[str], engine_mass: int | None 
                                                 bounds=(lower, upper), max_nfev=LEAST_SQUARES_EVALUATIONS)
         return rating(solution.x), solution.x, solution.cost
 
+    def valid(log_factors: np.ndarray) -> bool:
+        try:
+            at_test(apply(model, dict(zip(keys, np.exp(log_factors)))), test)
+        except ValueError:
+            return False
+        return True
+
+    def draw(around: np.ndarray, spread: float) -> np.ndarray:
+        """A seeded point within +- spread of `around` where the model is valid (`around`
+        itself after DRAWS tries)."""
+        for _ in range(DRAWS):
+            point = np.clip(around + rng.uniform(-spread, spread, len(keys)), lower, upper)
+            if valid(point):
+                return point
+        return around
+
     progress(f"fitting {len(keys)} factors of {model.name} to {test.name} ...")
     rng = np.random.default_rng(SEED)
-    points = [np.zeros(len(keys))] + [np.clip(rng.uniform(-START_SPREAD, START_SPREAD, len(keys)), lower, upper)
-                                      for _ in range(starts - 1)]
+    own = np.zeros(len(keys))
+    if not valid(own):  # the test's mass and speed on the user's car: refused before any search
+        at_test(model, test)
+    points = [own] + [draw(own, START_SPREAD) for _ in range(starts - 1)]
     ends, stages = [], []
     # The finite-difference columns in threads: the run's kernels and the CFC pass release the GIL.
     with ThreadPoolExecutor(os.cpu_count() or 1) as pool:
@@ -309,14 +333,20 @@ def fit(model: Model, test: CrashTest, vary: list[str], engine_mass: int | None 
             progress(stages[-1])
         for hop in range(HOPS):  # basin hopping: restarts seeded around the best end so far
             begun, _, y = max(ends, key=lambda e: e[0])
-            score, x, cost = search(np.clip(y + rng.uniform(-HOP_SPREAD, HOP_SPREAD, len(keys)), lower, upper), pool)
+            score, x, cost = search(draw(y, HOP_SPREAD), pool)
             ends.append((score, len(ends), x))
             stages.append(f"hop {hop + 1} (search {len(ends)}) from score {begun:.3f}: curve cost {cost:.4g}, "
                           f"score {score:.3f}")
             progress(stages[-1])
     begun, i, x = max(ends, key=lambda e: e[0])
+    if begun <= INFEASIBLE:  # every search ended where the model is invalid: from its own values
+        begun, i, x = rating(own), -1, own
+        stages.append(f"every search ended on an invalid model; the polish starts from the scenario's own values "
+                      f"(score {begun:.3f})")
+        progress(stages[-1])
     score, x = _polish(lambda z: -rating(z), x, begun, lower, upper, scipy.optimize.minimize)
-    stages.append(f"polish of search {i + 1} (Nelder-Mead on the score): score {begun:.3f} to {score:.3f}")
+    where = "the scenario's own values" if i < 0 else f"search {i + 1}"
+    stages.append(f"polish of {where} (Nelder-Mead on the score): score {begun:.3f} to {score:.3f}")
     progress(stages[-1])
     factors = {k: float(f) for k, f in zip(keys, np.exp(x))}
     fitted = at_test(apply(model, factors), test)
