@@ -140,6 +140,48 @@ def test_gci_recovers_a_known_order_and_limit():
     assert convergence.gci(h, [5, 5, 5])["p"] is None
 
 
+CHAIN = """
+name = "chain6"
+[vehicle]
+masses = 6
+total_mass = 600.0
+length = 2.5
+stiffness = 5.0e5
+damping = 200.0
+[impact]
+speed = 10.0
+moving = "front"
+[wall]
+stiffness = 5.0e6
+gap = 5.0
+[time]
+duration = 0.15
+step = 1.0e-4
+"""
+
+
+def test_default_steps_sit_in_the_asymptotic_range(tmp_path, capsys):
+    # Issue 28, item 5: the contact-free chain below, with no --steps, once gave steps up to
+    # omega_max h = 1.8 and orders 1.11, 1.15 and 0.757 for first-order methods. Now the
+    # defaults keep omega_max h in [0.01, 0.1] or so, say it in convergence.json, and every
+    # fixed-step run shows its nominal order to 0.1 (measured worst: 0.967 for
+    # mujoco:implicit-damping, 4.011 for mujoco:rk4), in the study and its contact-free part.
+    scenario = tmp_path / "chain.toml"
+    scenario.write_text(CHAIN)
+    assert main(["converge", str(scenario), "--out", str(tmp_path / "o")]) == 0
+    capsys.readouterr()
+    doc = json.loads((tmp_path / "o" / "convergence.json").read_text())
+    assert doc["default_steps"] and doc["omega_h_max"] == 0.1
+    for part in (doc, doc["contact_free"]):
+        assert 0.005 < min(part["omega_max_h"]) and max(part["omega_max_h"]) <= 0.1
+        assert part["runs"], "no run studied"
+        for name, entry in part["runs"].items():
+            nominal = engines.variant_of(name).order
+            for key in ("displacement_max", "displacement_rms"):
+                got = entry["histories"][key]["order"]
+                assert got == pytest.approx(nominal, abs=0.1), (name, key, got)
+
+
 def test_converge_command_writes_the_study(tmp_path, capsys):
     code = main(["converge", "--preset", "seed", "--runs", "reference,reference:rk4,exudyn,pybullet:exact",
                  "--steps", "1e-5,2e-5,4e-5", "--out", str(tmp_path)])
@@ -259,3 +301,34 @@ def test_seed_method_writes_out_the_shared_forces(case):
         assert reference.metrics.permanent_sets(m, traj)[0].max() > 1e-3
     if case == "soft-stackup":  # and the stack-up contact acted
         assert reference.compute(m, traj)["min_segment_length_mm"] < 1e3 * m.min_lengths[0]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("law", ["hertz", "hunt-crossley", "lankarani-nikravesh", "gonthier", "flores"])
+def test_the_studies_take_every_wall_law(tmp_path, capsys, law):
+    # Issue 28, item 4: stability and converge on the seed with a law other than Kelvin-Voigt's
+    # were exit 2 ("a bonded wall is kelvin-voigt's linear spring"). The seed's wall as the
+    # teaching page makes it (n = 1.5, the same force at the linear wall's undamped
+    # penetration, e = 0.5): the studies run, and the bonded case's wall is the law's tangent
+    # stiffness n K d^(n-1) at the penetration d holding the kinetic energy, which the
+    # observed limit of semi-implicit Euler meets as 2 / omega_max on that spring does.
+    from crashval.comparisons.teach.lesson import Controls, variant
+    from crashval.reference.scenario import to_toml
+
+    seed = model("seed")
+    car = variant(seed, Controls(step=seed.step, law=law))
+    scenario = tmp_path / f"seed-{law}.toml"
+    scenario.write_text(to_toml(dataclasses.replace(car, name=f"seed-{law}")))
+    assert main(["stability", str(scenario), "--out", str(tmp_path / "s")]) == 0
+    assert "the bonded wall is a linear spring of" in capsys.readouterr().out
+    study = json.loads((tmp_path / "s" / "stability.json").read_text())
+    n, k = car.wall_exponent, car.wall_stiffness
+    d = ((n + 1) * car.initial_kinetic_energy / k) ** (1 / (n + 1))
+    assert study["bonded_wall"]["stiffness_N_per_m"] == pytest.approx(n * k * d ** (n - 1), rel=1e-12)
+    euler = study["cases"]["bonded wall"]["methods"]["semi-implicit-euler"]
+    assert euler["observed_over_predicted"] == pytest.approx(1, abs=1e-3)
+    assert main(["converge", str(scenario), "--runs", "reference,reference:rk4,reference:newmark,mujoco:exact",
+                 "--out", str(tmp_path / "c")]) == 0
+    doc = json.loads((tmp_path / "c" / "convergence.json").read_text())
+    assert doc["runs"]["reference"]["metrics"]["peak_contact_force_kN"]["order"] == pytest.approx(1, abs=0.1)
+    assert "| reference:rk4" in capsys.readouterr().out

@@ -162,3 +162,23 @@ def test_every_preset_opens_on_the_page(preset):
     assert first["metrics"]["peak_contact_force_kN"] > 0
     item = plots.layout(m, first["columns"])
     assert item["root_id"] and "source-displacement" in json.dumps(item)
+
+
+def test_every_combination_of_method_engine_and_law_is_answered(server):
+    # Issue 28, item 4: 90 of these 324 once got "wall.law: a bonded wall is kelvin-voigt's
+    # linear spring" (every method with a step limit but semi-implicit Euler, on every law
+    # but Kelvin-Voigt's). The whole grid of the page's choices, at a step every engine takes
+    # quickly (1e-4 s, in range): each a result or a divergence with its limit, never refused.
+    from crashval.comparisons.teach import lesson
+    from crashval.reference.contact import LAWS
+
+    answers = {}
+    for method in lesson.methods():
+        for engine in lesson.runs():
+            for law in LAWS:
+                code, answer = _run(server, urllib.parse.urlencode(
+                    {"method": method, "engine": engine, "law": law, "step": "1e-4"}))
+                answers[method, engine, law] = (code, answer["status"], answer.get("message", ""))
+    wrong = {k: v for k, v in answers.items() if v[0] != 200 or v[1] not in ("ok", "diverged")}
+    assert not wrong, list(wrong.items())[:3]
+    assert len(answers) == len(lesson.methods()) * len(lesson.runs()) * len(LAWS) >= 300

@@ -260,7 +260,12 @@ def build(model: Model, seed: dict[str, Any], smooth: dict[str, Any], stability:
               "free chain. Observed: bisection on the step, a run of {} steps counted as diverged when its energy "
               "exceeds {:.0e} x its initial energy or turns non-finite.</p>").format(
              stability["omega_max_rad_per_s"], stability["omega_max_without_wall_rad_per_s"],
-             stability["observe_steps"], stability["divergence_factor"]) + st_table
+             stability["observe_steps"], stability["divergence_factor"])
+         + (Html("<p>The scenario's {} wall is not linear: the bonded case's wall is a linear spring of {:.6g} N/m, "
+                 "{}.</p>").format(stability["bonded_wall"]["scenario_law"], stability["bonded_wall"]["stiffness_N_per_m"],
+                                   stability["bonded_wall"]["as"])
+            if stability.get("bonded_wall", {}).get("scenario_law", "kelvin-voigt") != "kelvin-voigt" else Html(""))
+         + st_table
          + Html("<p>Exudyn's velocity Verlet (velocity-verlet-half-step) is predicted as semi-implicit Euler: it "
                 "is that method on a shifted grid, and carries a state that a one-step matrix of (x, v) does not "
                 "see.</p>")),

@@ -50,8 +50,11 @@ class StabilityResult:
                 rows.append([case, f"{run} (as {r['predicted_as']})", _limit(r.get("predicted_s")),
                              _limit(r.get("observed_s")) if "observed_s" in r else r.get("unsupported", r.get("note")),
                              f"{100 * (r['observed_over_predicted'] - 1):+.3f} %" if "observed_s" in r else ""])
+        bonded = self.study.get("bonded_wall", {})
+        spring = "" if bonded.get("scenario_law", "kelvin-voigt") == "kelvin-voigt" else (
+            f"; the bonded wall is a linear spring of {bonded['stiffness_N_per_m']:.6g} N/m: {bonded['as']}")
         return (f"omega_max {self.study['omega_max_rad_per_s']:.2f} rad/s with the wall spring, "
-                f"{self.study['omega_max_without_wall_rad_per_s']:.2f} rad/s without\n\n"
+                f"{self.study['omega_max_without_wall_rad_per_s']:.2f} rad/s without{spring}\n\n"
                 + table(["case", "method", "predicted limit s", "observed limit s", "observed - predicted"], rows))
 
 
@@ -138,6 +141,7 @@ def converge(model: Model, runs: list[str] | None = None, steps: list[float] | s
     OUT/convergence.json, OUT/stability.json and OUT/methods.html (OUT default
     reports/<name>). Runs an engine cannot make are listed as unsupported. ModelError for
     bad steps, an unknown run, or runs none of which can make the model."""
+    given = steps or None
     steps = check_steps(model, steps)
     stability.check_size(model)
     try:
@@ -155,10 +159,7 @@ def converge(model: Model, runs: list[str] | None = None, steps: list[float] | s
         raise ModelError("--runs", "none of them can make this model: " + "; ".join(
             f"{name}: {why}" for name, why in unsupported.items()))
     free_model = convergence.contact_free(model)
-    factor = 4.0  # RK4 reaches rounding at the scenario's own step there; coarser, as far as they fit
-    while steps[-1] * factor > model.duration * (1 + 1e-12) and factor > 1:
-        factor /= 2
-    free_steps = [h * factor for h in steps]
+    free_steps = convergence.default_steps(free_model, wall=False)  # its own asymptotic range: no wall there
     free_runs = [n for n in runs if engines.variant_of(n).smooth]
     progress(f"contact-free version: {len(free_runs)} runs x {len(free_steps)} steps")
     smooth = convergence.sweep(free_model, free_runs, free_steps, progress)
@@ -167,8 +168,11 @@ def converge(model: Model, runs: list[str] | None = None, steps: list[float] | s
     progress("error-controlled runs over their tolerances ...")
     work = adaptive.study(model, progress, runs)
     document = {"crashval_version": crashval_version(), "scenario": to_dict(model), "steps": steps,
+                "omega_max_h": convergence.omega_h(model, steps), "default_steps": given is None,
+                "omega_h_max": convergence.OMEGA_H_MAX,
                 "truth": convergence.truth_of(model), "runs": seed, "unsupported": unsupported,
                 "contact_free": {"scenario": to_dict(free_model), "steps": free_steps,
+                                 "omega_max_h": convergence.omega_h(free_model, free_steps, wall=False),
                                  "truth": convergence.truth_of(free_model), "runs": smooth},
                 "adaptive": work}
 

@@ -32,22 +32,42 @@ import numpy as np
 
 from crashval import engines
 from crashval.reference import DEFINITIONS, Model, Trajectory, compute, solve
+from crashval.reference.model import natural_frequencies
 
 from .. import forked
 from ..verify import ratings
 
 SAFETY_FACTOR = 1.25  # Celik et al. for three grids
 HISTORIES = ("wall_force_max", "wall_force_rms", "displacement_max", "displacement_rms")
-STEPS = 6  # the scenario's step and five doublings
+# Default steps: in the fixed-step methods' asymptotic range, omega_max h from about 0.01 to
+# OMEGA_H_MAX = 0.1 (omega_max the model's highest undamped natural frequency): STEPS steps,
+# each twice the last, the scenario's step times powers of two. Coarser, the leading error
+# term no longer dominates (issue 28: up to omega_max h = 1.8 a contact-free chain showed
+# orders 1.11 and 0.757 for first-order methods, 1.02 and 0.94 below 0.1); much finer, RK4's
+# error meets rounding.
+OMEGA_H_MAX = 0.1
+STEPS = 4
 
 
-def default_steps(model: Model) -> list[float]:
-    """STEPS steps, s, finest first, each twice the last: from the scenario's step, shifted
-    to finer ones as far as needed for every step to fit in the duration."""
-    first = model.step
-    while first * 2 ** (STEPS - 1) > model.duration * (1 + 1e-12) and first > model.step / 2**20:
-        first /= 2
-    return [first * 2**k for k in range(STEPS)]
+def default_steps(model: Model, wall: bool = True) -> list[float]:
+    """STEPS steps, s, finest first, each twice the last: the coarsest the largest of the
+    scenario's step times a power of two with omega_max h <= OMEGA_H_MAX (omega_max with the
+    wall's tangent stiffness when `wall`: natural_frequencies), halved further as far as
+    needed to fit in the duration; without a natural frequency (a chain of one free mass)
+    from the scenario's step up."""
+    omega = float(natural_frequencies(model, wall)[-1])
+    coarsest = model.step * 2.0 ** (STEPS - 1)
+    if omega > 0:
+        coarsest = model.step * 2.0 ** math.floor(math.log2(OMEGA_H_MAX / (omega * model.step)))
+    while coarsest > model.duration * (1 + 1e-12):
+        coarsest /= 2
+    return [coarsest / 2**k for k in reversed(range(STEPS))]
+
+
+def omega_h(model: Model, steps: list[float], wall: bool = True) -> list[float]:
+    """omega_max h of each step (natural_frequencies; the wall as in default_steps)."""
+    omega = float(natural_frequencies(model, wall)[-1])
+    return [omega * h for h in steps]
 
 
 def contact_free(model: Model) -> Model:

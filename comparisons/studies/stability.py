@@ -5,7 +5,13 @@ The limit is a property of a linear model, and the seed's wall is one-sided: its
 acts only in contact, so a step between the limits with and without it stays bounded if
 contacts are brief. The study therefore uses two linear versions of the scenario: the
 wall bonded (its spring always acting: the largest omega) and the wall out of reach (the
-free chain).
+free chain). A wall of another law than Kelvin-Voigt's (Hertz, the Hunt-Crossley family) is
+not linear, so its bonded case is a linear spring at the law's largest tangent stiffness
+n K d^(n-1), d the penetration that holds the whole kinetic energy (Model.
+wall_tangent_stiffness: for n > 1 an upper bound on the tangent the run meets, so the
+predicted limit a lower bound on the run's), undamped: the Hunt-Crossley family's damping
+chi K d^n delta' vanishes where the penetration peaks. stability.json states it
+("bonded_wall").
 
 Predicted: the method's step map on the linear model is affine, z_{j+1} = G(h) z_j + b;
 G(h) is read off one step from each unit state, and the limit is the largest h with
@@ -35,6 +41,7 @@ from crashval.reference import (
     energies,
     natural_frequencies,
 )
+from crashval.reference.contact import KELVIN_VOIGT
 from crashval.reference.integrators import integrate, stability
 
 from .. import forked
@@ -71,9 +78,20 @@ def linear_cases(model: Model) -> dict[str, Model]:
     # absolute positions keep their rounding far below the finite differences of G.
     # The occupant's belt is one-sided like the wall and far softer than the chain; the
     # stability limit crashval enforces (reference.stable_step) is the chain's, so is this.
-    model = dataclasses.replace(model, occupant=None, min_length=None)  # linear: no stack-up contact
-    return {"bonded wall": dataclasses.replace(model, wall_bonded=True, gap=0.0),
+    # Linear: no stack-up contact, and a crush law's segment its elastic slope (the stiffest
+    # it has; a yield caps the force, so a run with one can stay bounded past any limit).
+    model = dataclasses.replace(model, occupant=None, min_length=None, crush=())
+    return {"bonded wall": dataclasses.replace(model, wall_bonded=True, gap=0.0, **linear_wall(model)),
             "free chain": dataclasses.replace(model, gap=1e3, moving="front")}
+
+
+def linear_wall(model: Model) -> dict[str, Any]:
+    """The Model fields of the bonded case's wall (see the module docstring): the scenario's
+    own for a Kelvin-Voigt wall, else a linear spring at the law's largest tangent stiffness."""
+    if model.wall_law == KELVIN_VOIGT:
+        return {}
+    return {"wall_law": KELVIN_VOIGT, "wall_stiffness": model.wall_tangent_stiffness, "wall_damping": 0.0,
+            "wall_restitution": None, "wall_exponent": 1.0}
 
 
 def amplification_matrix(model: Model, method: str, h: float) -> np.ndarray:
@@ -189,6 +207,15 @@ def study(model: Model) -> dict[str, Any]:
         rest = {case: _case(model, case, m) for case, m in cases[1:]}
         out["cases"] = {cases[0][0]: child.result(), **rest}
     out["nominal_orders"] = ORDERS
+    bonded = linear_cases(model)["bonded wall"]
+    out["bonded_wall"] = {"law": KELVIN_VOIGT, "stiffness_N_per_m": bonded.wall_stiffness,
+                          "damping_N_s_per_m": bonded.wall_damping, "scenario_law": model.wall_law,
+                          "as": "the scenario's wall" if model.wall_law == KELVIN_VOIGT else
+                          f"{model.wall_law}'s tangent stiffness n K d^(n-1) at d, the penetration holding the whole "
+                          "kinetic energy, undamped (" + (
+                              "the largest tangent the run meets: its predicted limit a lower bound on the run's)"
+                              if model.wall_exponent >= 1 else "for n < 1 the tangent is infinite at first touch: no "
+                              "step is stable there in this sense, and this is the tangent at d alone)")}
     return out
 
 
