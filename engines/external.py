@@ -45,6 +45,7 @@ from typing import Any
 import numpy as np
 
 from crashval.reference import Model, ModelError, Trajectory
+from crashval.reference.contact import RESTING, TOUCH
 from crashval.reference.reading import MAX_ENGINES_BYTES, read_text
 
 from .base import ANOTHER_METHOD, SAME_EQUATIONS, Engine, Variant, another_method, said
@@ -119,6 +120,10 @@ def scenario_json(model: Model) -> dict[str, Any]:
                    "kelvin-voigt), K p^n (1, hertz), K p^n (1 + chi r) (2 to 5, the hunt-crossley family); 0 for p <= 0",
                    "stack-up: segment i with p_i = min_lengths_m[i] - (x_{i+1} - x_i) > 0, r_i = v_i - v_{i+1}: the "
                    "stackup law's F on mass i forward (-F) and on mass i+1 back (+F), after the springs"],
+        "impacts": "per-impact restitution (codes 2 to 5): each contact (the wall, each stack-up segment) sets "
+                   "chi = factor / max(r, resting_speed_m_per_s) at its onset, r its closing rate then, and keeps it "
+                   "until it opens; once a step, from the step's start, a contact with p > 0, or r > 0 and "
+                   "p > -r touch_s, and no chi set takes one; any other is open and clears its chi",
         "method": "the seed's semi-implicit Euler: a_j = F(x_j, v_j) / m; v_{j+1} = v_j + a_j dt; "
                   "x_{j+1} = x_j + v_{j+1} dt",
         "csv_columns": columns(model),
@@ -126,10 +131,14 @@ def scenario_json(model: Model) -> dict[str, Any]:
 
 
 def _law_json(law, impact_speed: float) -> dict[str, Any]:
+    """A law's table. chi_s_per_m and impact_speed_m_per_s are the first wall impact's (the
+    car's speed); each impact's own chi is factor / max(v_i, resting_speed_m_per_s) ("impacts")."""
     code, k, n, d = (float(x) for x in law.row(impact_speed))
     return {"law": law.law, "code": int(code), "stiffness_N_per_m_to_the_n": k, "exponent": n,
             "damping_N_s_per_m": d if code == 0 else 0.0, "chi_s_per_m": d if code >= 2 else 0.0,
-            "restitution": law.restitution, "impact_speed_m_per_s": float(impact_speed)}
+            "restitution": law.restitution, "impact_speed_m_per_s": float(impact_speed),
+            "factor": d * impact_speed if code >= 2 else 0.0,
+            "resting_speed_m_per_s": RESTING * impact_speed, "touch_s": TOUCH}
 
 
 def run(model: Model, program: Program) -> Trajectory:
@@ -291,7 +300,7 @@ def _step_accelerations(model: Model, x: np.ndarray, v: np.ndarray, occupant: di
     for the last sample, which has no step after it, the model's F(x_N, v_N) / m (crush
     sets replayed over the program's positions, as the integrators commit them)."""
     from crashval.reference.crush import replay
-    from crashval.reference.integrators.forces import accelerations, parameters
+    from crashval.reference.integrators.forces import accelerations, commit_impacts, parameters
 
     if occupant:
         x = np.column_stack([x, occupant["occupant_x"]])
@@ -303,6 +312,8 @@ def _step_accelerations(model: Model, x: np.ndarray, v: np.ndarray, occupant: di
         chain = x[:, :model.n]
         replay(np.ascontiguousarray(chain), k, rest, crush, np.empty((len(x), model.n - 1)),
                np.empty((len(x), model.n - 1)))
+    for j in range(len(x)):  # each impact's v_i, as the program's steps committed them
+        commit_impacts(x[j], v[j], rest, bonded, contact)
     accelerations(x[-1].copy(), v[-1].copy(), m, k, c, rest, kw, cw, bonded, crush, belt, contact, a[-1])
     return a
 

@@ -20,12 +20,27 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from scipy.interpolate import CubicHermiteSpline
+from scipy.optimize import brentq
 
 from crashval.reference import Model, Trajectory, compute, solve, staggered_start
-from crashval.reference.contact import KELVIN_VOIGT, ContactLaw
+from crashval.reference.contact import DISSIPATIVE, KELVIN_VOIGT, ContactLaw
 from crashval.reference.crush import commit, pack, sets
 from crashval.reference.integrators import ATOL_PER_RTOL, DEFAULT_RTOL, checked_rtol, parameters
 from crashval.reference.integrators.embedded import sampled_forces
+from crashval.reference.integrators.forces import (
+    DAMPING,
+    FACTOR,
+    FLOOR,
+    MIN_FRACTION,
+    OPEN,
+    PAIR,
+    STACK,
+    WALL,
+    commit_impacts,
+    contact_rows,
+    start_impact,
+)
 from crashval.reference.metrics import wall_force
 
 from .base import (
@@ -127,15 +142,17 @@ def build(model: Model, config: ExudynSettings) -> _System:
         for i, (k, c) in enumerate(zip(model.stiffness, model.damping))]
     handles = []  # symbolic user functions: each must stay referenced while the system lives
     plastic = _Plastic(model, mbs, springs) if model.has_crush else None
-    if plastic:
-        mbs.SetPreStepUserFunction(plastic.commit)
+    impacts = _Impacts(model, staggered=config.start == "staggered", located=config.rtol is not None)
+    commits = [part.commit for part in (plastic, impacts) if part]
+    if commits:
+        mbs.SetPreStepUserFunction(commits[0] if len(commits) == 1 else lambda mbs, t: all(c(mbs, t) for c in commits))
     ground = mbs.AddNode(ii.NodePointGround(referenceCoordinates=[0.0, 0.0, 0.0]))
     ground_marker = mbs.AddMarker(ii.MarkerNodeCoordinate(nodeNumber=ground, coordinate=0))
     law = model.wall_contact
     if law.law != KELVIN_VOIGT and not model.wall_bonded:
         wall = mbs.AddObject(ii.ObjectConnectorCoordinateSpringDamper(
             markerNumbers=[ground_marker, markers[0]], stiffness=0.0, damping=0.0, offset=0.0))
-        handles.append(_symbolic(mbs, wall, _law_force(law, model.speed, model.gap)))
+        handles.append(_symbolic(mbs, wall, _law_force(law, model.gap, impacts.chi(WALL))))
     elif model.wall_damping or config.rtol is not None:
         # Exudyn's limit stop is k (q - s) + d v in contact (its documented law), so its
         # damper pulls the mass back as it leaves; the model's wall never pulls. A damped
@@ -160,7 +177,7 @@ def build(model: Model, config: ExudynSettings) -> _System:
         # the stack-up contacts: e = l_min - (l_i + u) > 0
         connector = mbs.AddObject(ii.ObjectConnectorCoordinateSpringDamper(
             markerNumbers=[markers[i], markers[i + 1]], stiffness=0.0, damping=0.0, offset=0.0))
-        handles.append(_symbolic(mbs, connector, _law_force(stack, model.speed, model.rest_lengths[i] - lmin)))
+        handles.append(_symbolic(mbs, connector, _law_force(stack, model.rest_lengths[i] - lmin, impacts.chi(PAIR + i))))
 
     occupant = model.occupant
     if occupant is not None:  # one more Node1D at its anchor; the belt a limit stop past the slack
@@ -350,20 +367,97 @@ def _one_sided(k: float, c: float, start: float):
     return force
 
 
-def _law_force(law: ContactLaw, impact_speed: float, start: float):
+def _law_force(law: ContactLaw, start: float, chi):
     """A contact law (reference.contact) in Exudyn's sign: the penetration e = -u - start > 0
     (u the connector's displacement), its rate -u', and the force F pushing the two markers
-    apart returned as -F (Exudyn's connector force > 0 pulls them together), as _one_sided."""
+    apart returned as -F (Exudyn's connector force > 0 pulls them together), as _one_sided.
+    chi(closing): the symbolic chi of the contact's impact (_Impacts.chi)."""
     from exudyn import symbolic as esym
 
-    code, k, n, d = (float(value) for value in law.row(impact_speed))
+    code, k, n, d = (float(value) for value in law.row(1.0))
 
     def force(mbs, t, itemNumber, displacement, velocity, stiffness, damping, offset):
         e = -displacement - start
         spring = k * e if n == 1.0 else k * esym.pow(esym.max(e, 0.0), n)
-        f = spring - d * velocity if code == 0 else spring if code == 1 else spring * (1.0 - d * velocity)
+        f = spring - d * velocity if code == 0 else spring if code == 1 else spring * (1.0 - chi(-velocity) * velocity)
         return esym.IfThenElse(e > 0.0, -esym.max(0.0, f), esym.Real(0.0))
     return force
+
+
+class _Impacts:
+    """Per-impact restitution (reference.contact) in Exudyn without Python per force
+    evaluation: each hunt-crossley-family contact's chi is a named symbolic variable, OPEN
+    while the contact is open, which a PreStepUserFunction commits once a step from the
+    coordinates at its start (the reference's compiled forces.commit_impacts on the kernels'
+    contact rows); until then the law takes its factor over its own closing speed, as the
+    reference's evaluations inside a step do (forces.chi).
+
+    staggered (se-start): the closing speeds are semi-implicit Euler's, (x_j - x_{j-1}) / dt,
+    whose positions these are, so the commits are the reference's. located (the automatic
+    step solvers, whose steps may span much of a contact): an impact that began inside the
+    last step takes the closing speed at its onset on the cubic Hermite through the step's
+    two ends (the reference's embedded pairs locate it as an event)."""
+
+    def __init__(self, model: Model, staggered: bool = False, located: bool = False):
+        from exudyn import symbolic as esym
+
+        self.model, self.rows, self.x0 = model, contact_rows(model), model.x0
+        self.rest = model.rest_lengths
+        self.staggered, self.located = staggered, located
+        self.start = None  # (t, x, v, the closing speeds' v) of the step under way
+        self.trial_end = 0.0
+        self.chis = {}
+        if model.wall_contact.law in DISSIPATIVE and not model.wall_bonded:
+            self.chis[WALL] = esym.Real("chi_w", OPEN)
+        if model.stackup_contact.law in DISSIPATIVE and model.min_length is not None:
+            self.chis.update({PAIR + i: esym.Real(f"chi_s{i}", OPEN) for i in range(model.n - 1)})
+
+    def __bool__(self) -> bool:
+        return bool(self.chis)
+
+    def chi(self, row: int):
+        """chi(closing): the contact's symbolic chi (s/m) at a closing speed (m/s)."""
+        from exudyn import symbolic as esym
+
+        variable, factor, floor = self.chis.get(row), float(self.rows[row, FACTOR]), float(self.rows[row, FLOOR])
+        if variable is None:
+            return lambda closing: esym.Real(0.0)
+        return lambda closing: esym.IfThenElse(variable >= 0.0, variable, factor / esym.max(closing, floor))
+
+    def _gaps(self, x, v):
+        """Each row's (penetration m, closing rate m/s): the wall's, then each segment's."""
+        pen = np.concatenate(([-x[0]], self.rows[STACK, MIN_FRACTION] * self.rest - np.diff(x)))
+        return pen, np.concatenate(([-v[0]], v[:-1] - v[1:]))
+
+    def commit(self, mbs, t) -> bool:
+        """Exudyn calls this before each trial step with t its end and the state at its start:
+        a state not seen before is a new step's start, at the end time of the trial before it."""
+        n = self.model.n
+        x = self.x0 + np.asarray(mbs.systemData.GetODE2Coordinates()[:n])
+        v = np.asarray(mbs.systemData.GetODE2Coordinates_t()[:n])
+        if self.start is None:
+            self.start = (0.0, x, v, self.model.v0)
+        elif not (np.array_equal(x, self.start[1]) and np.array_equal(v, self.start[2])):
+            t0, x0, v0, closing0 = self.start
+            closing = (x - x0) / self.model.step if self.staggered else v
+            if self.located:
+                self._locate(self.trial_end - t0, *self._gaps(x0, v0), *self._gaps(x, v))
+            self.start = (self.trial_end, x, v, closing)
+        self.trial_end = t
+        commit_impacts(x, self.start[3], self.rest, False, self.rows)
+        for row, variable in self.chis.items():
+            variable.SetValue(float(self.rows[row, DAMPING]))
+        return True
+
+    def _locate(self, h, p0, r0, p1, r1):
+        """start_impact for each open contact that began inside a step of h s: its closing speed
+        at the root of the cubic Hermite through (p0, r0) and (p1, r1)."""
+        for j, row in enumerate((WALL, *range(PAIR, PAIR + len(self.rest)))):
+            if row not in self.chis or self.rows[row, DAMPING] >= 0.0 or not p0[j] <= 0.0 < p1[j]:
+                continue
+            cubic = CubicHermiteSpline([0.0, h], [p0[j], p1[j]], [r0[j], r1[j]])
+            onset = brentq(cubic, 0.0, h, xtol=1e-15 * h + 1e-300)
+            start_impact(self.rows[row], float(cubic.derivative()(onset)))
 
 
 def _curve(points, x):

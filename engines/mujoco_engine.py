@@ -48,6 +48,8 @@ from crashval.reference.crush import commit, pack, step_forces
 from crashval.reference.integrators.forces import (
     accelerations,
     chain_matrix,
+    commit_impacts,
+    commit_stretch_impacts,
     contact_rows,
     initial_state,
     parameters,
@@ -205,6 +207,12 @@ def run(model: Model, config: MujocoSettings) -> Trajectory:
     for j in range(steps + 1):
         q[j], qd[j] = qpos, qvel
         np.multiply(minus_c, qvel, out=qfrc)
+        # each contact's impact speed (reference.contact), once a step from its start
+        if contiguous is not None:
+            commit_stretch_impacts(float(qpos[0]), float(qvel[0]), qpos[contiguous], qvel[contiguous], lengths, rows)
+        else:
+            stretch[:], rate[:] = qpos[chain], qvel[chain]
+            commit_stretch_impacts(float(qpos[0]), float(qvel[0]), stretch, rate, lengths, rows)
         wall = 0.0
         if not native:  # the reference's law (forces.accelerations)
             wall = wall_law_force(float(qpos[0]), float(qvel[0]), kw, cw, bonded, rows)
@@ -285,6 +293,7 @@ def native_steps(x, v, dt, n_steps, m, k, c, rest, kw, cw, bonded, crush, belt, 
     n = x.shape[0]
     for j in range(n_steps + 1):
         commit(x, k, rest, crush)
+        commit_impacts(x, v, rest, bonded, contact)
         X[j] = x
         V[j] = v
         a = A[j]
@@ -312,6 +321,7 @@ def implicit_damping_steps(x, v, dt, n_steps, m, k, c, rest, kw, cw, bonded, cru
     chain_matrix(1.0, 0.0, dt, m, k, c, kw, cw, False, diag, off)
     for j in range(n_steps + 1):
         commit(x, k, rest, crush)
+        commit_impacts(x, v, rest, bonded, contact)
         X[j] = x
         V[j] = v
         a = A[j]
@@ -334,6 +344,7 @@ def rk4_held_wall_steps(x, v, dt, n_steps, m, k, c, rest, kw, cw, bonded, contac
     K, S = np.empty((4, n)), np.empty((4, n))  # each stage's acceleration and velocity
     xs, held = np.empty(n), np.empty(n)
     for j in range(n_steps + 1):
+        commit_impacts(x, v, rest, bonded, contact)
         X[j] = x
         V[j] = v
         wall = accelerations(x, v, m, k, c, rest, kw, cw, bonded, None, None, contact, K[0])  # wall, stack-up in K[0]

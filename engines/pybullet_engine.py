@@ -42,6 +42,8 @@ from crashval.reference.contact import KELVIN_VOIGT
 from crashval.reference.crush import commit, pack, step_forces
 from crashval.reference.integrators.forces import (
     accelerations,
+    commit_impacts,
+    commit_stretch_impacts,
     contact_rows,
     initial_state,
     parameters,
@@ -215,6 +217,8 @@ def run(model: Model, config: PyBulletSettings) -> Trajectory:
             if crush is not None:
                 step_forces(q[j, 1:n], k[1:n], crush, springs)
                 torques[1:n] = -springs - c[1:n] * qd[j, 1:n]
+            # each contact's impact speed (reference.contact), once a step from its start
+            commit_stretch_impacts(float(q[j, 0] + model.gap), float(qd[j, 0]), q[j, 1:n], qd[j, 1:n], lengths, rows)
             if n > 1 and stackup_stretch_forces(q[j, 1:n], qd[j, 1:n], lengths, rows, pushes):
                 torques[1:n] += pushes
             damper = 0.0
@@ -286,6 +290,7 @@ def native_steps(x, v, dt, n_steps, m, k, c, rest, kw, cw, bonded, crush, belt, 
     n = x.shape[0]
     for j in range(n_steps + 1):
         commit(x, k, rest, crush)
+        commit_impacts(x, v, rest, bonded, contact)
         X[j] = x
         V[j] = v
         a = A[j]

@@ -27,7 +27,11 @@ from .integrators.forces import (
     CODE,
     EXPONENT,
     MIN_FRACTION,
+    PAIR,
+    STACK,
+    WALL,
     belt_parameters,
+    commit_impacts,
     contact_force,
     contact_rows,
     initial_state,
@@ -156,10 +160,13 @@ def _one(m, x, v, k, c, rest, scalars, n_steps, plastic, crush, occupant, belt, 
     max_occ_a, max_travel, max_belt, set_sum, stack_energy = -np.inf, 0.0, 0.0, 0.0, 0.0
     prev_power, prev_wall = 0.0, 0.0
     diverged = np.nan
-    wall_law, stack = contact[0], contact[1]
+    wall_law, stack = contact[WALL], contact[STACK]
     law_wall = wall_law[CODE] != 0.0 and not bonded
+    impacts = wall_law[CODE] >= 2.0 or stack[CODE] >= 2.0  # per-impact restitution to commit
     shortest = np.inf
     for j in range(n_steps + 1):
+        if impacts:  # at each step's start (each sample), as semi_implicit_euler
+            commit_impacts(x, v, rest, bonded, contact)
         # semi_implicit_euler's forces, with the sample's energies in the same pass.
         ke, com, spring, power, plastic_power = 0.0, 0.0, 0.0, 0.0, 0.0
         for i in range(n_all):
@@ -195,7 +202,7 @@ def _one(m, x, v, k, c, rest, scalars, n_steps, plastic, crush, occupant, belt, 
             shortest = min(shortest, length_i)
             delta = stack[MIN_FRACTION] * rest[i] - length_i
             if delta > 0.0:  # forces.stackup_force
-                push = contact_force(stack, delta, -dv)
+                push = contact_force(contact[PAIR + i], delta, -dv)
                 f -= push
                 elastic = spring_part(stack, delta)
                 stack_energy += elastic * delta / (stack[EXPONENT] + 1.0)

@@ -13,12 +13,17 @@ pushes). Surveyed in Flores & Lankarani, Contact Force Models for Multibody Dyna
     gonthier             chi = (1 - e^2) / (e v_i)                 (Gonthier et al. 2004)
     flores               chi = 8 (1 - e) / (5 e v_i)               (Flores et al. 2011)
 
-e is the nominal coefficient of restitution and v_i the closing speed at first touch. The
-laws' damping is defined by that speed, which a force law without memory does not know:
-here v_i is the car's initial speed, the front mass's exact speed at first touch with the
-wall (the chain starts unstressed). For a second impact, and for the stack-up contacts
-(whose closing speeds are not known in advance), the same v_i is used: there e is nominal
-at that speed only. Kelvin-Voigt jumps to c v at first touch; the others start from 0.
+e is the nominal coefficient of restitution and v_i the closing speed at the onset of that
+impact (Hunt & Crossley 1975; Flores & Lankarani 2016, ch. 5): each contact (the wall, each
+stack-up pair) keeps its own, a state like a crush law's set. A fixed-step run commits it
+once a step, from the step's start, as the closing speed of the first state in contact;
+it is cleared when the contact opens, so each impact has its own. An evaluation inside a
+step that begins out of contact (a Runge-Kutta stage, a Newton iterate) takes its own
+closing speed until the next step commits one; the continuous solve takes the exact speed
+its event location finds. A resting contact has no impact speed (chi = a / v_i grows
+without bound as v_i -> 0): an onset speed below RESTING x the car's initial speed counts
+as that speed (`onset_speeds`), a rule that scales with the model, so similarity and time
+scaling hold. Kelvin-Voigt jumps to c v at first touch; the others start from 0.
 
 Effective restitution of one mass on the wall (no other force), exactly: in the phase plane
 v dv/d delta = -(K/m) delta^n (1 + chi v), and the integral of delta^n over the closed
@@ -51,6 +56,26 @@ DISSIPATIVE = (HUNT_CROSSLEY, LANKARANI_NIKRAVESH, GONTHIER, FLORES)  # F = K de
 # stack of material, not to nothing; 0.1 keeps it clear of the chain's working range (the
 # seed's segments shorten by under 20 %).
 MIN_LENGTH_FRACTION = 0.1
+# A resting contact's impact speed, as a fraction of the car's initial speed (the module
+# docstring): far below any impact a crash model meets (the seed's later wall contacts
+# close at 0.1 to 2 m/s, 1e-3 of 12 m/s is 12 mm/s).
+RESTING = 1e-3
+# A state closing at rate v within TOUCH * v of touching is at its onset (s): rounding of a
+# located event, or a first state at penetration 0.
+TOUCH = 1e-12
+
+
+def onset_speeds(delta, rate, floor: float) -> np.ndarray:
+    """Per sample (axis 0) of a history, the impact speed v_i (m/s) of the contact each
+    sample is in: the closing rate at the first sample of its run of delta > 0 (or of a
+    touch: closing, within TOUCH of the onset), at least `floor`; NaN out of contact. The rule a fixed-step
+    run commits by (module docstring)."""
+    delta, rate = np.asarray(delta, dtype=float), np.asarray(rate, dtype=float)
+    inside = (delta > 0) | ((rate > 0) & (delta > -rate * TOUCH))  # touching and closing: an onset too
+    before = np.concatenate((np.zeros_like(inside[:1]), inside[:-1]))
+    index = np.arange(len(delta)).reshape((-1,) + (1,) * (delta.ndim - 1))
+    first = np.maximum.accumulate(np.where(inside & ~before, index, 0), axis=0)  # each run's first sample
+    return np.where(inside, np.maximum(np.take_along_axis(rate, first, axis=0), floor), np.nan)
 
 
 def damping_factor(law: str, restitution: float) -> float:
@@ -113,23 +138,25 @@ class ContactLaw:
         return LAWS[self.law][0]
 
     def row(self, impact_speed: float) -> np.ndarray:
-        """The law as the kernels take it: (code, K, n, c or chi) with chi = factor / v_i."""
+        """The law at one impact speed v_i (m/s): (code, K, n, c or chi) with chi = factor / v_i."""
         d = self.damping if self.law == KELVIN_VOIGT else damping_factor(self.law, self.e) / impact_speed
         return np.array([float(self.code), float(self.stiffness), float(self.exponent), float(d)])
 
-    def force(self, delta, rate, impact_speed: float):
-        """F (N) at penetration delta (m) and its rate (m/s), numpy arrays or floats."""
-        code, k, n, d = self.row(impact_speed)
+    def force(self, delta, rate, impact_speed):
+        """F (N) at penetration delta (m) and its rate (m/s), numpy arrays or floats, for an
+        impact at `impact_speed` v_i (m/s, a float or an array like delta: onset_speeds)."""
         delta = np.asarray(delta, dtype=float)
         rate = np.asarray(rate, dtype=float)
         p = np.where(delta > 0, delta, 0.0)
+        k, n = float(self.stiffness), float(self.exponent)
         spring = k * p if n == 1.0 else k * p**n
-        if code == 0:
-            f = spring + d * rate
-        elif code == 1:
+        if self.law == KELVIN_VOIGT:
+            f = spring + self.damping * rate
+        elif self.law == HERTZ:
             f = spring
         else:
-            f = spring * (1.0 + d * rate)
+            with np.errstate(invalid="ignore"):  # v_i is NaN out of contact, where F is 0
+                f = spring * (1.0 + damping_factor(self.law, self.e) / np.asarray(impact_speed, dtype=float) * rate)
         return np.where(delta > 0, np.maximum(f, 0.0), 0.0)
 
     def elastic_energy(self, delta):

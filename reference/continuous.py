@@ -6,24 +6,43 @@ location finds: the wall's penetration through 0, each segment's stack-up penetr
 through 0, the belt's extension past its slack, and where a law is held at F >= 0 (a damped
 wall, the belt's damper) the unheld force through 0. Between changes the forces are smooth
 (a Hertzian p^n with n < 2 has a kink in its curvature at first touch only), so the solve
-keeps its order. This is what `--method continuous` runs; the Hunt-Crossley family and
-Hertz have no piecewise-linear exact solution. Elastic-plastic springs carry a history (their
-sets) that an adaptive step cannot take back, so they are not covered.
+keeps its order. Each contact's impact speed v_i (reference.contact) is the exact closing
+speed at the onset its event location finds: committed at the start of the piece the
+contact begins in, cleared at the piece it ends at, and each piece's samples take their
+piece's. (A Hunt-Crossley-family wall's force held at zero, 1 + chi p' <= 0, is not located:
+once there a lone mass coasts at exactly that rate, and the switch would sit at zero.)
+This is what `--method continuous` runs; the Hunt-Crossley family and Hertz have no
+piecewise-linear exact solution. Elastic-plastic springs carry a history (their sets) that
+an adaptive step cannot take back, so they are not covered.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from .integrators.forces import accelerations, initial_state, parameters
+from .integrators.forces import (
+    CODE,
+    DAMPING,
+    FACTOR,
+    FLOOR,
+    MIN_FRACTION,
+    OPEN,
+    PAIR,
+    STACK,
+    WALL,
+    accelerations,
+    initial_state,
+    parameters,
+)
 from .model import Model
 from .trajectory import Trajectory
 
 RTOL, ATOL = 1e-11, 1e-14
 
 
-def _switches(model: Model, n_all: int) -> list:
-    """Functions of z whose zeros are the model's contact changes."""
+def _switches(model: Model, n_all: int, rows: np.ndarray) -> list:
+    """Functions of z whose zeros are the model's contact changes (`rows`: the contact rows
+    the forces take, their impacts committed by _commit)."""
     n = model.n
     law = model.wall_contact
     out = [lambda z: -z[0]] if not model.wall_bonded else []
@@ -50,6 +69,27 @@ def _direction(g, z: np.ndarray, rate: np.ndarray) -> float:
     return -float(np.sign(ahead)) if ahead else 0.0
 
 
+def _commit(model: Model, rows: np.ndarray, z: np.ndarray, n_all: int) -> None:
+    """Each hunt-crossley-family contact's impact at a piece's start z: a contact that is in
+    contact or begins now (at its located onset, penetration 0 to rounding, closing) takes
+    chi = FACTOR / v_i, v_i its closing speed now (at least FLOOR), once; an open one is
+    OPEN (forces.commit_impacts, with the onset itself counted in)."""
+    x, v = z[:n_all], z[n_all:]
+    rounding = 1e-9 * max(model.length, 1.0)  # of a located onset's state (its dense output's)
+
+    def commit(row, penetration, closing):
+        on = penetration > rounding or (penetration > -rounding and closing > 0.0)
+        if not on:
+            row[DAMPING] = OPEN
+        elif row[DAMPING] < 0.0:
+            row[DAMPING] = row[FACTOR] / max(closing, row[FLOOR])
+    if rows[WALL, CODE] >= 2.0 and not model.wall_bonded:
+        commit(rows[WALL], -x[0], -v[0])
+    if rows[STACK, CODE] >= 2.0:
+        for i, rest in enumerate(model.rest_lengths):
+            commit(rows[PAIR + i], rows[STACK, MIN_FRACTION] * rest - (x[i + 1] - x[i]), v[i] - v[i + 1])
+
+
 def solve_continuous(model: Model, times: np.ndarray | None = None, rtol: float = RTOL) -> Trajectory:
     """`model` by event-located DOP853, sampled at `times` (s; default the model's step grid)."""
     import scipy
@@ -69,9 +109,11 @@ def solve_continuous(model: Model, times: np.ndarray | None = None, rtol: float 
         accelerations(z[:n_all], z[n_all:], *args, buffer)
         return np.concatenate((z[n_all:], buffer))
 
-    switches = _switches(model, n_all)
+    rows = args[-1]  # the contact rows, their impacts committed piece by piece
+    switches = _switches(model, n_all, rows)
     z, t0, pieces = np.concatenate((x0, v0)), 0.0, []
     end = float(times[-1])
+    _commit(model, rows, z, n_all)
     directions = [_direction(g, z, rhs(t0, z)) for g in switches]
     while t0 < end:
         events = []
@@ -84,23 +126,24 @@ def solve_continuous(model: Model, times: np.ndarray | None = None, rtol: float 
         if not sol.success:
             raise RuntimeError(f"DOP853 failed at t = {sol.t[-1]:.6g} s: {sol.message}")
         t1 = float(sol.t[-1])
-        pieces.append((t0, t1, sol.sol))
+        pieces.append((t0, t1, sol.sol, rows.copy()))
         # A switch just crossed sits at zero where the next piece starts: it may next be
         # crossed the other way only. The others may be crossed either way.
         before = sol.sol(t0 + 0.5 * (t1 - t0))
         directions = [float(np.sign(g(before))) if hit.size else 0.0 for g, hit in zip(switches, sol.t_events)]
         t0, z = t1, sol.y[:, -1]
+        _commit(model, rows, z, n_all)
     Z = np.empty((len(times), 2 * n_all))
     ends = np.array([piece[1] for piece in pieces])
     which = np.minimum(np.searchsorted(ends, times, side="left"), len(pieces) - 1)  # the piece holding each time
-    for k, (_, _, dense) in enumerate(pieces):
+    for k, (_, _, dense, _) in enumerate(pieces):
         mine = which == k
         if mine.any():
             Z[mine] = dense(times[mine]).T
     X, V = Z[:, :n_all], np.ascontiguousarray(Z[:, n_all:])
     A, W = np.empty_like(V), np.empty(len(times))
     for j in range(len(times)):
-        W[j] = accelerations(np.ascontiguousarray(X[j]), V[j], *args, A[j])
+        W[j] = accelerations(np.ascontiguousarray(X[j]), V[j], *args[:-1], pieces[which[j]][3], A[j])
     n = model.n
     occupant = {} if model.occupant is None else {"occupant_x": X[:, n], "occupant_v": V[:, n], "occupant_a": A[:, n]}
     return Trajectory(t=times, x=X[:, :n], v=V[:, :n], a=A[:, :n], wall_force=W, **occupant, engine="reference",

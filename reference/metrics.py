@@ -10,6 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .cfc import cfc_filter
+from .contact import DISSIPATIVE, RESTING, onset_speeds
 from .crush import pack, replay
 from .model import STANDARD_GRAVITY, Model
 from .trajectory import Trajectory
@@ -89,10 +90,13 @@ class Energies:
 def wall_force(model: Model, x_front: np.ndarray, v_front: np.ndarray) -> np.ndarray:
     """The wall's force on the front mass, N, at sampled front positions (m) and velocities
     (m/s): its law (reference.contact; k_w p - c_w v_0 for kelvin-voigt) while p = -x_0 > 0,
-    held at >= 0 (the wall only pushes); a bonded wall acts for any x_0, unheld."""
+    held at >= 0 (the wall only pushes); a bonded wall acts for any x_0, unheld. Each
+    impact's v_i is the closing speed at its first sample in contact (contact.onset_speeds)."""
     if model.wall_bonded:
         return model.wall_stiffness * -x_front - model.wall_damping * v_front
-    return model.wall_contact.force(-x_front, -v_front, model.speed)
+    law = model.wall_contact
+    onset = onset_speeds(-x_front, -v_front, RESTING * model.speed) if law.law in DISSIPATIVE else model.speed
+    return law.force(-x_front, -v_front, onset)
 
 
 def first_contact_force_ratio(traj: Trajectory) -> float:
@@ -104,10 +108,12 @@ def first_contact_force_ratio(traj: Trajectory) -> float:
 
 def stackup_state(model: Model, x: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The stack-up contacts' penetration delta = l_min - (x_{i+1} - x_i) (m), closing rate
-    (m/s) and force (N, >= 0), shape (samples, n - 1)."""
+    (m/s) and force (N, >= 0), shape (samples, n - 1); each impact's v_i as wall_force's."""
     delta = model.min_lengths - np.diff(x, axis=1)
     rate = -np.diff(v, axis=1)
-    return delta, rate, model.stackup_contact.force(delta, rate, model.speed)
+    law = model.stackup_contact
+    onset = onset_speeds(delta, rate, RESTING * model.speed) if law.law in DISSIPATIVE else model.speed
+    return delta, rate, law.force(delta, rate, onset)
 
 
 def _work(power: np.ndarray, t: np.ndarray) -> np.ndarray:

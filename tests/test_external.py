@@ -159,11 +159,12 @@ def test_the_scenario_json_expands_every_list_with_units_in_its_keys():
     assert s["csv_columns"][:2] == ["t_s", "x_0_m"] and s["csv_columns"][-1] == "wall_force_N"
     assert all(key == "crush" or any(u in key for u in ("_kg", "_m", "_s", "_N", "n_", "name", "protocol", "wall_bonded",
                                                         "occupant", "forces", "method", "csv_columns",
-                                                        "wall_law", "stackup"))
+                                                        "wall_law", "stackup", "impacts"))
                for key in s)
     # the contact laws' tables: every dimensional key with its unit
     assert set(s["stackup"]) == {"law", "code", "stiffness_N_per_m_to_the_n", "exponent", "damping_N_s_per_m",
-                                 "chi_s_per_m", "restitution", "impact_speed_m_per_s", "min_lengths_m"}
+                                 "chi_s_per_m", "restitution", "impact_speed_m_per_s", "factor",
+                                 "resting_speed_m_per_s", "touch_s", "min_lengths_m"}
 
 
 OCTAVE = shutil.which("octave-cli")

@@ -37,6 +37,10 @@ v = s.initial_velocities_m_per_s(:);
 wl = s.wall_law;                    % the wall's contact law (code 0: k_w, c_w above)
 su = s.stackup;                      % the stack-up contact between neighbours
 lmin = su.min_lengths_m(:);
+% per-impact restitution (engines/external.py's "impacts"): each contact's chi is set at its
+% onset from its own closing speed and cleared when it opens; NaN while open
+chiw = NaN;
+chis = NaN(max(n - 1, 0), 1);
 
 X = zeros(N + 1, n); V = zeros(N + 1, n); A = zeros(N + 1, n); W = zeros(N + 1, 1);
 for j = 1:N + 1
@@ -46,13 +50,18 @@ for j = 1:N + 1
   % stack-up: a segment shorter than its minimum pushes its two masses apart
   if n > 1
     p = lmin - (x(2:n) - x(1:n-1));
+    r = v(1:n-1) - v(2:n);
+    chis = commit(su, chis, p, r);
     if any(p > 0)
-      fs = law_force(su, max(p, 0), v(1:n-1) - v(2:n)) .* (p > 0);
+      fs = law_force(su, max(p, 0), r, chis) .* (p > 0);
       F = F - [fs; 0] + [0; fs];
     end
   end
   % contact: the wall at x = 0 pushes the front mass while it penetrates
   wall = 0;
+  if ~s.wall_bonded
+    chiw = commit(wl, chiw, -x(1), -v(1));
+  end
   if s.wall_bonded || x(1) < 0
     if wl.code == 0 || s.wall_bonded
       wall = -kw * x(1) - cw * v(1);
@@ -60,7 +69,7 @@ for j = 1:N + 1
         wall = 0;
       end
     else
-      wall = law_force(wl, -x(1), -v(1));
+      wall = law_force(wl, -x(1), -v(1), chiw);
     end
   end
   F(1) = F(1) + wall;
@@ -81,13 +90,25 @@ fprintf(fid, row, [(0:N)' * dt, X, V, W, A]');
 fclose(fid);
 end
 
-function f = law_force(L, p, r)
-% A contact law at penetration p > 0 closing at rate r (engines/external.py's "forces").
+function f = law_force(L, p, r, chi)
+% A contact law at penetration p > 0 closing at rate r, chi its impact's (engines/external.py's "forces").
 f = L.stiffness_N_per_m_to_the_n * p .^ L.exponent;
 if L.code == 0
   f = f + L.damping_N_s_per_m * r;
 elseif L.code >= 2
-  f = f .* (1 + L.chi_s_per_m * r);
+  f = f .* (1 + chi .* r);
 end
 f = max(f, 0);
+end
+
+function chi = commit(L, chi, p, r)
+% Once a step, from its start: a contact in contact (or touching and closing) with no impact
+% under way takes chi = factor / max(r, resting speed); an open one is cleared.
+if L.code < 2
+  return;
+end
+inside = p > 0 | (r > 0 & p > -r * L.touch_s);
+start = inside & isnan(chi);
+chi(start) = L.factor ./ max(r(start), L.resting_speed_m_per_s);
+chi(~inside) = NaN;
 end

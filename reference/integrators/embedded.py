@@ -33,7 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from .forces import CODE, DAMPING, MIN_FRACTION, accelerations
+from .forces import CODE, MIN_FRACTION, PAIR, STACK, WALL, accelerations, chi, commit_impacts, start_impact
 
 OK, TOO_MANY_STEPS, STEP_UNDERFLOW, NOT_FINITE = 0, 1, 2, 3
 MAX_STEPS = 5_000_000  # attempted steps before the controller gives up (a tolerance too tight for double precision)
@@ -69,20 +69,20 @@ def switches(z, x0, kw, cw, bonded, belt, contact, rest, g):
     if not bonded:
         g[0] = x_front
         if x_front < 0.0:
-            if contact[0, CODE] == 0.0:
+            if contact[WALL, CODE] == 0.0:
                 if cw > 0.0:
                     g[1] = -kw * x_front - cw * z[n]
-            elif contact[0, CODE] >= 2.0:
-                g[1] = 1.0 - contact[0, DAMPING] * z[n]
+            elif contact[WALL, CODE] >= 2.0:
+                g[1] = 1.0 - chi(contact[WALL], -z[n]) * z[n]
     if belt is not None:
         j, o = int(belt[0]), n - 1
         e = x0[j] + z[j] - x0[o] - z[o] - belt[1]
         g[2] = e
         if e > 0.0 and belt[3] > 0.0:
             g[3] = belt[2] * e + belt[3] * (z[n + j] - z[n + o])
-    if contact[1, MIN_FRACTION] > 0.0:
+    if contact[STACK, MIN_FRACTION] > 0.0:
         for i in range(rest.shape[0]):
-            g[SWITCHES + i] = x0[i + 1] + z[i + 1] - x0[i] - z[i] - contact[1, MIN_FRACTION] * rest[i]
+            g[SWITCHES + i] = x0[i + 1] + z[i + 1] - x0[i] - z[i] - contact[STACK, MIN_FRACTION] * rest[i]
 
 
 @njit(cache=True)
@@ -127,10 +127,13 @@ def _first_step(z, f0, order, rtol, atol, span, x0, xb, vb, ab, m, k, c, rest, k
 
 @njit(cache=True)
 def integrate(C, A, B, E, P, error_order, beta, x0, v0, times, rtol, atol, locate, max_steps,
-              m, k, c, rest, kw, cw, bonded, crush, belt, contact, X, V, step_t, step_h):
+              m, k, c, rest, kw, cw, bonded, crush, belt, contact, X, V, AS, WS, step_t, step_h):
     """Solve from (x0 m, v0 m/s) at times[0] to times[-1] s, X, V (len(times), n) filled by
-    dense output at `times`; step_t, step_h (capacity) the accepted steps' ends and sizes, s.
-    Returns (status, accepted, rejected, evaluations, events located)."""
+    dense output at `times`, AS and WS with their forces (forces.accelerations with the
+    impacts of the step they fall in); step_t, step_h (capacity) the accepted steps' ends
+    and sizes, s. Each contact's impact (forces.commit_impacts) is committed at every
+    accepted step's start: with the kinks located, a contact's first step starts just past
+    its onset. Returns (status, accepted, rejected, evaluations, events located)."""
     n = x0.shape[0]
     N, s = 2 * n, C.shape[0]
     K = np.zeros((s + 1, N))
@@ -140,6 +143,7 @@ def integrate(C, A, B, E, P, error_order, beta, x0, v0, times, rtol, atol, locat
     g_old, g_new, g_try = np.empty(n_switch), np.empty(n_switch), np.empty(n_switch)
     z[n:] = v0
     t, end = times[0], times[-1]
+    commit_impacts(x0, v0, rest, bonded, contact)
     derivative(z, x0, xb, vb, ab, m, k, c, rest, kw, cw, bonded, crush, belt, contact, K[0])
     h = _first_step(z, K[0], error_order + 1, rtol, atol, end - t, x0, xb, vb, ab, m, k, c, rest, kw, cw, bonded,
                     crush, belt, contact, work, K[1])
@@ -147,6 +151,7 @@ def integrate(C, A, B, E, P, error_order, beta, x0, v0, times, rtol, atol, locat
     switches(z, x0, kw, cw, bonded, belt, contact, rest, g_old)
     X[0] = x0
     V[0] = v0
+    WS[0] = accelerations(X[0], V[0], m, k, c, rest, kw, cw, bonded, crush, belt, contact, AS[0])
     j = 1
     accepted = rejected = located = 0
     err_prev = 1e-4
@@ -226,16 +231,26 @@ def integrate(C, A, B, E, P, error_order, beta, x0, v0, times, rtol, atol, locat
             for i in range(n):
                 X[j, i] = x0[i] + work[i]
                 V[j, i] = work[n + i]
+            WS[j] = accelerations(X[j], V[j], m, k, c, rest, kw, cw, bonded, crush, belt, contact, AS[j])
             j += 1
         g_old[:] = g_new
         if retaken and g_new[crossed] * crossed_side <= 0.0:
             # The step's end is a rounding short of the kink its dense output put it past:
             # taken as crossed, or the next step would stop at it again.
             g_old[crossed] = crossed_side
+        onset = retaken and crossed_side < 0.0  # ended at a located kink, into contact if a contact's
         retaken = False
         t += h
         z[:] = znew
         K[0] = K[s]
+        for i in range(n):
+            xb[i] = x0[i] + z[i]
+        commit_impacts(xb, z[n:], rest, bonded, contact)
+        if onset:  # its end is the onset to the dense output's rounding, whichever side of it it fell
+            if crossed == 0 and not bonded:
+                start_impact(contact[WALL], -z[n])
+            elif crossed >= SWITCHES:
+                start_impact(contact[PAIR + crossed - SWITCHES], z[n + crossed - SWITCHES] - z[n + crossed - SWITCHES + 1])
         if accepted < step_t.shape[0]:
             step_t[accepted] = t
             step_h[accepted] = h
@@ -247,14 +262,18 @@ def integrate(C, A, B, E, P, error_order, beta, x0, v0, times, rtol, atol, locat
         for i in range(n):
             X[j, i] = x0[i] + z[i]
             V[j, i] = z[n + i]
+        WS[j] = accelerations(X[j], V[j], m, k, c, rest, kw, cw, bonded, crush, belt, contact, AS[j])
         j += 1
     return status, accepted, rejected, evaluations, located
 
 
 @njit(cache=True)
 def sampled_forces(X, V, m, k, c, rest, kw, cw, bonded, crush, belt, contact, A, W):
-    """A (m/s^2) and the wall force W (N) at each sampled state (X[j], V[j])."""
+    """A (m/s^2) and the wall force W (N) at each sampled state (X[j], V[j]) of a run
+    sampled at every step, each contact's impact committed at each sample in turn
+    (forces.commit_impacts: the first sample in contact gives its v_i)."""
     for j in range(X.shape[0]):
+        commit_impacts(X[j], V[j], rest, bonded, contact)
         W[j] = accelerations(X[j], V[j], m, k, c, rest, kw, cw, bonded, crush, belt, contact, A[j])
 
 
@@ -282,14 +301,13 @@ def run(module, args: tuple, x0: np.ndarray, v0: np.ndarray, times: np.ndarray, 
     RuntimeError with the controller's reason if it gives up."""
     n = x0.shape[0]
     X, V = np.empty((len(times), n)), np.empty((len(times), n))
+    A, W = np.empty_like(V), np.empty(len(times))
     step_t, step_h = np.empty(RECORDED_STEPS), np.empty(RECORDED_STEPS)
     status, accepted, rejected, evaluations, located = integrate(
         module.C, module.A, module.B, module.E, module.P, module.ERROR_ORDER, module.BETA, x0, v0,
-        times, rtol, atol, locate, max_steps, *args, X, V, step_t, step_h)
+        times, rtol, atol, locate, max_steps, *args, X, V, A, W, step_t, step_h)
     if status != OK:
         raise RuntimeError(f"the adaptive solve stopped: {STATUS[status]} after {accepted} steps "
                            f"(rtol {rtol:g}, atol {atol:g})")
-    A, W = np.empty_like(V), np.empty(len(times))
-    sampled_forces(X, V, *args, A, W)
     kept = min(accepted, RECORDED_STEPS)
     return AdaptiveRun(X, V, A, W, accepted, rejected, evaluations, located, step_t[:kept].copy(), step_h[:kept].copy())

@@ -5,19 +5,36 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from ..contact import DISSIPATIVE, RESTING, TOUCH
 from ..crush import COUNT_C, COUNT_T, POINTS, SET, curve_force, pack, tension_column
 from ..model import Model
 
-# The contact laws' rows in the kernels (reference.contact.ContactLaw.row): CODE, STIFF,
-# EXPONENT, DAMPING (c for kelvin-voigt, chi for the hunt-crossley family); `contact` holds
-# the wall's (row 0) and the stack-up contact's (row 1, with its MIN_FRACTION).
-CODE, STIFF, EXPONENT, DAMPING, MIN_FRACTION = 0, 1, 2, 3, 4
+# The contact laws' rows in the kernels (contact_rows): CODE (reference.contact.LAWS), STIFF,
+# EXPONENT, DAMPING (c for kelvin-voigt; for the hunt-crossley family the chi in effect,
+# FACTOR / v_i of the impact under way, OPEN while the contact is open), MIN_FRACTION (the
+# stack-up's), FACTOR (chi v_i, the law's a) and FLOOR (a resting contact's v_i, m/s).
+# `contact` holds the wall's row (WALL), the stack-up law (STACK) and one row per segment
+# after it (PAIR + i), each its own impact (reference.contact: per-impact restitution).
+CODE, STIFF, EXPONENT, DAMPING, MIN_FRACTION, FACTOR, FLOOR = 0, 1, 2, 3, 4, 5, 6
+COLUMNS = 7
+WALL, STACK, PAIR = 0, 1, 2
+OPEN = -1.0
 
 
 @njit(cache=True)
 def spring_part(law, delta):
     """K delta^n (N) of contact law row `law` at penetration delta >= 0 (m): its elastic part."""
     return law[STIFF] * (delta if law[EXPONENT] == 1.0 else delta ** law[EXPONENT])
+
+
+@njit(cache=True)
+def chi(law, rate):
+    """chi (s/m) of a hunt-crossley-family row closing at `rate` (m/s): the committed impact's,
+    or, before a step has committed one (the contact began inside it), FACTOR over this
+    evaluation's own closing speed, at least FLOOR."""
+    if law[DAMPING] >= 0.0:
+        return law[DAMPING]
+    return law[FACTOR] / (rate if rate > law[FLOOR] else law[FLOOR])
 
 
 @njit(cache=True)
@@ -28,8 +45,59 @@ def contact_force(law, delta, rate):
     if law[CODE] == 0.0:
         f += law[DAMPING] * rate
     elif law[CODE] >= 2.0:
-        f *= 1.0 + law[DAMPING] * rate
+        f *= 1.0 + chi(law, rate) * rate
     return f if f > 0.0 else 0.0
+
+
+@njit(cache=True)
+def commit_impacts(x, v, rest, bonded, contact):
+    """Commit each hunt-crossley-family contact's impact from the state (x m, v m/s), once a
+    step from its start (as crush.commit the sets): a contact in contact and not yet
+    committed takes chi = FACTOR / v_i, v_i its closing speed now (at least FLOOR); an open
+    one is OPEN again, so its next impact has its own v_i. A state touching and closing
+    (within TOUCH of its onset: the seed's first state, an adaptive step ended at a located
+    onset) is an onset too, whose speed is the impact's own."""
+    if contact is None:
+        return
+    wall = contact[WALL]
+    if wall[CODE] >= 2.0 and not bonded:
+        commit_impact(wall, -x[0], -v[0])
+    if contact[STACK, CODE] >= 2.0:
+        fraction = contact[STACK, MIN_FRACTION]
+        for i in range(rest.shape[0]):
+            commit_impact(contact[PAIR + i], fraction * rest[i] - (x[i + 1] - x[i]), v[i] - v[i + 1])
+
+
+@njit(cache=True)
+def commit_stretch_impacts(front_x, front_v, stretch, rate, rest, contact):
+    """commit_impacts for engines whose coordinates are the stretches: the front mass at
+    front_x (m, the wall at 0) moving at front_v (m/s), each segment's stretch
+    x_{i+1} - x_i - rest_i (m) and its rate (m/s). Once a step, from its start."""
+    wall = contact[WALL]
+    if wall[CODE] >= 2.0:
+        commit_impact(wall, -front_x, -front_v)
+    if contact[STACK, CODE] >= 2.0:
+        fraction = contact[STACK, MIN_FRACTION]
+        for i in range(rest.shape[0]):
+            commit_impact(contact[PAIR + i], fraction * rest[i] - (rest[i] + stretch[i]), -rate[i])
+
+
+@njit(cache=True)
+def start_impact(row, closing):
+    """A hunt-crossley-family contact known to begin now, closing at `closing` (m/s): its chi,
+    unless an impact is under way (commit_impacts)."""
+    if row[CODE] >= 2.0 and row[DAMPING] < 0.0:
+        row[DAMPING] = row[FACTOR] / (closing if closing > row[FLOOR] else row[FLOOR])
+
+
+@njit(cache=True)
+def commit_impact(row, penetration, closing):
+    """One contact's commit (commit_impacts) at `penetration` (m) closing at `closing` (m/s)."""
+    if penetration > 0.0 or (closing > 0.0 and penetration > -closing * TOUCH):
+        if row[DAMPING] < 0.0:
+            row[DAMPING] = row[FACTOR] / (closing if closing > row[FLOOR] else row[FLOOR])
+    else:
+        row[DAMPING] = OPEN
 
 
 @njit(cache=True)
@@ -43,7 +111,8 @@ def contact_tangent(law, delta, rate):
         return slope, law[DAMPING]
     if law[CODE] == 1.0:
         return slope, 0.0
-    return slope * (1.0 + law[DAMPING] * rate), spring_part(law, delta) * law[DAMPING]
+    d = chi(law, rate)  # held over the evaluation: its own closing speed's share only at an onset
+    return slope * (1.0 + d * rate), spring_part(law, delta) * d
 
 
 @njit(cache=True)
@@ -55,7 +124,7 @@ def wall_law_force(x0, v0, kw, cw, bonded, contact):
         if contact is None or contact[0, CODE] == 0.0:
             wall = -kw * x0 - cw * v0
             return wall if wall > 0.0 else 0.0
-        return contact_force(contact[0], -x0, -v0)
+        return contact_force(contact[WALL], -x0, -v0)
     return 0.0
 
 
@@ -68,8 +137,9 @@ def in_contact(x, bonded):
 @njit(cache=True)
 def stackup_force(law, rest, length, closing):
     """The stack-up contact's push (N, >= 0) on a segment of rest length `rest` (m) now
-    `length` long, closing at `closing` (m/s): law row `law` past MIN_FRACTION x rest, else
-    0. It joins the segment's spring force as f - push (mass i pushed forward, i + 1 back)."""
+    `length` long, closing at `closing` (m/s): law row `law` (the segment's, PAIR + i) past
+    MIN_FRACTION x rest, else 0. It joins the segment's spring force as f - push (mass i
+    pushed forward, i + 1 back)."""
     delta = law[MIN_FRACTION] * rest - length
     return contact_force(law, delta, closing) if delta > 0.0 else 0.0
 
@@ -81,7 +151,7 @@ def stackup(x, v, rest, contact, a):
     if contact is None:
         return
     for i in range(rest.shape[0]):
-        push = stackup_force(contact[1], rest[i], x[i + 1] - x[i], v[i] - v[i + 1])
+        push = stackup_force(contact[PAIR + i], rest[i], x[i + 1] - x[i], v[i] - v[i + 1])
         a[i] -= push
         a[i + 1] += push
 
@@ -93,7 +163,7 @@ def stackup_stretch_forces(stretch, rate, rest, contact, out):
     whose coordinates are the stretches. Returns whether any acts."""
     acting = False
     for i in range(rest.shape[0]):
-        out[i] = stackup_force(contact[1], rest[i], rest[i] + stretch[i], -rate[i])
+        out[i] = stackup_force(contact[PAIR + i], rest[i], rest[i] + stretch[i], -rate[i])
         acting = acting or out[i] > 0.0
     return acting
 
@@ -103,7 +173,7 @@ def without_wall(contact: np.ndarray) -> np.ndarray:
     k_w = c_w = 0 leaves the wall out and keeps the stack-up contacts (engines whose
     contact is their own)."""
     rows = contact.copy()
-    rows[0, CODE] = 0.0
+    rows[WALL, CODE] = 0.0
     return rows
 
 
@@ -127,10 +197,10 @@ def accelerations(x, v, m, k, c, rest, kw, cw, bonded, crush, belt, contact, a):
         a[i] = 0.0
     springs = rest.shape[0]  # the chain's; an occupant, if any, comes after it
     if contact is None:  # numba prunes the branch that does not apply to the argument's type
-        stack = np.full(5, -1e300)  # no stack-up contact: it never acts
+        rows = np.full((PAIR + springs, COLUMNS), -1e300)  # no stack-up contact: it never acts
     else:
-        stack = contact[1]
-    fraction = stack[MIN_FRACTION]
+        rows = contact
+    fraction = rows[STACK, MIN_FRACTION]
     if crush is not None:  # some spring is elastic-plastic
         tension = tension_column(crush)
         for i in range(springs):
@@ -152,7 +222,7 @@ def accelerations(x, v, m, k, c, rest, kw, cw, bonded, crush, belt, contact, a):
                 f = k[i] * s + c[i] * (v[i + 1] - v[i])
             delta = fraction * rest[i] - (x[i + 1] - x[i])  # stackup_force, written out
             if delta > 0.0:
-                f -= contact_force(stack, delta, v[i] - v[i + 1])
+                f -= contact_force(rows[PAIR + i], delta, v[i] - v[i + 1])
             a[i] += f
             a[i + 1] -= f
     else:  # all linear: crush is None, and numba compiles this branch alone
@@ -160,7 +230,7 @@ def accelerations(x, v, m, k, c, rest, kw, cw, bonded, crush, belt, contact, a):
             f = k[i] * (x[i + 1] - x[i] - rest[i]) + c[i] * (v[i + 1] - v[i])
             delta = fraction * rest[i] - (x[i + 1] - x[i])
             if delta > 0.0:
-                f -= contact_force(stack, delta, v[i] - v[i + 1])
+                f -= contact_force(rows[PAIR + i], delta, v[i] - v[i + 1])
             a[i] += f
             a[i + 1] -= f
     wall = wall_law_force(x[0], v[0], kw, cw, bonded, contact)
@@ -284,13 +354,17 @@ def masses_with_occupant(model: Model) -> np.ndarray:
 
 
 def contact_rows(model: Model) -> np.ndarray:
-    """`contact` of `accelerations`: the wall's law (row 0) and the stack-up law with its
-    minimum-length fraction (row 1), each as reference.contact.ContactLaw.row, at the car's
-    speed as the laws' impact speed."""
-    rows = np.zeros((2, 5))
-    rows[0, :4] = model.wall_contact.row(model.speed)
-    rows[1, :4] = model.stackup_contact.row(model.speed)
-    rows[1, MIN_FRACTION] = -1e300 if model.min_length is None else model.min_length  # None: never acts
+    """`contact` of `accelerations`, every contact open (see the columns above): the wall's
+    law (WALL), the stack-up law with its minimum-length fraction (STACK) and a copy of it
+    for each segment (PAIR + i). A fresh array per run: the kernels commit impacts into it."""
+    rows = np.zeros((PAIR + max(model.n - 1, 0), COLUMNS))
+    for row, law in ((WALL, model.wall_contact), (STACK, model.stackup_contact)):
+        rows[row, :4] = law.row(1.0)  # chi at v_i = 1 m/s: FACTOR
+        if law.law in DISSIPATIVE:
+            rows[row, FACTOR], rows[row, DAMPING] = rows[row, DAMPING], OPEN
+        rows[row, FLOOR] = RESTING * model.speed
+    rows[STACK, MIN_FRACTION] = -1e300 if model.min_length is None else model.min_length  # None: never acts
+    rows[PAIR:] = rows[STACK]
     return rows
 
 

@@ -20,9 +20,13 @@ from ..crush import commit, tangent
 from .forces import (
     CODE,
     MIN_FRACTION,
+    PAIR,
+    STACK,
+    WALL,
     accelerations,
     belt_taut,
     chain_matrix,
+    commit_impacts,
     contact_tangent,
     in_contact,
     record,
@@ -49,6 +53,7 @@ def integrate_family(x, v, dt, n_steps, m, k, c, rest, kw, cw, bonded, crush, be
     record(0, x, v, m, k, c, rest, kw, cw, bonded, crush, belt, contact, X, V, A, W)
     for j in range(n_steps):
         commit(x, k, rest, crush)  # the permanent sets, once a step, from its start
+        commit_impacts(x, v, rest, bonded, contact)  # and the impacts' speeds
         a = A[j]
         for i in range(n):
             xp[i] = x[i] + dt * v[i] + dt * dt * (0.5 - beta) * a[i]
@@ -69,13 +74,13 @@ def integrate_family(x, v, dt, n_steps, m, k, c, rest, kw, cw, bonded, crush, be
             if contact is not None:
                 for i in range(k.shape[0]):
                     ct[i] = c[i]
-                    pen = contact[1, MIN_FRACTION] * rest[i] - (xt[i + 1] - xt[i])
+                    pen = contact[STACK, MIN_FRACTION] * rest[i] - (xt[i + 1] - xt[i])
                     if pen > 0.0:
-                        dk, dc = contact_tangent(contact[1], pen, vt[i] - vt[i + 1])
+                        dk, dc = contact_tangent(contact[PAIR + i], pen, vt[i] - vt[i + 1])
                         kt[i] += dk
                         ct[i] += dc
-                if contact[0, CODE] != 0.0 and not bonded:
-                    kwall, cwall = contact_tangent(contact[0], -xt[0], -vt[0]) if xt[0] < 0.0 else (0.0, 0.0)
+                if contact[WALL, CODE] != 0.0 and not bonded:
+                    kwall, cwall = contact_tangent(contact[WALL], -xt[0], -vt[0]) if xt[0] < 0.0 else (0.0, 0.0)
             size = 0.0
             for i in range(n):
                 rhs[i] = -((1.0 - alpha_m) * m[i] * new[i] + alpha_m * m[i] * a[i]

@@ -11,7 +11,7 @@ from numba import njit
 
 from ..crush import commit
 from . import stability
-from .forces import accelerations, record
+from .forces import accelerations, commit_impacts, record
 
 ORDER = 4  # nominal, on smooth damped models
 STABILITY = stability.CONDITIONAL
@@ -28,6 +28,7 @@ def integrate(x, v, dt, n_steps, m, k, c, rest, kw, cw, bonded, crush, belt, con
     h2 = dt / 2
     for j in range(n_steps):
         commit(x, k, rest, crush)  # the permanent sets, once a step, from its start
+        commit_impacts(x, v, rest, bonded, contact)  # and the impacts' speeds
         # The sample is stored inline, not through `record`: the call costs 2x (1.4 -> 3.0 ms).
         X[j] = x
         V[j] = v

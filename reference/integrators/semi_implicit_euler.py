@@ -11,7 +11,7 @@ from numba import njit
 
 from ..crush import COUNT_C, COUNT_T, POINTS, SET, curve_force, tension_column
 from . import stability
-from .forces import CODE, MIN_FRACTION, contact_force
+from .forces import CODE, MIN_FRACTION, PAIR, STACK, WALL, commit_impact, contact_force
 
 ORDER = 1  # nominal, on smooth damped models
 STABILITY = stability.CONDITIONAL
@@ -43,9 +43,13 @@ def integrate(x, v, dt, n_steps, m, k, c, rest, kw, cw, bonded, crush, belt, con
     tension = 0
     if crush is not None:
         tension = tension_column(crush)
-    stack, wall_row = contact[1], contact[0]  # the rows bound once
-    fraction = stack[MIN_FRACTION]
+    wall_row = contact[WALL]  # bound once
+    fraction = contact[STACK, MIN_FRACTION]
     law_wall = wall_row[CODE] != 0.0
+    # forces.commit_impacts, written out where the penetrations are at hand: at each
+    # step's start (every state of this loop is one), a contact's impact speed
+    impact_wall = wall_row[CODE] >= 2.0 and not bonded
+    impact_stack = contact[STACK, CODE] >= 2.0
     for j in range(n_steps + 1):
         X[j] = x
         V[j] = v
@@ -82,28 +86,35 @@ def integrate(x, v, dt, n_steps, m, k, c, rest, kw, cw, bonded, crush, belt, con
                 else:
                     f = k[i] * s + c[i] * (v[i + 1] - v[i])
                 delta = fraction * rest[i] - (x[i + 1] - x[i])  # forces.stackup_force, written out
+                if impact_stack:
+                    commit_impact(contact[PAIR + i], delta, v[i] - v[i + 1])
                 if delta > 0.0:
-                    f -= contact_force(stack, delta, v[i] - v[i + 1])
+                    f -= contact_force(contact[PAIR + i], delta, v[i] - v[i + 1])
                 a[i] += f
                 a[i + 1] -= f
         else:
             for i in range(springs):
                 f = k[i] * (x[i + 1] - x[i] - rest[i]) + c[i] * (v[i + 1] - v[i])
                 delta = fraction * rest[i] - (x[i + 1] - x[i])
+                if impact_stack:
+                    commit_impact(contact[PAIR + i], delta, v[i] - v[i + 1])
                 if delta > 0.0:
-                    f -= contact_force(stack, delta, v[i] - v[i + 1])
+                    f -= contact_force(contact[PAIR + i], delta, v[i] - v[i + 1])
                 a[i] += f
                 a[i + 1] -= f
         wall = 0.0
         if bonded:
             wall = -kw * x[0] - cw * v[0]
-        elif x[0] < 0.0:
-            if law_wall:
-                wall = contact_force(wall_row, -x[0], -v[0])
-            else:
-                wall = -kw * x[0] - cw * v[0]
-                if wall < 0.0:
-                    wall = 0.0
+        else:
+            if impact_wall:
+                commit_impact(wall_row, -x[0], -v[0])
+            if x[0] < 0.0:
+                if law_wall:
+                    wall = contact_force(wall_row, -x[0], -v[0])
+                else:
+                    wall = -kw * x[0] - cw * v[0]
+                    if wall < 0.0:
+                        wall = 0.0
         a[0] += wall
         if belt is not None:
             b, o = int(belt[0]), n - 1

@@ -24,11 +24,13 @@ from ..crush import commit
 from . import stability
 from .forces import (
     CODE,
-    DAMPING,
+    WALL,
     accelerations,
     belt_spring,
     belt_taut,
     chain_matrix,
+    chi,
+    commit_impacts,
     contact_force,
     in_contact,
     record,
@@ -54,6 +56,7 @@ def integrate(x, v, dt, n_steps, m, k, c, rest, kw, cw, bonded, crush, belt, con
     record(0, x, v, m, k, c, rest, kw, cw, bonded, crush, belt, contact, X, V, A, W)
     for j in range(n_steps):
         commit(x, k, rest, crush)  # the permanent sets, once a step, from its start
+        commit_impacts(x, v, rest, bonded, contact)  # and the impacts' speeds
         a = A[j]
         for i in range(n):
             x[i] += dt * v[i] + 0.5 * dt * dt * a[i]
@@ -69,13 +72,13 @@ def integrate(x, v, dt, n_steps, m, k, c, rest, kw, cw, bonded, crush, belt, con
             for i in range(n):
                 rhs[i] += 0.5 * dt * (sd[i] - sd0[i])
         kwall, cwall = kw, cw  # the wall as a spring k p^n and a damper
-        if contact is not None and contact[0, CODE] != 0.0 and not bonded:
+        if contact is not None and contact[WALL, CODE] != 0.0 and not bonded:
             kwall, cwall = 0.0, 0.0
             if x[0] < 0.0:
-                spring = contact_force(contact[0], -x[0], 0.0)  # K p^n
+                spring = contact_force(contact[WALL], -x[0], 0.0)  # K p^n
                 kwall = spring / -x[0]
-                if contact[0, CODE] >= 2.0:
-                    cwall = spring * contact[0, DAMPING]
+                if contact[WALL, CODE] >= 2.0:  # chi of the impact (of v_j's closing speed at an onset)
+                    cwall = spring * chi(contact[WALL], -v[0])
         wall_on = in_contact(x, bonded) and cwall > 0.0
         belt_on = belt_taut(x, zero, belt)
         # The belt's damper joins the implicit solve when the belt is past its slack (its

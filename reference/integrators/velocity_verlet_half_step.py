@@ -20,7 +20,7 @@ from numba import njit
 from ..crush import commit
 from ..model import damping_matrix
 from . import stability
-from .forces import accelerations, parameters, record
+from .forces import accelerations, commit_impacts, parameters, record
 
 ORDER = 1  # nominal, on smooth damped models
 STABILITY = stability.CONDITIONAL
@@ -37,6 +37,7 @@ def integrate(x, v, dt, n_steps, m, k, c, rest, kw, cw, bonded, crush, belt, con
     record(0, x, v, m, k, c, rest, kw, cw, bonded, crush, belt, contact, X, V, A, W)
     for j in range(n_steps):
         commit(x, k, rest, crush)  # the permanent sets, once a step, from its start
+        commit_impacts(x, v, rest, bonded, contact)  # and the impacts' speeds
         a = A[j]
         for i in range(n):
             v[i] += 0.5 * dt * a[i]
