@@ -14,7 +14,9 @@ solving them, so it catches what a convention shared by the reference and an eng
   drift) and every variant's stays within its method's order;
 - linearity: the linear model with zero gap at twice the speed: every displacement, speed,
   force and acceleration doubles, energies quadruple.
-(Per-impact restitution against its closed form: tests/test_impacts.py.)
+- per impact: each wall impact's effective restitution is the closed form at its own v_i
+  (r - ln(1 + r) = a - ln(1 + a) for the Hunt-Crossley family; tests/test_impacts.py
+  checks the continuous solve against it on every law).
 
 Each metric maps by its dimension (mass, length, time exponents). Tolerance: the variant's
 own basis without the reference's prediction, (1e-6 + own(settings)) |value| + floor
@@ -28,10 +30,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 from conftest import SMALL
+from test_impacts import FACTORS, closed_form, impacts_of, two_mass
 
 from crashval import engines, reference
 from crashval.comparisons.verify.compare import predicted
 from crashval.comparisons.verify.tolerances import tolerances
+from crashval.reference.contact import HUNT_CROSSLEY
 from crashval.reference.integrators import DEFAULT_METHOD
 
 RUNS = engines.allowed_runs()
@@ -257,3 +261,36 @@ def report_worst():
     ARTIFACTS.mkdir(parents=True, exist_ok=True)
     (ARTIFACTS / "relations.txt").write_text("relation, engine: worst error / tolerance over its variants\n" + "".join(
         f"{relation:22s} {engine:10s} {ratio:.3g}\n" for (relation, engine), ratio in sorted(lines.items())))
+
+
+# Per impact, on every variant: the issue's two masses held by a 1 N/m spring (see
+# tests/test_impacts.py): the front mass bounces, the rear one strikes it through the
+# stack-up contact, and it meets the wall again at 2.3 to 2.6 x its first speed.
+LOOSE = dataclasses.replace(two_mass(), stiffness=(1.0,), duration=0.1, step=1e-5)
+
+
+def restitutions(run: reference.Trajectory) -> list[float]:
+    """v_out / v_in of each wall impact, from the free-flight samples either side of it."""
+    return [v_out / v_in for v_in, v_out in impacts_of(run)]
+
+
+@pytest.mark.parametrize("name", [r for r in RUNS if r != "reference:exact"])  # exact: linear models only
+def test_each_impacts_restitution_is_the_closed_form_at_its_own_speed_on_every_variant(name):
+    traj, _ = run(LOOSE, name)
+    if "cannot express" in traj.settings.get("wall", ""):
+        pytest.skip(f"{name} runs the closest Kelvin-Voigt wall: no restitution law, no v_i to keep")
+    half, _ = run(dataclasses.replace(LOOSE, step=LOOSE.step / 2), name)
+    e, e_half = restitutions(traj)[:2], restitutions(half)[:2]
+    closed = closed_form(FACTORS[HUNT_CROSSLEY](0.5))
+    variant = engines.variant_of(name)
+    own = variant.basis.own(traj.settings) if variant.basis.own else 0.0
+    p = variant.order or 1
+    worst = 0.0
+    for a, b in zip(e, e_half):
+        # Within twice the Richardson estimate of its error, |e(dt) - e(dt/2)| 2^p / (2^p - 1)
+        # for a method of order p, and its own tolerance and rounding's 1e-6 (an adaptive
+        # method's steps are not dt: there the estimate is of its sampling alone).
+        tol = 2 * abs(a - b) * 2**p / (2**p - 1) + (1e-6 + own) * closed
+        worst = max(worst, abs(a - closed) / tol)
+    WORST["per impact", name] = worst
+    assert len(e) == 2 and worst <= 1, (e, e_half, closed)
