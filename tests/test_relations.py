@@ -76,10 +76,10 @@ def runs_but(marked: str, mark) -> list:
     return [pytest.param(r, marks=mark) if r == marked else r for r in RUNS]
 
 
-# - MuJoCo's RK4 keeps its order on the contact-free chain (4.011) but not across the
-#   wall's switch: 6.8e-3 of E0 over one bounce at 1e-4 s, where the reference's RK4 on the
-#   same model holds fourth order (0.08 of its bound). Held to first order there, a bound
-#   from a measurement whose cause is not identified (issue 28's closing note).
+# - MuJoCo's RK4 keeps its order on the contact-free chain (4.011) but holds the wall force,
+#   set once a step, over the step: first order while in contact (its variant's stated
+#   mechanism, engines/mujoco_engine.rk4_held_wall_steps). Measured: 6.8e-3 of E0 over one
+#   bounce at 1e-4 s, where the reference's RK4 holds fourth order (0.08 of its bound).
 ORDER_ACROSS_CONTACT = {"mujoco:rk4": 1}
 WORST: dict[tuple[str, str], float] = {}
 ARTIFACTS = Path(__file__).resolve().parent.parent / "reports" / "test-artifacts"  # (relation, run) -> worst error / tolerance
