@@ -64,12 +64,13 @@ LAM, S = 3.0, 7.0  # not powers of 2, whose scaling is exact in binary
 # Measured where a relation does not hold to rounding, each held to the bound its cause
 # allows instead (the closing note of issue 28 gives the numbers):
 # - Bullet's native contact under mass and time scaling: 1.8e-6 of the peak force, 2e-6 of
-#   the penetration, 3.6e3 x rounding (not its solverResidualThreshold: 0 changes nothing;
-#   length scaling holds to 1.2e-4 of rounding; pybullet:exact, crashval's own force on
-#   the same bodies, holds all). A finding, not a tolerance: strict xfail, so the day it
-#   holds the test says so.
-BULLET_SCALES = pytest.mark.xfail(strict=True, reason="Bullet's native contact is not invariant under mass "
-                                  "and time scaling (1.8e-6 of the peak force; cause not identified)")
+#   the penetration, 3.6e3 x rounding. Its cause: the static wall body keeps Bullet's
+#   default contact damping, 0.1 N s/m (engines/pybullet_engine.WALL_BODY_CONTACT_DAMPING),
+#   a damper fixed in N s/m that neither relation scales; length scaling, which leaves
+#   N s/m alone, holds (1.2e-4 of rounding), and so does pybullet:exact. A finding, not a
+#   tolerance: strict xfail, so the day it holds the test says so.
+BULLET_SCALES = pytest.mark.xfail(strict=True, reason="Bullet's wall body keeps a fixed 0.1 N s/m contact "
+                                  "damper, which mass and time scaling do not scale (1.8e-6 of the peak force)")
 
 
 def runs_but(marked: str, mark) -> list:
