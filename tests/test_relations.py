@@ -297,3 +297,21 @@ def test_each_impacts_restitution_is_the_closed_form_at_its_own_speed_on_every_v
         worst = max(worst, abs(a - closed) / tol)
     WORST["per impact", name] = worst
     assert len(e) == 2 and worst <= 1, (e, e_half, closed)
+
+
+def test_bullets_scaling_error_is_its_fixed_wall_damper(monkeypatch):
+    """The xfailed PyBullet cases, explained: Bullet's own run and its reproduction
+    (pybullet_engine.native_prediction, the same steps with the reference's forces) break
+    mass similarity by the same amount, and the reproduction holds it to rounding once the
+    wall body's 0.1 N s/m damper is scaled with the other dampers."""
+    from crashval.engines import pybullet_engine
+
+    key = "peak_contact_force_kN"
+    big = scaled(SMALL, mass=LAM)
+    bullet = run(big, "pybullet")[1][key] / (LAM * run(SMALL, "pybullet")[1][key]) - 1
+    reproduced = pybullet_engine.native_prediction(big)[key] / (LAM * pybullet_engine.native_prediction(SMALL)[key]) - 1
+    assert abs(bullet) > 1e-7 and bullet == pytest.approx(reproduced, rel=1e-6)  # measured: both 1.822e-6
+    monkeypatch.setattr(pybullet_engine, "WALL_BODY_CONTACT_DAMPING", LAM * pybullet_engine.WALL_BODY_CONTACT_DAMPING)
+    fixed = pybullet_engine.native_prediction(big)[key] / LAM
+    monkeypatch.undo()
+    assert fixed == pytest.approx(pybullet_engine.native_prediction(SMALL)[key], rel=1e-13)
