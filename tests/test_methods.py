@@ -242,9 +242,10 @@ def test_run_with_another_reference_method(tmp_path, capsys, method, expected):
 
 def _commit_then_accelerations(m):
     """The seed's method stepped in Python from the shared force code: crush.commit, then
-    forces.accelerations, once a step (the definition semi_implicit_euler writes out)."""
+    forces.commit_impacts (each contact's impact speed), then forces.accelerations, once a
+    step (the definition semi_implicit_euler writes out)."""
     from crashval.reference.crush import commit
-    from crashval.reference.integrators.forces import accelerations, initial_state, parameters
+    from crashval.reference.integrators.forces import accelerations, commit_impacts, initial_state, parameters
 
     x, v = (a.copy() for a in initial_state(m))
     p = parameters(m)
@@ -254,6 +255,7 @@ def _commit_then_accelerations(m):
         if j < m.n_steps:
             commit(x, p[1], p[3], p[7])
         X[j], V[j] = x, v
+        commit_impacts(x, v, p[3], p[6], p[9])
         W[j] = accelerations(x, v, *p, A[j])
         v = v + A[j] * m.step
         x = x + v * m.step
@@ -272,7 +274,7 @@ def _tension_plastic():
 
 
 @pytest.mark.parametrize("case", ["seed", "damped-wall", "bonded", "seed-occupant", "seed-plastic", "kamal-like",
-                                  "tension-plastic", "soft-stackup", "hunt-crossley"])
+                                  "tension-plastic", "soft-stackup", "hunt-crossley", "hunt-crossley-stackup"])
 def test_seed_method_writes_out_the_shared_forces(case):
     # semi_implicit_euler has the force code written out in its loop; it must be the
     # shared code's step: to the bit on a linear model, and on a plastic one to rounding
@@ -283,7 +285,11 @@ def test_seed_method_writes_out_the_shared_forces(case):
          "tension-plastic": _tension_plastic(),
          "soft-stackup": dataclasses.replace(seed, stiffness=(8e3,) * (seed.n - 1)),  # engages the stack-up
          "hunt-crossley": dataclasses.replace(seed, wall_law="hunt-crossley", wall_restitution=0.5,
-                                              wall_exponent=1.5, wall_stiffness=2e7)}.get(case) or model(case)
+                                              wall_exponent=1.5, wall_stiffness=2e7),
+         # each stack-up pair's own impact, committed inline and by forces.commit_impacts
+         "hunt-crossley-stackup": dataclasses.replace(
+             seed, stiffness=(8e3,) * (seed.n - 1),
+             stackup=reference.contact.ContactLaw("hunt-crossley", None, 0.0, 0.5, 1.0))}.get(case) or model(case)
     traj = reference.solve(m)
     n = m.n
     X, V, A, W = _commit_then_accelerations(m)
