@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import contextlib
 import signal
+import sys
 import threading
 
 _INTERRUPTED = threading.Event()
@@ -35,14 +36,29 @@ def guard(last: bool = False):
         return
     _INTERRUPTED.clear()
     previous = signal.signal(signal.SIGINT, _handler)
+    hook = sys.unraisablehook
+    sys.unraisablehook = _quiet(hook)
     try:
         yield
     finally:
         signal.signal(signal.SIGINT, signal.SIG_IGN if last else previous)
+        sys.unraisablehook = hook
         interrupted = _INTERRUPTED.is_set()
         _INTERRUPTED.clear()
     if interrupted:
         raise KeyboardInterrupt
+
+
+def _quiet(hook):
+    """The unraisable hook while guarded: a KeyboardInterrupt a finalizer swallowed is the
+    recorded Ctrl-C (the command ends with its one line), not a traceback to print ("Exception
+    ignored in: <weakref callback>" and eight lines, measured: a SIGINT 3.75 s into a seed
+    run). A hook other than CPython's own still gets it; anything else goes on as before."""
+    def quiet(unraisable):
+        if issubclass(unraisable.exc_type, KeyboardInterrupt) and hook is sys.__unraisablehook__:
+            return
+        hook(unraisable)
+    return quiet
 
 
 def check() -> None:

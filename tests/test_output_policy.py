@@ -443,3 +443,26 @@ def test_sizes_past_their_limits_are_refused_in_under_a_second_without_their_mem
     finally:
         tracemalloc.stop()
     assert seconds < 1.0 and peak < 50e6, (seconds, peak)  # 50 MB: far below one variant list of 1e9
+
+
+def test_a_ctrl_c_a_weakref_callback_swallows_prints_no_traceback(monkeypatch, capsys):
+    # CI caught it: a SIGINT 3.75 s into a seed run landed in a weakref callback, and CPython
+    # printed "Exception ignored in: <function ...remove>" and its traceback before the
+    # command's one line. The guard's unraisable hook keeps that Ctrl-C to the record.
+    import signal
+    import sys
+    import weakref
+
+    from crashval.comparisons import interrupts
+
+    class Thing:
+        pass
+
+    monkeypatch.setattr(sys, "unraisablehook", sys.__unraisablehook__)  # CPython's, as in a terminal
+    with pytest.raises(KeyboardInterrupt):
+        with interrupts.guard():
+            thing = Thing()
+            ref = weakref.ref(thing, lambda _: signal.raise_signal(signal.SIGINT))
+            del thing  # the callback runs here and its KeyboardInterrupt is unraisable
+    assert ref() is None and capsys.readouterr().err == ""
+    assert sys.unraisablehook is sys.__unraisablehook__  # restored
