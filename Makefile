@@ -5,7 +5,7 @@ PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 
-.PHONY: run test bench clean
+.PHONY: run test check bench clean
 
 $(BIN)/crashval: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -16,13 +16,18 @@ $(BIN)/crashval: pyproject.toml
 run: $(BIN)/crashval
 	$(BIN)/crashval run --preset seed
 
-# ruff first (seconds), then every test, the slow ones too (what CI runs). A quicker loop
-# while working: $(BIN)/python -m pytest -m "not slow". Regenerate the pinned expected
-# values on purpose with $(BIN)/python -m pytest --force-regen, then review the diff of
-# tests/expected.json.
+# ruff first (seconds), then every test, the slow ones too (what CI runs), in parallel
+# (pytest-xdist, one worker per core, a module per worker: pyproject's addopts). `make check`
+# is the loop while working: ruff and the tests not marked slow. Regenerate the pinned
+# expected values on purpose with $(BIN)/python -m pytest --force-regen, then review the
+# diff of tests/expected.json.
 test: $(BIN)/crashval
 	$(BIN)/ruff check .
 	$(BIN)/python -m pytest
+
+check: $(BIN)/crashval
+	$(BIN)/ruff check .
+	$(BIN)/python -m pytest -m "not slow"
 
 bench: $(BIN)/crashval
 	$(BIN)/python benchmarks/bench_engines.py

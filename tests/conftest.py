@@ -128,11 +128,24 @@ def pytest_addoption(parser):
 
 
 @pytest.fixture(scope="session")
-def _expected_file(request):
-    data = json.loads(EXPECTED.read_text())
-    yield data
-    if request.config.getoption("--force-regen"):
-        EXPECTED.write_text(json.dumps(data, indent=2, sort_keys=True) + "\n")
+def _expected_file():
+    return json.loads(EXPECTED.read_text())
+
+
+def _regenerate(key: str, value: float) -> float:
+    """Write `value` as `key`'s in tests/expected.json, read and written under a lock: the
+    test workers (pytest-xdist) each regenerate their own keys of the one file. Returns the
+    old value."""
+    import fcntl
+
+    with open(EXPECTED, "r+") as f:
+        fcntl.flock(f, fcntl.LOCK_EX)
+        data = json.load(f)
+        old, data[key]["value"] = data[key]["value"], value
+        f.seek(0)
+        f.write(json.dumps(data, indent=2, sort_keys=True) + "\n")
+        f.truncate()
+    return old
 
 
 @pytest.fixture
@@ -143,7 +156,7 @@ def expected(request, _expected_file):
     def check(key: str, value: float) -> None:
         entry = _expected_file[key]
         if request.config.getoption("--force-regen"):
-            old, entry["value"] = entry["value"], value
+            old = _regenerate(key, value)
             if old != pytest.approx(value, rel=entry.get("rel", 0), abs=entry.get("abs", 0)):
                 pytest.fail(f"{key}: regenerated, {old} -> {value}")
             return
