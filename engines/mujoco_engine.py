@@ -51,6 +51,7 @@ from crashval.reference.integrators.forces import (
     commit_impacts,
     commit_stretch_impacts,
     contact_rows,
+    has_impacts,
     initial_state,
     parameters,
     solve_tridiagonal,
@@ -195,6 +196,7 @@ def run(model: Model, config: MujocoSettings) -> Trajectory:
     force = np.zeros(steps + 1)
     kw, cw = model.wall_stiffness, model.wall_damping
     rows = contact_rows(model)
+    impacts = has_impacts(rows)  # a call a step costs ~30 us: only where a law keeps v_i
     lengths = model.rest_lengths
     pushes, stretch, rate = np.empty(n - 1), np.empty(n - 1), np.empty(n - 1)
     contiguous = slice(1, n) if n > 1 and np.array_equal(chain, np.arange(1, n)) else None
@@ -207,12 +209,12 @@ def run(model: Model, config: MujocoSettings) -> Trajectory:
     for j in range(steps + 1):
         q[j], qd[j] = qpos, qvel
         np.multiply(minus_c, qvel, out=qfrc)
-        # each contact's impact speed (reference.contact), once a step from its start
-        if contiguous is not None:
-            commit_stretch_impacts(float(qpos[0]), float(qvel[0]), qpos[contiguous], qvel[contiguous], lengths, rows)
-        else:
-            stretch[:], rate[:] = qpos[chain], qvel[chain]
-            commit_stretch_impacts(float(qpos[0]), float(qvel[0]), stretch, rate, lengths, rows)
+        if impacts:  # each contact's impact speed (reference.contact), once a step from its start
+            if contiguous is not None:
+                commit_stretch_impacts(float(qpos[0]), float(qvel[0]), qpos[contiguous], qvel[contiguous], lengths, rows)
+            else:
+                stretch[:], rate[:] = qpos[chain], qvel[chain]
+                commit_stretch_impacts(float(qpos[0]), float(qvel[0]), stretch, rate, lengths, rows)
         wall = 0.0
         if not native:  # the reference's law (forces.accelerations)
             wall = wall_law_force(float(qpos[0]), float(qvel[0]), kw, cw, bonded, rows)

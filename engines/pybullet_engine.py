@@ -45,6 +45,7 @@ from crashval.reference.integrators.forces import (
     commit_impacts,
     commit_stretch_impacts,
     contact_rows,
+    has_impacts,
     initial_state,
     parameters,
     stackup_stretch_forces,
@@ -196,6 +197,7 @@ def run(model: Model, config: PyBulletSettings) -> Trajectory:
             p.setCollisionFilterPair(car, wall, 0, -1, 0, physicsClientId=cid)
         occupant = model.occupant
         rows, lengths, pushes = contact_rows(model), model.rest_lengths, np.empty(n - 1)
+        impacts = has_impacts(rows)  # a call a step costs ~30 us: only where a law keeps v_i
 
         k = np.concatenate(([0.0], model.stiffness, [0.0] * (occupant is not None)))
         c = np.concatenate(([0.0], model.damping, [0.0] * (occupant is not None)))
@@ -218,7 +220,8 @@ def run(model: Model, config: PyBulletSettings) -> Trajectory:
                 step_forces(q[j, 1:n], k[1:n], crush, springs)
                 torques[1:n] = -springs - c[1:n] * qd[j, 1:n]
             # each contact's impact speed (reference.contact), once a step from its start
-            commit_stretch_impacts(float(q[j, 0] + model.gap), float(qd[j, 0]), q[j, 1:n], qd[j, 1:n], lengths, rows)
+            if impacts:
+                commit_stretch_impacts(float(q[j, 0] + model.gap), float(qd[j, 0]), q[j, 1:n], qd[j, 1:n], lengths, rows)
             if n > 1 and stackup_stretch_forces(q[j, 1:n], qd[j, 1:n], lengths, rows, pushes):
                 torques[1:n] += pushes
             damper = 0.0
