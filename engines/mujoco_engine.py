@@ -209,24 +209,19 @@ def run(model: Model, config: MujocoSettings) -> Trajectory:
     for j in range(steps + 1):
         q[j], qd[j] = qpos, qvel
         np.multiply(minus_c, qvel, out=qfrc)
+        if contiguous is not None:  # views, no copies (the joints in the chain's order, in one run)
+            chain_q, chain_qd = qpos[contiguous], qvel[contiguous]
+        else:
+            stretch[:], rate[:] = qpos[chain], qvel[chain]
+            chain_q, chain_qd = stretch, rate
         if impacts:  # each contact's impact speed (reference.contact), once a step from its start
-            if contiguous is not None:
-                commit_stretch_impacts(float(qpos[0]), float(qvel[0]), qpos[contiguous], qvel[contiguous], lengths, rows)
-            else:
-                stretch[:], rate[:] = qpos[chain], qvel[chain]
-                commit_stretch_impacts(float(qpos[0]), float(qvel[0]), stretch, rate, lengths, rows)
+            commit_stretch_impacts(float(qpos[0]), float(qvel[0]), chain_q, chain_qd, lengths, rows)
         wall = 0.0
         if not native:  # the reference's law (forces.accelerations)
             wall = wall_law_force(float(qpos[0]), float(qvel[0]), kw, cw, bonded, rows)
             qfrc[0] += wall
-        if n > 1:
-            if contiguous is not None:  # views, no copies (the joints in the chain's order, in one run)
-                if stackup_stretch_forces(qpos[contiguous], qvel[contiguous], lengths, rows, pushes):
-                    qfrc[contiguous] += pushes
-            else:
-                stretch[:], rate[:] = qpos[chain], qvel[chain]
-                if stackup_stretch_forces(stretch, rate, lengths, rows, pushes):
-                    qfrc[chain] += pushes
+        if n > 1 and stackup_stretch_forces(chain_q, chain_qd, lengths, rows, pushes):
+            qfrc[contiguous if contiguous is not None else chain] += pushes
         if crush is not None:
             step_forces(qpos[chain], k[1:], crush, springs)
             qfrc[chain[plastic]] -= springs[plastic]
