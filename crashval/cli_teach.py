@@ -14,7 +14,6 @@ import argparse
 from collections.abc import Callable
 
 import crashval
-from crashval.comparisons.api import teach
 from crashval.comparisons.teach import HOST, PORT
 
 
@@ -29,6 +28,8 @@ def add(command: Callable[..., argparse.ArgumentParser]) -> None:
 
 def commands(model: Callable, progress: Callable) -> dict[str, Callable[[argparse.Namespace, str], int]]:
     def cmd_teach(args: argparse.Namespace, command: str) -> int:
+        from crashval.comparisons.api import teach
+
         chosen: crashval.Model = model(args)
         teach(chosen, args.host, args.port, not args.no_browser, progress)
         return 0

@@ -20,8 +20,6 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from scipy.interpolate import CubicHermiteSpline
-from scipy.optimize import brentq
 
 from crashval.reference import Model, Trajectory, compute, solve, staggered_start
 from crashval.reference.contact import DISSIPATIVE, KELVIN_VOIGT, ContactLaw
@@ -452,6 +450,9 @@ class _Impacts:
     def _locate(self, h, p0, r0, p1, r1):
         """start_impact for each open contact that began inside a step of h s: its closing speed
         at the root of the cubic Hermite through (p0, r0) and (p1, r1)."""
+        from scipy.interpolate import CubicHermiteSpline  # here: scipy.interpolate costs every command 0.4 s to import
+        from scipy.optimize import brentq
+
         for j, row in enumerate((WALL, *range(PAIR, PAIR + len(self.rest)))):
             if row not in self.chis or self.rows[row, DAMPING] >= 0.0 or not p0[j] <= 0.0 < p1[j]:
                 continue

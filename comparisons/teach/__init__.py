@@ -18,7 +18,16 @@ application/json, which an <img>, a <form> or a cross-site fetch without a prefl
 send (no preflight is ever granted: no Access-Control-Allow-Origin).
 """
 
-from .guard import HOST, authority, bind_address, printable
-from .server import PORT, TEMPLATES, TeachServer
+from .guard import HOST, PORT, authority, bind_address, printable
 
 __all__ = ["HOST", "PORT", "TEMPLATES", "TeachServer", "authority", "bind_address", "printable"]
+
+
+def __getattr__(name: str):
+    """The server (and the lesson's figures and engines it imports) on first use: the
+    command's parser needs only HOST and PORT."""
+    if name in ("TEMPLATES", "TeachServer"):
+        from . import server
+
+        return getattr(server, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -14,6 +14,7 @@ from email.message import Message
 from crashval.reference import ModelError
 
 HOST = "127.0.0.1"
+PORT = 8765  # the default port
 
 
 def printable(text: str, limit: int = 200) -> str:

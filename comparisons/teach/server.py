@@ -18,10 +18,9 @@ from crashval.reference import DEFINITIONS, Model, ModelError
 from crashval.reference.contact import LAWS
 
 from . import guard, lesson, plots
-from .guard import HOST, bind_address, controls, note
+from .guard import HOST, PORT, bind_address, controls, note
 
 TEMPLATES = Path(__file__).parent / "templates"
-PORT = 8765
 MAX_BODY = 16_384  # bytes of a run's request: the page's controls are some 200
 TIMEOUT = 30.0  # s a client may stall while sending its request or reading its answer (then it is dropped)
 HEADERS = {"Cache-Control": "no-store", "X-Content-Type-Options": "nosniff",
