@@ -347,7 +347,7 @@ def methods_input():
         monkeypatch.setattr(engines, "stability_runs", lambda: [])
         stab = stability.study(model)
     return (model, seed, smooth, stab, finest, {}, adaptive.study(model, lambda s: None, ["reference"]),
-            restitution.table(laws=list(restitution.LAWS)[:1], nominal=(0.5,)))
+            restitution.table(laws=tuple(restitution.LAWS)[:1], nominal=(0.5,)))
 
 
 def _stub_methods_figures(monkeypatch) -> None:

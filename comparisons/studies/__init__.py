@@ -164,7 +164,7 @@ def converge(model: Model, runs: list[str] | None = None, steps: list[float] | s
     progress(f"contact-free version: {len(free_runs)} runs x {len(free_steps)} steps")
     smooth = convergence.sweep(free_model, free_runs, free_steps, progress)
     progress("stability study ...")
-    stab = stability.study(model)
+    stab = stability.study(model, runs)
     progress("error-controlled runs over their tolerances ...")
     work = adaptive.study(model, progress, runs)
     document = {"crashval_version": crashval_version(), "scenario": to_dict(model), "steps": steps,

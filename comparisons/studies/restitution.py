@@ -24,6 +24,7 @@ what each law does with it is measured here.
 from __future__ import annotations
 
 import dataclasses
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -116,9 +117,12 @@ def row(law_name: str, e: float) -> RestitutionRow:
                           first_force_ratio=first_contact_force_ratio(fine))
 
 
-def table(laws=tuple(LAWS), nominal=NOMINAL) -> list[RestitutionRow]:
-    """Every law at every nominal e."""
-    return [row(law, e) for law in laws for e in nominal]
+@functools.lru_cache(maxsize=4)
+def table(laws=tuple(LAWS), nominal=NOMINAL) -> tuple[RestitutionRow, ...]:
+    """Every law at every nominal e. Kept once computed: it depends on crashval's laws and
+    constants alone, not on a scenario, and each methods page shows it (1.8 s of every
+    converge)."""
+    return tuple(row(law, e) for law in laws for e in nominal)
 
 
 def loops(e: float = 0.5) -> dict[str, tuple[np.ndarray, np.ndarray]]:

@@ -195,16 +195,20 @@ def growth_per_step(model: Model, method: str, steps: list[float]) -> list[dict[
     return [{"step_s": h, "growth_per_step": spectral_radius(model, method, h) - 1} for h in steps]
 
 
-def study(model: Model) -> dict[str, Any]:
+def study(model: Model, runs: list[str] | None = None) -> dict[str, Any]:
     """stability.json's content: frequencies, and per linear case and method the predicted
-    and observed limits (s), their ratio, or the growth per step / the implicit check. The
-    cases are independent: the first is studied in a forked child (comparisons.forked)."""
+    and observed limits (s), their ratio, or the growth per step / the implicit check, and
+    each engine run's observed limit (engines.stability_runs; with `runs`, those among
+    them: `converge --runs reference` bisects no engine). The cases are
+    independent: the first is studied in a forked child (comparisons.forked)."""
+    named = None if runs is None else {engines.canonical(r) for r in runs}
+    engine_runs = [n for n in engines.stability_runs() if named is None or n in named]
     out: dict[str, Any] = {"omega_max_rad_per_s": float(natural_frequencies(model)[-1]),
                            "omega_max_without_wall_rad_per_s": float(natural_frequencies(model, wall=False)[-1]),
                            "observe_steps": OBSERVE_STEPS, "divergence_factor": DIVERGENCE_FACTOR, "cases": {}}
     cases = list(linear_cases(model).items())
-    with forked.Child(lambda: _case(model, *cases[0]), fork=len(cases) > 1) as child:
-        rest = {case: _case(model, case, m) for case, m in cases[1:]}
+    with forked.Child(lambda: _case(model, *cases[0], engine_runs), fork=len(cases) > 1) as child:
+        rest = {case: _case(model, case, m, engine_runs) for case, m in cases[1:]}
         out["cases"] = {cases[0][0]: child.result(), **rest}
     out["nominal_orders"] = ORDERS
     bonded = linear_cases(model)["bonded wall"]
@@ -219,8 +223,8 @@ def study(model: Model) -> dict[str, Any]:
     return out
 
 
-def _case(model: Model, case: str, m: Model) -> dict[str, Any]:
-    """stability.json's entry for one linear case `m` of `model`."""
+def _case(model: Model, case: str, m: Model, engine_runs: list[str]) -> dict[str, Any]:
+    """stability.json's entry for one linear case `m` of `model`, the engine runs `engine_runs`."""
     omega = float(natural_frequencies(m, wall=case == "bonded wall")[-1])
     if omega == 0:  # one free mass: no spring, no mode to go unstable
         return {"omega_max_rad_per_s": 0.0, "methods": {},
@@ -239,14 +243,14 @@ def _case(model: Model, case: str, m: Model) -> dict[str, Any]:
                         "bounded_at_s": IMPLICIT_TEST_STEP,
                         "bounded": runs_bounded(m, method, IMPLICIT_TEST_STEP),
                         "spectral_radius_at": spectral_radius(m, method, IMPLICIT_TEST_STEP)}
-    return {"omega_max_rad_per_s": omega, "methods": rows, "engines": _engine_rows(m, rows, omega)}
+    return {"omega_max_rad_per_s": omega, "methods": rows, "engines": _engine_rows(m, rows, omega, engine_runs)}
 
 
-def _engine_rows(m: Model, rows: dict[str, Any], omega: float) -> dict[str, Any]:
+def _engine_rows(m: Model, rows: dict[str, Any], omega: float, engine_runs: list[str]) -> dict[str, Any]:
     """Each engine run's observed limit on the case `m`, beside the predicted limit of the
     reference method its variant names (stability_as), or why it has none."""
     out: dict[str, Any] = {}
-    for name in engines.stability_runs():
+    for name in engine_runs:
         method = engines.variant_of(name).stability_as
         predicted = rows[method]["predicted_s"] if method in rows else predicted_limit(m, method, omega)
         try:
