@@ -18,7 +18,10 @@ from crashval import Results
 from crashval.comparisons.files import MANIFEST
 from crashval.comparisons.regression import read as read_baseline
 
-KILLS = 5
+# Kills a command: each in its own third of the window from 0.9 x its last progress line to
+# its end (where it writes), so three cover the window as five random moments did (issue 29:
+# the same code path, the staging and the swap, repeats in each).
+KILLS = 3
 RUN = ["run", "--preset", "seed-front", "--engines", "reference"]
 BASELINE = ["baseline", "--preset", "seed-front", "--engines", "reference"]
 
@@ -73,7 +76,8 @@ def _timed(argv: list[str], cwd: Path) -> tuple[float, float]:
 
 def _kills(kind: str, folder: Path, seed: int) -> list[str]:
     """Make a previous result in `folder`, time one complete run of the command, then kill it
-    at KILLS random moments, checking the folder after each; finally let it finish."""
+    at KILLS moments (and a run twice into a new folder), checking the folder after each;
+    finally let it finish."""
     base, out = folder / "base", folder / "out"
     setup = {"run": [RUN + ["--out", str(out)]],
              "baseline": [BASELINE + ["--out", str(out)]],
@@ -86,11 +90,13 @@ def _kills(kind: str, folder: Path, seed: int) -> list[str]:
     last, whole = _timed(again, folder)
     rng = np.random.default_rng(seed)
     outcomes = []
-    for i in range(KILLS + (3 if kind == "run" else 0)):
-        target = out if i < KILLS else folder / f"first{i}"  # the run's last three: a first write
+    firsts = 2 if kind == "run" else 0
+    for i in range(KILLS + firsts):
+        target = out if i < KILLS else folder / f"first{i}"  # the run's last two: a first write
         argv = again if i < KILLS else RUN + ["--out", str(target)]
         previous = _state(target)
-        code = _kill_at(argv, rng.uniform(0.9 * last, whole), folder)
+        part, parts = (i, KILLS) if i < KILLS else (i - KILLS, firsts)  # a moment in its own part of the window
+        code = _kill_at(argv, 0.9 * last + (whole - 0.9 * last) * (part + rng.uniform()) / parts, folder)
         now = _state(target)
         assert now == previous or _complete(target, done), (kind, i)
         outcomes.append("previous" if now == previous else "finished" if code == 0 else "killed, new")
@@ -109,5 +115,5 @@ def test_kill_9_leaves_the_previous_result_or_the_new_one(tmp_path):
         (tmp_path / kind).mkdir()
     with ThreadPoolExecutor(2) as pool:
         outcomes = dict(zip(kinds, pool.map(lambda k: _kills(k, tmp_path / k, kinds.index(k)), kinds)))
-    # Not vacuous: each command was killed at least once (its last three runs are first writes).
+    # Not vacuous: each command was killed at least once.
     assert all(o[:KILLS].count("finished") < KILLS for o in outcomes.values()), outcomes
