@@ -18,7 +18,8 @@ run: $(BIN)/crashval
 
 # ruff first (seconds), then every test, the slow ones too (what CI runs), in parallel
 # (pytest-xdist, one worker per core, a module per worker: pyproject's addopts). `make check`
-# is the loop while working: ruff and the tests not marked slow. Regenerate the pinned
+# is the loop while working: ruff and the tests not marked slow (marked so, or measured at a
+# second or more in tests/durations.json: pytest --store-durations rewrites it). Regenerate the pinned
 # expected values on purpose with $(BIN)/python -m pytest --force-regen, then review the
 # diff of tests/expected.json.
 test: $(BIN)/crashval

@@ -125,6 +125,38 @@ EXPECTED = Path(__file__).with_name("expected.json")
 def pytest_addoption(parser):
     parser.addoption("--force-regen", action="store_true",
                      help="rewrite the values in tests/expected.json with what the tests measure now")
+    parser.addoption("--store-durations", action="store_true",
+                     help="rewrite tests/durations.json with each test's time in this run (make check leaves out "
+                          "those of a second or more)")
+
+
+# `make check` is the loop while working: it leaves out the tests marked slow, and every test
+# that took QUICK s or more (setup, call and teardown) when tests/durations.json was last
+# written, on purpose: python -m pytest --store-durations (a whole run, then review the diff).
+# A test the file does not know is quick until then. `make test` runs them all.
+DURATIONS = Path(__file__).with_name("durations.json")
+QUICK = 1.0  # s
+_TIMES: dict[str, float] = {}
+
+
+@pytest.hookimpl(tryfirst=True)  # before -m deselects by mark
+def pytest_collection_modifyitems(config, items):
+    known = json.loads(DURATIONS.read_text()) if DURATIONS.exists() else {}
+    for item in items:
+        if known.get(item.nodeid, 0.0) >= QUICK:
+            item.add_marker(pytest.mark.slow)
+
+
+def pytest_runtest_logreport(report):
+    _TIMES[report.nodeid] = _TIMES.get(report.nodeid, 0.0) + report.duration
+
+
+def pytest_sessionfinish(session):
+    config = session.config
+    if config.getoption("--store-durations") and not hasattr(config, "workerinput") and _TIMES:
+        known = json.loads(DURATIONS.read_text()) if DURATIONS.exists() else {}
+        known.update({k: round(v, 3) for k, v in _TIMES.items()})  # a partial run updates its own tests
+        DURATIONS.write_text(json.dumps(dict(sorted(known.items())), indent=0) + "\n")
 
 
 @pytest.fixture(scope="session")

@@ -61,6 +61,12 @@ def test_there_are_at_least_20_pairs():
     assert len(PAIRS) >= 20
 
 
+# The library's first rating takes some 9 s (and its import 2.4 s), whichever test makes it:
+# the tests against it are slow as a set (make check leaves them to make test).
+AGAINST_THE_LIBRARY = pytest.mark.slow
+
+
+@AGAINST_THE_LIBRARY
 @pytest.mark.parametrize("name, reference, comparison", PAIRS, ids=[p[0] for p in PAIRS])
 def test_every_sub_rating_equals_the_library_to_1e6(name, reference, comparison):
     t = np.arange(len(reference)) * DT
@@ -74,6 +80,7 @@ def test_every_sub_rating_equals_the_library_to_1e6(name, reference, comparison)
             assert (np.isnan(a) and np.isnan(b)) or abs(a - b) <= 1e-6, (sub, a, b)
 
 
+@AGAINST_THE_LIBRARY
 def test_a_constant_other_than_zero_has_no_correlation_where_the_library_finds_one_in_rounding():
     # np.corrcoef of 0.3 everywhere against a pulse: the mean of 0.3 is not exact, so the
     # "correlation" is rounding, and the library shifts the curve by it: by as many samples as
