@@ -11,6 +11,7 @@ floor, and the report's parts: the figures are drawn half in a forked child.
 
 from __future__ import annotations
 
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -29,9 +30,12 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         command = [sys.executable, "-m", "crashval", "run", "--preset", "seed", "--out", tmp, "--force"]
         subprocess.run(command, check=True, capture_output=True)  # the numba cache, warm
-        start = time.perf_counter()
-        subprocess.run(command, check=True, capture_output=True)
-        whole = time.perf_counter() - start
+        times = []
+        for _ in range(5):  # the median of five: this machine drifts by tens of percent over seconds
+            start = time.perf_counter()
+            subprocess.run(command, check=True, capture_output=True)
+            times.append(time.perf_counter() - start)
+        whole = statistics.median(times)
     start = time.perf_counter()
     results = crashval.run("seed")
     run_time = time.perf_counter() - start
@@ -39,7 +43,8 @@ def main() -> None:
         start = time.perf_counter()
         results.report(Path(tmp))
         build = time.perf_counter() - start
-    print(f"crashval run --preset seed, a new process: {whole:.2f} s (floor {floor * 1e3:.3f} ms)")
+    print(f"crashval run --preset seed, a new process: {whole:.2f} s, the median of five "
+          f"({', '.join(f'{t:.2f}' for t in sorted(times))}; floor {floor * 1e3:.3f} ms)")
     print(f"  in this process: runs {run_time:.2f} s, report (figures + index.html + results) {build:.2f} s")
     goal = TARGET_S * floor / 2.5e-3
     print(f"target: at most {TARGET_S:g} s on a 2.5 ms floor, so {goal:.2f} s here: "
