@@ -11,6 +11,7 @@ balance, the figures' columns, JSON and HTTP).
 
 from __future__ import annotations
 
+import json
 import statistics
 import threading
 import time
@@ -33,6 +34,15 @@ def _median(work) -> float:
     return statistics.median(times)
 
 
+def _change(server: TeachServer, controls: dict[str, str]) -> bytes:
+    """One change as the page sends it: a POST of the controls as JSON (the only run the
+    endpoint takes)."""
+    request = urllib.request.Request(server.url + "api/run", json.dumps(controls).encode(),
+                                     {"Content-Type": "application/json"})
+    with urllib.request.urlopen(request) as answer:
+        return answer.read()
+
+
 def main() -> None:
     seed = load_preset("seed")
     server = TeachServer(seed, port=0)
@@ -41,11 +51,11 @@ def main() -> None:
     cases += [(run, "semi-implicit-euler") for run in lesson.runs() if run != "reference"]
     print(f"{'run':32s} {'request s':>10s} {'bare run s':>11s} {'ratio':>7s} {'x target':>9s}")
     for run, method in cases:
-        query = f"step=1e-05&engine={run}&method={method}"
+        controls = {"step": "1e-05", "engine": run, "method": method}
         name = f"reference:{method}" if run == "reference" else run
         model = lesson.variant(seed, lesson.parse({}, seed))
-        urllib.request.urlopen(server.url + "api/run?" + query).read()  # warm: numba's cache, imports
-        request = _median(lambda q=query: urllib.request.urlopen(server.url + "api/run?" + q).read())
+        _change(server, controls)  # warm: numba's cache, imports
+        request = _median(lambda c=controls: _change(server, c))
         bare = _median(lambda n=name, m=model: engines.run(m, n))
         print(f"{name:32s} {request:10.3f} {bare:11.3f} {request / bare:7.2f} {request / TARGET_S:9.2f}")
     server.stop()

@@ -182,3 +182,17 @@ def test_every_combination_of_method_engine_and_law_is_answered(server):
     wrong = {k: v for k, v in answers.items() if v[0] != 200 or v[1] not in ("ok", "diverged")}
     assert not wrong, list(wrong.items())[:3]
     assert len(answers) == len(lesson.methods()) * len(lesson.runs()) * len(LAWS) >= 300
+
+
+def test_the_benchmarks_change_is_one_the_page_makes(server):
+    # benchmarks/bench_teach.py times a change as the page sends it; when the endpoint came
+    # to take a POST of JSON only, its GET failed (405) unnoticed until `make bench`.
+    import importlib.util
+
+    from conftest import ROOT
+
+    spec = importlib.util.spec_from_file_location("bench_teach", ROOT / "benchmarks" / "bench_teach.py")
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    answer = json.loads(bench._change(server, {"step": "1e-05", "engine": "reference", "method": "rk4"}))
+    assert answer["status"] == "ok"
