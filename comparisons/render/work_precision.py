@@ -62,7 +62,10 @@ def figure(sweeps: dict[str, dict], adaptive: dict[str, Any], duration: float, p
             ax = axes[row, col]
             ax.set_xlabel(xlabel)
             ax.set_ylabel(ylabel)
-            ax.set_title(f"{case}: error vs {'evaluations' if col == 0 else 'wall time'}", fontsize=10)
+            # y=1.0: no decoration sits above these axes, so this is where matplotlib's automatic
+            # placement puts the title (the PNG is identical), without measuring every tick label
+            # to find out (a seventh of the figure's time)
+            ax.set_title(f"{case}: error vs {'evaluations' if col == 0 else 'wall time'}", fontsize=10, y=1.0)
             ax.grid(True, which="both", alpha=0.3)
     bottom = legend_below(fig, axes, 4)
     fig.suptitle("Work-precision: fixed steps (thin, each point a step) and error control (bold, each point "
