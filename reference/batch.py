@@ -34,6 +34,7 @@ from .integrators.forces import (
     commit_impacts,
     contact_force,
     contact_rows,
+    has_impacts,
     initial_state,
     masses_with_occupant,
     spring_part,
@@ -162,7 +163,7 @@ def _one(m, x, v, k, c, rest, scalars, n_steps, plastic, crush, occupant, belt, 
     diverged = np.nan
     wall_law, stack = contact[WALL], contact[STACK]
     law_wall = wall_law[CODE] != 0.0 and not bonded
-    impacts = wall_law[CODE] >= 2.0 or stack[CODE] >= 2.0  # per-impact restitution to commit
+    impacts = has_impacts(contact)  # per-impact restitution to commit
     shortest = np.inf
     for j in range(n_steps + 1):
         if impacts:  # at each step's start (each sample), as semi_implicit_euler

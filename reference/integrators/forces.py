@@ -82,10 +82,12 @@ def commit_stretch_impacts(front_x, front_v, stretch, rate, rest, contact):
             commit_impact(contact[PAIR + i], fraction * rest[i] - (rest[i] + stretch[i]), -rate[i])
 
 
-def has_impacts(contact: np.ndarray) -> bool:
+@njit(cache=True)
+def has_impacts(contact):
     """Whether any contact of `contact` keeps an impact speed (a hunt-crossley-family law on
-    the wall or the stack-up): an engine's Python loop calls commit_impacts only then."""
-    return bool(contact[WALL, CODE] >= 2.0 or contact[STACK, CODE] >= 2.0)
+    the wall or the stack-up): a loop calls commit_impacts (or commit_stretch_impacts) each
+    step only then."""
+    return contact[WALL, CODE] >= 2.0 or contact[STACK, CODE] >= 2.0
 
 
 @njit(cache=True)
