@@ -90,6 +90,18 @@ def test_mujoco_variants_are_observed_beside_their_methods_predicted_limits(stab
         assert rows["mujoco:rk4"]["observed_s"] == pytest.approx(own["rk4"]["observed_s"], rel=1e-3)
 
 
+def test_an_engines_two_run_edge_is_the_edge_its_own_bisection_finds(stability_study):
+    # engine_limit takes the reference method's observed limit as the engine's edge when two
+    # runs bracket it there (+-EDGE): the search that ignores it, bisection from +-2 % about
+    # the predicted limit, finds the same edge on its own.
+    m = stability.linear_cases(model("seed"))["free chain"]
+    own = stability_study["cases"]["free chain"]["methods"]["semi-implicit-euler"]
+    quick, _ = stability.engine_limit(m, "mujoco:exact", own["predicted_s"], own["observed_s"])
+    searched, _ = stability.engine_limit(m, "mujoco:exact", own["predicted_s"])
+    assert quick == pytest.approx(own["observed_s"], rel=2 * stability.EDGE)
+    assert quick == pytest.approx(searched, rel=2e-5)  # the bisection's resolution: 4 % / 2^12
+
+
 @pytest.mark.parametrize("case", ["bonded wall", "free chain"])
 def test_each_method_behaves_as_its_declared_stability_class(stability_study, case):
     # The class is the module's fact (reference.integrators.stability); the study observes it.
@@ -318,6 +330,9 @@ def test_the_studies_take_every_wall_law(tmp_path, capsys, law):
     # penetration, e = 0.5): the studies run, and the bonded case's wall is the law's tangent
     # stiffness n K d^(n-1) at the penetration d holding the kinetic energy, which the
     # observed limit of semi-implicit Euler meets as 2 / omega_max on that spring does.
+    # converge writes the stability study of its runs; the stability command, the study of
+    # every engine run on the same linear cases (a law enters only through that tangent
+    # spring), runs on the first law.
     from crashval.comparisons.teach.lesson import Controls, variant
     from crashval.reference.scenario import to_toml
 
@@ -325,16 +340,20 @@ def test_the_studies_take_every_wall_law(tmp_path, capsys, law):
     car = variant(seed, Controls(step=seed.step, law=law))
     scenario = tmp_path / f"seed-{law}.toml"
     scenario.write_text(to_toml(dataclasses.replace(car, name=f"seed-{law}")))
-    assert main(["stability", str(scenario), "--out", str(tmp_path / "s")]) == 0
-    assert "the bonded wall is a linear spring of" in capsys.readouterr().out
-    study = json.loads((tmp_path / "s" / "stability.json").read_text())
     n, k = car.wall_exponent, car.wall_stiffness
     d = ((n + 1) * car.initial_kinetic_energy / k) ** (1 / (n + 1))
-    assert study["bonded_wall"]["stiffness_N_per_m"] == pytest.approx(n * k * d ** (n - 1), rel=1e-12)
-    euler = study["cases"]["bonded wall"]["methods"]["semi-implicit-euler"]
-    assert euler["observed_over_predicted"] == pytest.approx(1, abs=1e-3)
+    folders = ["c"]
+    if law == "hertz":
+        assert main(["stability", str(scenario), "--out", str(tmp_path / "s")]) == 0
+        assert "the bonded wall is a linear spring of" in capsys.readouterr().out
+        folders.append("s")
     assert main(["converge", str(scenario), "--runs", "reference,reference:rk4,reference:newmark,mujoco:exact",
                  "--out", str(tmp_path / "c")]) == 0
+    for folder in folders:
+        study = json.loads((tmp_path / folder / "stability.json").read_text())
+        assert study["bonded_wall"]["stiffness_N_per_m"] == pytest.approx(n * k * d ** (n - 1), rel=1e-12)
+        euler = study["cases"]["bonded wall"]["methods"]["semi-implicit-euler"]
+        assert euler["observed_over_predicted"] == pytest.approx(1, abs=1e-3)
     doc = json.loads((tmp_path / "c" / "convergence.json").read_text())
     assert doc["runs"]["reference"]["metrics"]["peak_contact_force_kN"]["order"] == pytest.approx(1, abs=0.1)
     assert "| reference:rk4" in capsys.readouterr().out

@@ -47,6 +47,7 @@ from crashval.reference.integrators import integrate, stability
 from .. import forked
 
 OBSERVE_STEPS = 4000
+EDGE = 5e-6  # relative half-width of the two-run bracket about an engine's expected edge (engine_limit)
 DIVERGENCE_FACTOR = 1e6
 # The free chain's rigid-body motion is a double eigenvalue 1 of G (a Jordan block), which
 # rounding splits by ~sqrt(eps) ~ 1e-8; just past a limit rho - 1 jumps to 0.1 and more.
@@ -173,11 +174,17 @@ def engine_bounded(model: Model, run_name: str, h: float, steps: int = OBSERVE_S
         return _bounded(m, engines.run(m, run_name))
 
 
-def engine_limit(model: Model, run_name: str, near: float) -> tuple[float | None, str]:
-    """(the largest h, s, at which the engine's run stays bounded, or None; why none), by
-    bisection from a bracket of +-2 % about `near` (its method's predicted limit), widened
-    by 2x at a time up to [near / 4, 4 near]. Bracketed narrowly, 12 halvings give the edge
-    to 1e-5 of it, at a twentieth of the reference's bisection's runs."""
+def engine_limit(model: Model, run_name: str, near: float, start: float | None = None) -> tuple[float | None, str]:
+    """(the largest h, s, at which the engine's run stays bounded, or None; why none).
+    `start`: where its edge is expected, the observed limit of the reference method its
+    variant names, which an engine with that method's edge shares to rounding: bounded at
+    start / (1 + EDGE) and not at start x (1 + EDGE), that is its edge, to 2 EDGE, in two
+    runs. Else by bisection from a bracket of +-2 % about `near` (its method's predicted
+    limit), widened by 2x at a time up to [near / 4, 4 near]. Bracketed narrowly, 12
+    halvings give the edge to 1e-5 of it, at a twentieth of the reference's bisection's runs."""
+    if start is not None and engine_bounded(model, run_name, start / (1 + EDGE)) \
+            and not engine_bounded(model, run_name, start * (1 + EDGE)):
+        return start / (1 + EDGE), ""
     lo, hi = 0.98 * near, 1.02 * near
     while not engine_bounded(model, run_name, lo):
         lo, hi = lo / 2, lo
@@ -254,7 +261,7 @@ def _engine_rows(m: Model, rows: dict[str, Any], omega: float, engine_runs: list
         method = engines.variant_of(name).stability_as
         predicted = rows[method]["predicted_s"] if method in rows else predicted_limit(m, method, omega)
         try:
-            observed, why = engine_limit(m, name, predicted)
+            observed, why = engine_limit(m, name, predicted, rows[method]["observed_s"] if method in rows else None)
         except NotImplementedError as exc:
             out[name] = {"unsupported": str(exc), "predicted_as": method}
             continue
