@@ -47,6 +47,7 @@ from crashval.reference.integrators import integrate, stability
 from .. import forked
 
 OBSERVE_STEPS = 4000
+RESOLUTION = 4.5e-8  # relative: the width an observed limit's bisection ends at (25 halvings of [near / 2, 2 near])
 EDGE = 5e-6  # relative half-width of the two-run bracket about an engine's expected edge (engine_limit)
 DIVERGENCE_FACTOR = 1e6
 # The free chain's rigid-body motion is a double eigenvalue 1 of G (a Jordan block), which
@@ -160,11 +161,21 @@ def _bounded(model: Model, traj: Trajectory) -> bool:
 
 
 def observed_limit(model: Model, method: str, near: float) -> float:
-    """Largest h, s, that runs bounded, by bisection in [near / 2, 2 near]."""
-    lo, hi = near / 2, 2 * near
-    if not runs_bounded(model, method, lo) or runs_bounded(model, method, hi):
-        raise RuntimeError(f"{method}: no stability edge between {lo:.3g} and {hi:.3g} s")
-    return _bisect(lambda h: runs_bounded(model, method, h), lo, hi, iterations=25)
+    """Largest h, s, that runs bounded, to RESOLUTION x `near` (its predicted limit): by
+    bisection in [near / 1.001, 1.001 near] (the observed edges sit within 0.03 % of the
+    predicted: 16 halvings), or where that holds no edge, in [near / 2, 2 near]."""
+    def bounded(h: float) -> bool:
+        return runs_bounded(model, method, h)
+
+    lo, hi = near / 1.001, 1.001 * near
+    if not bounded(lo) or bounded(hi):
+        lo, hi = near / 2, 2 * near
+        if not bounded(lo) or bounded(hi):
+            raise RuntimeError(f"{method}: no stability edge between {lo:.3g} and {hi:.3g} s")
+    while hi - lo > RESOLUTION * near:
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if bounded(mid) else (lo, mid)
+    return lo
 
 
 def engine_bounded(model: Model, run_name: str, h: float, steps: int = OBSERVE_STEPS) -> bool:
