@@ -272,7 +272,7 @@ def _engine_rows(m: Model, rows: dict[str, Any], omega: float, engine_runs: list
         method = engines.variant_of(name).stability_as
         predicted = rows[method]["predicted_s"] if method in rows else predicted_limit(m, method, omega)
         try:
-            observed, why = engine_limit(m, name, predicted, rows[method]["observed_s"] if method in rows else None)
+            observed, why = engine_limit(m, name, predicted, rows.get(method, {}).get("observed_s"))
         except NotImplementedError as exc:
             out[name] = {"unsupported": str(exc), "predicted_as": method}
             continue
