@@ -147,6 +147,22 @@ def pytest_collection_modifyitems(config, items):
             item.add_marker(pytest.mark.slow)
 
 
+@pytest.hookimpl(tryfirst=True)
+def pytest_sessionstart(session):
+    # Before pytest-xdist starts its workers (its own sessionstart): numba's cache compiled
+    # once, where each worker and early command compiled it again (see warm.py). Skipped
+    # while no source with a compiled function changed since it last ran.
+    config = session.config
+    if hasattr(config, "workerinput") or config.cache is None:
+        return
+    import warm
+
+    key = warm.stamp()
+    if config.cache.get("crashval/numba-warm", None) != key:
+        warm.compile_all()
+        config.cache.set("crashval/numba-warm", key)
+
+
 def pytest_runtest_logreport(report):
     _TIMES[report.nodeid] = _TIMES.get(report.nodeid, 0.0) + report.duration
 
