@@ -145,6 +145,14 @@ def pytest_collection_modifyitems(config, items):
     for item in items:
         if known.get(item.nodeid, 0.0) >= QUICK:
             item.add_marker(pytest.mark.slow)
+    # The modules, dearest first (longest processing time first; --no-loadscope-reorder keeps
+    # this order): a worker takes a module whole, and xdist's own order, the most tests
+    # first, left the one-test kill module (a minute) to run alone at the end.
+    weight: dict[str, float] = {}
+    for item in items:
+        module = item.nodeid.split("::")[0]
+        weight[module] = weight.get(module, 0.0) + known.get(item.nodeid, 0.0)
+    items.sort(key=lambda item: -weight[item.nodeid.split("::")[0]])  # stable: each module's own order kept
 
 
 @pytest.hookimpl(tryfirst=True)
