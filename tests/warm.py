@@ -36,8 +36,15 @@ def stamp() -> str:
 
 
 def _part(half: int) -> None:
-    """The engine runs, batch runs, metrics and ratings of one half (0 or 1)."""
+    """The engine runs, batch runs, metrics and ratings of one half (0 or 1), in a pool's
+    process whose output goes nowhere: the engines' libraries print from C (PyBullet's build
+    time a connection), which would land in the terminal before the session's header."""
+    import os
     import warnings
+
+    quiet = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(quiet, 1)
+    os.dup2(quiet, 2)
 
     import numpy as np
 
