@@ -26,6 +26,7 @@ is 10^150. A stable run near its limit shows bounded energy errors of up to abou
 from __future__ import annotations
 
 import dataclasses
+import math
 from typing import Any
 
 import numpy as np
@@ -172,10 +173,7 @@ def observed_limit(model: Model, method: str, near: float) -> float:
         lo, hi = near / 2, 2 * near
         if not bounded(lo) or bounded(hi):
             raise RuntimeError(f"{method}: no stability edge between {lo:.3g} and {hi:.3g} s")
-    while hi - lo > RESOLUTION * near:
-        mid = 0.5 * (lo + hi)
-        lo, hi = (mid, hi) if bounded(mid) else (lo, mid)
-    return lo
+    return _bisect(bounded, lo, hi, iterations=max(0, math.ceil(math.log2((hi - lo) / (RESOLUTION * near)))))
 
 
 def engine_bounded(model: Model, run_name: str, h: float, steps: int = OBSERVE_STEPS) -> bool:
