@@ -51,7 +51,7 @@ def _part(half: int) -> None:
     import crashval
     from crashval import engines
     from crashval.comparisons.verify.iso18571 import iso18571
-    from crashval.reference import batch, compute, load_preset
+    from crashval.reference import batch, load_preset
 
     models = []
     for name in PRESETS:
@@ -61,14 +61,10 @@ def _part(half: int) -> None:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         for model in models:  # crashval.run: the engines' runs, and the comparisons' predictions of them
-            try:
+            try:  # a run an engine refuses is a status in the results; an error here is the tests' to show
                 crashval.run(model, engines=runs[half::2], extensions=False)
-            except Exception:  # noqa: BLE001 - a model some engine refuses compiles nothing more
-                for run in runs[half::2]:
-                    try:
-                        compute(model, engines.run(model, run))
-                    except Exception:  # noqa: BLE001
-                        continue
+            except Exception:  # noqa: BLE001
+                continue
         if half == 0:
             for model in models:
                 for histories in (False, True):
