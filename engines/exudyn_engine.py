@@ -24,8 +24,7 @@ import numpy as np
 from crashval.reference import Model, Trajectory, compute, solve, staggered_start
 from crashval.reference.contact import DISSIPATIVE, KELVIN_VOIGT, ContactLaw
 from crashval.reference.crush import commit, pack, sets
-from crashval.reference.integrators import ATOL_PER_RTOL, DEFAULT_RTOL, checked_rtol, parameters
-from crashval.reference.integrators.embedded import sampled_forces
+from crashval.reference.integrators import ATOL_PER_RTOL, DEFAULT_RTOL, checked_rtol
 from crashval.reference.integrators.forces import (
     DAMPING,
     FACTOR,
@@ -53,6 +52,7 @@ from .base import (
     richardson,
     said,
 )
+from .grid import on_grid
 
 # Exudyn solver names accepted as variants (lower case) -> exudyn.DynamicSolverType name.
 SOLVERS = {s.lower(): s for s in ("VelocityVerlet", "ExplicitEuler", "ExplicitMidpoint", "RK33", "RK44",
@@ -217,7 +217,7 @@ def simulation_settings(model: Model, config: ExudynSettings):
     s.show.computationTime = False
     if config.rtol is not None:
         # numberOfSteps caps the step at endTime / numberOfSteps: 1 leaves it to the controller.
-        # The sensors then record each step's end (no dense output): see _on_grid.
+        # The sensors then record each step's end (no dense output): see grid.on_grid.
         ti.numberOfSteps = 1
         ti.relativeTolerance = config.rtol
         ti.absoluteTolerance = ATOL_PER_RTOL * config.rtol
@@ -275,7 +275,7 @@ def run(model: Model, config: ExudynSettings) -> Trajectory:
         extra = {"occupant_x": x0[occupant.anchor] + xo, "occupant_v": vo, "occupant_a": ao}
     automatic = {}
     if solver is not None:
-        t, x, v, a, force, extra = _on_grid(model, t, x, v, a, extra)
+        t, x, v, a, force, extra = on_grid(model, t, x, v, a, extra)
         automatic = {"automaticStepSize": True, "relativeTolerance": config.rtol,
                      "absoluteTolerance": ATOL_PER_RTOL * config.rtol, "steps": solver.it.currentStepIndex,
                      "rejected_steps": solver.it.rejectedAutomaticStepSizeSteps,
@@ -307,30 +307,6 @@ def run(model: Model, config: ExudynSettings) -> Trajectory:
                                          "pushes)" if occupant.damping else "CoordinateSpringDamperExt limit stop "
                                          "at -slack"),
                                 "messages": printed.getvalue().strip(), **automatic})
-
-
-def _on_grid(model: Model, t: np.ndarray, x: np.ndarray, v: np.ndarray, a: np.ndarray, extra: dict):
-    """The step ends Exudyn recorded (times t), put on the model's grid (Exudyn has no dense
-    output): positions by the quintic Hermite interpolant of each coordinate's x, v, a at the
-    step ends (scipy BPoly.from_derivatives, error O(h^6), above DOPRI5's O(h^5) steps),
-    velocities by its derivative; accelerations and the wall force by the model's forces at
-    that interpolated state, as the reference's adaptive pairs sample theirs (Exudyn computed
-    none at the grid's times)."""
-    from scipy.interpolate import BPoly
-
-    keep = np.concatenate(([True], np.diff(t) > 0))  # a repeated final time, if Exudyn wrote one
-    grid = np.arange(model.n_steps + 1) * model.step
-    if extra:
-        x, v, a = (np.column_stack((q, extra[f"occupant_{k}"])) for q, k in ((x, "x"), (v, "v"), (a, "a")))
-    X, V = np.empty((len(grid), x.shape[1])), np.empty((len(grid), x.shape[1]))
-    for i in range(x.shape[1]):
-        curve = BPoly.from_derivatives(t[keep], np.column_stack((x[keep, i], v[keep, i], a[keep, i])))
-        X[:, i], V[:, i] = curve(grid), curve.derivative()(grid)
-    A, W = np.empty_like(X), np.empty(len(grid))
-    sampled_forces(X, V, *parameters(model), A, W)
-    n = model.n
-    extra = {"occupant_x": X[:, n], "occupant_v": V[:, n], "occupant_a": A[:, n]} if extra else {}
-    return grid, X[:, :n], V[:, :n], A[:, :n], W, extra
 
 
 def _variant(config: ExudynSettings) -> str:
