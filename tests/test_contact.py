@@ -98,7 +98,8 @@ def test_on_the_seed_the_continuous_laws_start_from_zero_force(law):
     assert w[first] / w.max() < 1e-3
 
 
-ENGINE_RUNS = ["reference", "exudyn", "pybullet", "pybullet:exact", "mujoco", "mujoco:exact"]
+ENGINE_RUNS = ["reference", "exudyn", "pybullet", "pybullet:exact", "mujoco", "mujoco:exact", "drake", "drake:exact",
+               "drake:continuous"]
 OCTAVE = shutil.which("octave-cli") is not None or bool(os.environ.get("CI"))
 
 
@@ -109,9 +110,10 @@ def test_every_engine_runs_every_law_on_the_seed_within_its_tolerance(law):
     results = crashval.run(seed_with(law), engines=runs, extensions=False)
     assert [str(r.status) for r in results.runs.values()] == ["ok"] * len(runs)
     assert results.ok, {n: [k for k, c in cmp.items() if not c.ok] for n, cmp in results.comparison.items()}
-    for native in ("pybullet", "mujoco"):  # their contact is linear: the closest, said so
+    for native in ("pybullet", "mujoco", "drake"):  # their contact is linear: the closest, said so
         assert "cannot express" in results.runs[native].settings["wall"]
-    for exact in ("pybullet:exact", "mujoco:exact") + (("octave",) if OCTAVE else ()):
+    # drake:continuous applies a law its Hunt-Crossley contact (constant d) does not express
+    for exact in ("pybullet:exact", "mujoco:exact", "drake:exact", "drake:continuous") + (("octave",) if OCTAVE else ()):
         f = results.comparison[exact]["peak_contact_force_kN"]
         assert abs(f.value / f.reference - 1) < 1e-12  # the same law, the same equations
 
