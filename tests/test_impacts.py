@@ -142,7 +142,10 @@ def test_the_reference_meets_the_oracle_to_its_step(truth):
 def test_every_engine_variant_meets_the_reference_within_its_tolerance(truth):
     runs = [r for r in engines.allowed_runs() if r != "reference:exact"]  # exact: linear models only
     results = crashval.run(truth["model"], engines=runs, extensions=False)
-    assert [str(r.status) for r in results.runs.values()] == ["ok"] * len(runs), {
+    # Drake's RK3 refuses a wall its contact cannot express (engines.drake_engine), said.
+    refused = {n: r.error for n, r in results.runs.items() if n.startswith("drake:rk3")}
+    assert all("wall in the rk3 variant" in why for why in refused.values()), refused
+    assert [str(r.status) for n, r in results.runs.items() if n not in refused] == ["ok"] * (len(runs) - len(refused)), {
         n: str(r.status) for n, r in results.runs.items()}
     outside = {n: [k for k, c in cmp.items() if not c.ok] for n, cmp in results.comparison.items()}
     # Forward Euler gains energy on an undamped oscillator at any step (stability class
