@@ -14,7 +14,7 @@ from typing import Any
 
 from crashval.reference import Model, Trajectory
 
-from . import drake_engine, external, exudyn_engine, mujoco_engine, pybullet_engine, reference_engine
+from . import drake_engine, external, exudyn_engine, mujoco_engine, newton_engine, pybullet_engine, reference_engine
 from .base import (
     ANOTHER_METHOD,
     DISCRETISATION,
@@ -36,7 +36,8 @@ __all__ = ["ANOTHER_METHOD", "DISCRETISATION", "ENTRY_POINT_GROUP", "IDENTICAL",
 
 _REGISTRY: dict[str, Engine] = {e.name: e for e in (reference_engine.ENGINE, exudyn_engine.ENGINE,
                                                    pybullet_engine.ENGINE, mujoco_engine.ENGINE,
-                                                   external.engine(external.OCTAVE), drake_engine.ENGINE)}
+                                                   external.engine(external.OCTAVE), drake_engine.ENGINE,
+                                                   newton_engine.ENGINE)}
 _PLUGINS: list[bool] = []  # loaded once, on first use
 _BROKEN: dict[str, str] = {}  # entry point -> why it could not be registered
 

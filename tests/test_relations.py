@@ -73,8 +73,22 @@ BULLET_SCALES = pytest.mark.xfail(strict=True, reason="Bullet's wall body keeps 
                                   "damper, which mass and time scaling do not scale (1.8e-6 of the peak force)")
 
 
-def runs_but(marked: str, mark) -> list:
-    return [pytest.param(r, marks=mark) if r == marked else r for r in RUNS]
+# - Newton in float32: a relation that moves the positions on float32's grid (lengths, the
+#   speed, the time axis, the car's place) changes every step's rounding, which no relation
+#   maps. Measured on SMALL: max crush 2.2e-4 of itself, the energy balance 1.2e-4 %-points,
+#   above even n_steps half-ulps (2^-24 each) of the metric. Mass scaling, which leaves the
+#   positions alone, holds to rounding. Newton's own check is its float32 loop, repeated to
+#   the bit on every preset (tests/test_newton.py).
+FLOAT32_GRID = pytest.mark.xfail(strict=True, reason="Newton's float32 positions round differently once a relation "
+                                 "moves them on the float32 grid (2.2e-4 of max crush on SMALL)")
+
+
+def runs_but(marked: str | tuple[str, ...], mark) -> list:
+    marked = (marked,) if isinstance(marked, str) else marked
+    return [pytest.param(r, marks=mark) if r in marked else r for r in RUNS]
+
+
+FLOAT32_RUNS = ("newton", "newton:exact")
 
 
 # - MuJoCo's RK4 keeps its order on the contact-free chain (4.011) but holds the wall force,
@@ -154,7 +168,7 @@ def test_masses_stiffnesses_and_damping_scaled_together_change_no_history(name, 
     check("similarity (mass)", name, SMALL, traj, m0, m1, factors(mass=LAM))
 
 
-@pytest.mark.parametrize("name", RUNS)
+@pytest.mark.parametrize("name", runs_but(FLOAT32_RUNS, FLOAT32_GRID))
 def test_lengths_and_speeds_scaled_scale_displacements_alone(name, base):
     traj, m0 = base(name)
     t1, m1 = run(scaled(SMALL, length=LAM), name)
@@ -162,14 +176,15 @@ def test_lengths_and_speeds_scaled_scale_displacements_alone(name, base):
           steps_move=True)
 
 
-@pytest.mark.parametrize("name", runs_but("pybullet", BULLET_SCALES))
+@pytest.mark.parametrize("name", [pytest.param(r, marks=BULLET_SCALES) if r == "pybullet" else r
+                                  for r in runs_but(FLOAT32_RUNS, FLOAT32_GRID)])
 def test_a_time_compressed_model_gives_the_time_compressed_history(name, base):
     traj, m0 = base(name)
     t1, m1 = run(scaled(SMALL, time=1 / S), name)
     check("time scaling", name, SMALL, traj, m0, m1, factors(time=1 / S, skip=("filtered",)), steps_move=True)
 
 
-@pytest.mark.parametrize("name", RUNS)
+@pytest.mark.parametrize("name", runs_but(FLOAT32_RUNS, FLOAT32_GRID))
 def test_the_car_moved_back_gives_the_same_metrics_later(name, base):
     traj, m0 = base(name)
     q = 50  # steps of free flight added: d = q dt v, so the delay is a whole number of samples
@@ -242,7 +257,7 @@ def test_undamped_the_energy_error_follows_the_methods_class(name):
 LINEAR = dataclasses.replace(SMALL, gap=0.0)
 
 
-@pytest.mark.parametrize("name", RUNS)
+@pytest.mark.parametrize("name", runs_but(FLOAT32_RUNS, FLOAT32_GRID))
 def test_on_the_linear_model_twice_the_speed_doubles_every_displacement_and_force(name):
     t0, m0 = run(LINEAR, name)
     t1, m1 = run(dataclasses.replace(LINEAR, speed=2 * LINEAR.speed), name)

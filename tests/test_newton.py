@@ -1,0 +1,84 @@
+"""NVIDIA Newton (crashval[newton]): float32 on Warp's CPU kernels. Every variant on every
+preset against the reference under its basis, whose prediction is Newton's loop repeated
+in float32 (engines.newton_engine.float32_steps) with the reference's forces.
+
+The oracles: the reference's float64 semi-implicit Euler, which Newton's loop is but for
+rounding; and the size of that rounding from the model alone: positions of up to the
+car's length, one float32 ulp 2.4e-7 - 4.8e-7 m at 2 - 4 m, take increments v dt of about
+1.2e-4 m a step."""
+
+import sys
+from functools import cache
+
+import numpy as np
+import pytest
+from conftest import ROOT
+
+import crashval
+from crashval import engines, reference
+from crashval.engines import newton_engine
+
+pytest.importorskip("newton", reason="crashval[newton] is not installed (make test installs it)")
+
+PRESETS = reference.preset_names() + ["unequal-gap"]
+RUNS = ["newton", "newton:exact"]
+
+
+def _model(name: str) -> reference.Model:
+    if name == "unequal-gap":
+        return reference.load_file(ROOT / "scenarios" / "unequal-gap.toml")
+    return reference.load_preset(name)
+
+
+@cache
+def _results(name: str):
+    return crashval.run(_model(name), engines=RUNS, extensions=False)
+
+
+@pytest.mark.parametrize("preset", PRESETS)
+def test_every_variant_runs_every_preset_and_is_its_float32_loop_to_the_bit(preset):
+    results = _results(preset)
+    assert [str(results.runs[n].status) for n in RUNS] == ["ok", "ok"], {n: results.runs[n].error for n in RUNS}
+    outside = {n: [k for k, c in cmp.items() if not c.ok] for n, cmp in results.comparison.items()}
+    assert not any(outside.values()), outside
+    for name in RUNS:
+        for key, c in results.comparison[name].items():
+            if c.value is not None and c.predicted is not None:
+                assert c.value == c.predicted, (name, key, c.value, c.predicted)  # measured: every metric
+
+
+def test_the_seeds_float32_difference_has_the_size_its_rounding_gives():
+    # Peak force -7.6e-6 relative, front history 6.9e-4 of its range (../shared/notes), and
+    # both variants agree bit for bit on the positions: the contact is not the difference.
+    model, results = _model("seed"), _results("seed")
+    f = results.comparison["newton"]["peak_contact_force_kN"]
+    assert f.value / f.reference - 1 == pytest.approx(-7.57e-6, abs=0.05e-6)
+    native, exact = (results.runs[n].trajectory for n in RUNS)
+    assert np.array_equal(native.x, exact.x)
+    ref = reference.solve(model)
+    history = np.abs(native.x[:, 0] - ref.x[:, 0]).max() / np.abs(ref.x[:, 0]).max()
+    assert history == pytest.approx(6.9e-4, rel=0.01)
+    # The rounding's scale: an ulp at the rear mass's 4 m over the seed's increment.
+    ulp = np.spacing(np.float32(model.length))
+    assert 1e-3 < ulp / (model.speed * model.step) < 1e-2
+
+
+def test_the_wall_meets_the_front_particle_alone():
+    # seed-plastic's second mass reaches x = 0 (by 4.4e-5 m): Newton's plane would push it.
+    traj = engines.run(_model("seed-plastic"), "newton")
+    assert traj.x[:, 1].min() < 0
+    assert "front particle's pair alone" in traj.settings["contact"]
+
+
+def test_warps_kernel_cache_is_the_stated_folder(monkeypatch, tmp_path):
+    monkeypatch.delenv("WARP_CACHE_PATH", raising=False)
+    assert newton_engine.cache_dir() == newton_engine.CACHE and str(newton_engine.CACHE).startswith(sys.prefix)
+    monkeypatch.setenv("WARP_CACHE_PATH", str(tmp_path))
+    assert newton_engine.cache_dir() == tmp_path
+    assert newton_engine.cold(tmp_path)
+
+
+def test_without_the_extra_a_newton_run_is_unsupported_in_one_line(monkeypatch):
+    monkeypatch.setitem(sys.modules, "warp", None)
+    with pytest.raises(NotImplementedError, match=r"pip install 'crashval\[newton\]'"):
+        engines.run(_model("seed"), "newton")
