@@ -22,18 +22,23 @@ small LeafSystem computes from the plant's state with the reference's compiled f
 (forces.accelerations with the linear springs and the dampers left to Drake): in the
 discrete plant it is sampled at the step's start; in the continuous plant it is evaluated
 at each stage. The crush sets and the impacts' speeds are committed once a step, from its
-start, as the reference commits them. An occupant is one more body on its own joint.
+start, as the reference commits them (rk3: once a step of Drake's own). An occupant is one more body on its own joint.
 
 Sampling: x, v at the step's start; a the step's (v_j+1 - v_j) / dt (the discrete plant
-and semi-explicit Euler) or the plant's own acceleration (RK3, put on the grid); the wall
-force that acted over the step, from the plant's contact results at the step's start
-(use_sampled_output_ports off, so they are the step's own and not the last one's).
+and semi-explicit Euler); the wall force that acted over the step, from the plant's contact
+results at the step's start (use_sampled_output_ports off, so they are the step's own and
+not the last one's), or the applied force where the wall is one. RK3's step ends are put on
+the grid (engines/grid.py): x, v by interpolation, a and the wall force the reference's
+forces at the interpolated state.
 """
 
 from __future__ import annotations
 
+import re
+from collections.abc import Callable
 from dataclasses import dataclass
 from importlib.metadata import version
+from typing import Any
 
 import numpy as np
 from numba import njit
@@ -93,18 +98,17 @@ def settings(variant: str) -> DrakeSettings:
     """Settings of run `drake` (""), `drake:exact`, `drake:continuous` or `drake:rk3[-accA]`."""
     name = "" if variant == "native" else variant
     family, accuracy = _family(name)
+    low, high = RTOL_RANGE
     if family == "rk3" and accuracy:
-        try:
-            value = float(accuracy)
-        except ValueError:
-            value = float("nan")
-        low, high = RTOL_RANGE
+        if not re.fullmatch(r"[0-9]+(\.[0-9]*)?([eE][-+]?[0-9]+)?", accuracy):
+            raise ValueError(f"Drake's RK3 accuracy {accuracy!r} is not a number (rk3-accA, A in [{low:g}, {high:g}])")
+        value = float(accuracy)
         if not low <= value <= high:
             raise ValueError(f"Drake's RK3 accuracy {accuracy!r} is outside [{low:g}, {high:g}]")
         return DrakeSettings(plant="continuous", integrator="runge_kutta3", accuracy=value)
     if name not in VARIANTS:
-        raise ValueError(f"unknown Drake variant {variant!r}; allowed: native, exact, continuous, rk3, rk3-accA "
-                         f"(A in [{RTOL_RANGE[0]:g}, {RTOL_RANGE[1]:g}])")
+        raise ValueError(f"unknown Drake variant {variant!r}; allowed: native, exact, continuous, rk3, rk3-accA or "
+                         f"rk3-rtolA (A in [{low:g}, {high:g}])")
     return VARIANTS[name]
 
 
@@ -142,10 +146,14 @@ def _unsupported(model: Model, config: DrakeSettings) -> None:
         # Measured: with either, RK3 at 1e-6 lands outside 10 accuracies on the deceleration
         # peaks (seed-claims' damped wall 2.6e-3, camry's crush far more): its controller sees
         # a force jump only through its error estimate, and the grid's accelerations would
-        # need the sets committed inside each step.
+        # need the sets committed inside each step. (The stack-up contacts start from zero
+        # force: the Hunt-Crossley test model runs within 10 accuracies with them.)
         if model.has_crush:
             raise NotImplementedError("crush laws in the rk3 variant: their sets are committed once a step, inside "
                                       "Drake's own steps (drake, drake:exact and drake:continuous have them)")
+        if model.wall_bonded:
+            raise NotImplementedError("a bonded wall in the rk3 variant: its contact only pushes (drake:exact and "
+                                      "drake:continuous apply it)")
         if not _native_wall(model, config):
             raise NotImplementedError(f"the {model.wall_contact.describe()} wall in the rk3 variant: Drake's continuous "
                                       "point contact is Hunt-Crossley with a constant d, so this wall would be a "
@@ -181,33 +189,59 @@ def _applied(n_v: int, forces):
     return Applied()
 
 
-def run(model: Model, config: DrakeSettings) -> Trajectory:
-    """Simulate `model` with fixed steps of model.step s, every step recorded."""
+@dataclass
+class _System:
+    """One run's Drake diagram and what the run reads and commits through: the plant, its
+    context, the simulator (and the continuous plant's integrator), each mass's velocity
+    index (`order`), the generalised forces' function and the model they are of."""
+
+    model: Model
+    native: bool
+    closest: str
+    plant: Any
+    context: Any
+    simulator: Any
+    integrator: Any
+    order: np.ndarray
+    forces: Callable[[np.ndarray, np.ndarray], np.ndarray]
+    applied_wall: list
+    state: tuple  # (xs, vs): the force function's work arrays, in the chain's order
+    parameters: tuple
+
+
+def _pydrake():
     try:
         import pydrake  # noqa: F401  (the package, before its modules: a missing extra is one line)
-        from pydrake.geometry import HalfSpace, ProximityProperties, Sphere
-        from pydrake.math import RigidTransform
-        from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
-        from pydrake.multibody.tree import LinearSpringDamper, PrismaticJoint, SpatialInertia, UnitInertia
-        from pydrake.systems.analysis import ResetIntegratorFromFlags, Simulator
-        from pydrake.systems.framework import DiagramBuilder
     except ImportError:
         raise NotImplementedError(f"Drake is not installed: {EXTRA} installs it") from None
 
+
+def build(model: Model, config: DrakeSettings, applied: bool = True) -> _System:
+    """The run's diagram: the plant (bodies, joints, springs, contact) and, with `applied`,
+    the LeafSystem of the generalised forces on its applied-force port; the initial state
+    set, the simulator made (benchmarks/bench_engines.py steps it bare)."""
+    _pydrake()
+    from pydrake.geometry import HalfSpace, ProximityProperties, Sphere
+    from pydrake.math import RigidTransform
+    from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
+    from pydrake.multibody.tree import LinearSpringDamper, PrismaticJoint, SpatialInertia, UnitInertia
+    from pydrake.systems.analysis import ResetIntegratorFromFlags, Simulator
+    from pydrake.systems.framework import DiagramBuilder
+
     _unsupported(model, config)
-    scenario = model
     native = _native_wall(model, config)
     closest = ""
     if native and config.plant == "discrete":
         model, closest = linear_wall(model, "Drake")
-    dt, steps, n = model.step, model.n_steps, model.n
+    dt, n = model.step, model.n
     discrete = config.plant == "discrete"
     builder = DiagramBuilder()
     plant, _ = AddMultibodyPlant(MultibodyPlantConfig(
         time_step=dt if discrete else 0.0, contact_model="point", discrete_contact_approximation="sap",
         sap_near_rigid_threshold=0.0, use_sampled_output_ports=False), builder)
     plant.mutable_gravity_field().set_gravity_vector([0.0, 0.0, 0.0])
-    m, k, c, rest, kw, cw, bonded, crush, belt, rows = parameters(model)
+    params = parameters(model)
+    m, k, c, rest, kw, cw, bonded, crush, belt, rows = params
     bodies, joints = [], []
     for i, mass in enumerate(m):  # the chain's masses, then the occupant's
         body = plant.AddRigidBody(f"m{i}", SpatialInertia(float(mass), np.zeros(3), UnitInertia(1.0, 1.0, 1.0)))
@@ -227,6 +261,8 @@ def run(model: Model, config: DrakeSettings) -> Trajectory:
                                         HalfSpace(), "wall", _material(ProximityProperties(), 2.0 * kw, 0.0))
     plant.Finalize()
     order = np.array([j.velocity_start() for j in joints])
+    if [j.position_start() for j in joints] != list(order):  # one coordinate a prismatic joint: q and v alike
+        raise RuntimeError("Drake numbered the joints' positions and velocities differently")
     # The generalised forces: the reference's forces with the linear springs and every damper
     # left out (Drake's elements), the wall too where the contact is Drake's.
     ones, k_held, zeros = np.ones(len(m)), np.where(plastic, k, 0.0), np.zeros(n - 1)
@@ -241,9 +277,10 @@ def run(model: Model, config: DrakeSettings) -> Trajectory:
         out[order] = tau
         return out
 
-    forcing = builder.AddSystem(_applied(len(m), forces))
-    builder.Connect(plant.get_state_output_port(), forcing.get_input_port(0))
-    builder.Connect(forcing.get_output_port(0), plant.get_applied_generalized_force_input_port())
+    if applied:
+        forcing = builder.AddSystem(_applied(len(m), forces))
+        builder.Connect(plant.get_state_output_port(), forcing.get_input_port(0))
+        builder.Connect(forcing.get_output_port(0), plant.get_applied_generalized_force_input_port())
     diagram = builder.Build()
     root = diagram.CreateDefaultContext()
     context = plant.GetMyMutableContextFromRoot(root)
@@ -260,11 +297,26 @@ def run(model: Model, config: DrakeSettings) -> Trajectory:
             integrator.set_fixed_step_mode(True)
         else:
             integrator.set_target_accuracy(config.accuracy)
-    impacts = has_impacts(rows)
+    return _System(model, native, closest, plant, context, simulator, integrator, order, forces, applied_wall,
+                   (xs, vs), (m, k, c, rest, kw, cw, bonded, crush, belt, rows_a))
+
+
+def run(model: Model, config: DrakeSettings) -> Trajectory:
+    """Simulate `model` with fixed steps of model.step s, every step recorded."""
+    scenario = model
+    system = build(model, config)
+    model, native, closest = system.model, system.native, system.closest
+    plant, context, simulator, integrator = system.plant, system.context, system.simulator, system.integrator
+    order, forces, applied_wall = system.order, system.forces, system.applied_wall
+    xs, vs = system.state
+    m, k, c, rest, kw, cw, bonded, crush, belt, rows_a = system.parameters
+    dt, steps, n = model.step, model.n_steps, model.n
+    discrete = config.plant == "discrete"
+    impacts = has_impacts(rows_a)
     contact_port = plant.get_contact_results_output_port()
 
-    def start_of_step(q, v):  # the reference's commits, from the step's start
-        xs[:], vs[:] = q[order], v[order]
+    def start_of_step(x, v):  # the reference's commits, from the step's start (x, v in the chain's order)
+        xs[:], vs[:] = x, v
         commit(xs, k, rest, crush)
         if impacts:
             commit_impacts(xs, vs, rest, bonded, rows_a)
@@ -287,7 +339,7 @@ def run(model: Model, config: DrakeSettings) -> Trajectory:
             if j == steps + 1:
                 break
             start_of_step(Q[j], Vd[j])
-            force[j] = wall_force() if j <= steps else 0.0
+            force[j] = wall_force()
             simulator.AdvanceTo((j + 1) * dt)
         X, V, A = Q[:-1], Vd[:-1], np.diff(Vd, axis=0) / dt
     else:
@@ -409,9 +461,10 @@ def _exact(model: Model, comparison: dict, settings: dict) -> tuple[str, str]:
 
 
 def _continuous(model: Model, comparison: dict, settings: dict) -> tuple[str, str]:
+    wall = ("Its point contact with dissipation 0 is k_w max(0, -x_0)." if settings.get("contact", "").startswith("Drake")
+            else "The wall, which its Hunt-Crossley contact does not express, is a generalised force.")
     return ("Drake's continuous plant under its fixed-step semi-explicit Euler is the reference's method.",
-            f"Its point contact with dissipation 0 is k_w max(0, -x_0). Peak force differs by "
-            f"{said(comparison['peak_contact_force_kN'].rel_diff, '.1e')} (relative).")
+            f"{wall} Peak force differs by {said(comparison['peak_contact_force_kN'].rel_diff, '.1e')} (relative).")
 
 
 def _rk3(model: Model, comparison: dict, settings: dict) -> tuple[str, str]:

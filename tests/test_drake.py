@@ -85,9 +85,26 @@ def test_the_continuous_rk3_converges_on_the_exact_solution_as_its_accuracy_tigh
 def test_a_bad_accuracy_names_the_range():
     with pytest.raises(engines.UnknownRun, match=r"outside \[1e-"):
         engines.parse("drake:rk3-acc0.5")
+    for text in ("foo", "1_0e-6", " 1e-6", "nan", "inf"):  # float() takes some of these: the name may not
+        with pytest.raises(engines.UnknownRun, match="not a number"):
+            engines.parse(f"drake:rk3-acc{text}")
     assert engines.parse("drake:rk3-acc1e-06")[2] == engines.parse("drake:rk3")[2]
     assert engines.parse("drake:rk3-rtol1e-08")[2].accuracy == 1e-8  # the work-precision study's spelling
     assert engines.canonical("drake:native") == "drake"
+
+
+def test_a_bonded_wall_is_refused_where_drakes_contact_cannot_pull():
+    import dataclasses
+
+    from conftest import SMALL
+
+    bonded = dataclasses.replace(SMALL, wall_bonded=True)
+    for name, why in (("drake", "only pushes"), ("drake:rk3", "bonded wall in the rk3 variant")):
+        with pytest.raises(NotImplementedError, match=why):
+            engines.run(bonded, name)
+    exact = engines.run(bonded, "drake:exact")
+    ref = reference.solve(bonded)
+    assert abs(exact.wall_force.max() - ref.wall_force.max()) <= 1e-12 * ref.wall_force.max()
 
 
 def test_without_the_extra_a_drake_run_is_unsupported_in_one_line_and_fails_the_run(tmp_path, monkeypatch, capsys):
