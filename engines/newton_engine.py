@@ -95,6 +95,12 @@ def cache_dir() -> Path:
     return Path(os.environ["WARP_CACHE_PATH"]) if os.environ.get("WARP_CACHE_PATH") else CACHE
 
 
+def _unsupported(model: Model, config: NewtonSettings) -> None:
+    if _native_wall(model, config) and model.occupant is not None and model.occupant.anchor == 0:
+        raise NotImplementedError("an occupant belted to the front mass in the native variant: its particle sits at "
+                                  "the front's place, where the plane would push it too (newton:exact runs it)")
+
+
 def cold(folder: Path) -> bool:
     """Whether Warp's cache `folder` holds no compiled Newton kernel yet."""
     return not any(folder.glob("*/*newton*"))
@@ -143,23 +149,24 @@ def _springs(model: Model, plastic: np.ndarray):
     return np.where(plastic, 0.0, model.stiffness), np.asarray(model.damping, dtype=float)
 
 
-def run(model: Model, config: NewtonSettings) -> Trajectory:
-    """Simulate `model` with fixed steps of model.step s, every step recorded."""
-    wp, newton = _import()
-    if cold(cache_dir()):
-        sys.stderr.write(f"newton: Warp compiles its CPU kernels into {cache_dir()} (once, 10 to 50 s)\n")
+def build(model: Model, config: NewtonSettings):
+    """(model, solver, state, after, control, contacts) of the run: the particles, springs
+    and, for the native wall, the plane and its contact with the front particle; Warp's
+    messages on stderr (benchmarks/bench_engines.py steps it bare)."""
+    _, newton = _import()
+    _unsupported(model, config)
     native = _native_wall(model, config)
-    dt, steps, n = model.step, model.n_steps, model.n
     x0, v0 = initial_state(model)
     m = parameters(model)[0]
     kw = float(model.wall_stiffness)
-    start, forces, plastic = _applied_forces(model, native)
+    plastic = np.zeros(model.n - 1, dtype=bool) if not model.has_crush else np.array(
+        [law is not None for law in model.crush])
     ke, kd = _springs(model, plastic)
     with contextlib.redirect_stdout(sys.stderr):  # Warp prints its kernels' compile times
         builder = newton.ModelBuilder(up_axis=newton.Axis.Z, gravity=(0.0, 0.0, 0.0))
         for i, mass in enumerate(m):
             builder.add_particle((0.0, 0.0, float(x0[i])), (0.0, 0.0, float(v0[i])), float(mass), radius=0.0)
-        for i in range(n - 1):
+        for i in range(model.n - 1):
             builder.add_spring(i, i + 1, float(ke[i]), float(kd[i]), 0.0)
         if native:
             # Shapes add mass from their density: 0. The contact takes the mean of the
@@ -178,12 +185,29 @@ def run(model: Model, config: NewtonSettings) -> Trajectory:
             # front particle's pair alone: the model's wall meets the front mass only, and
             # Newton's plane would push any particle that reaches it (seed-plastic's second mass
             # does, by 4.4e-5 m, which moved its crush by 2 mm).
-            pipeline = newton.CollisionPipeline(sim, soft_contact_gap=float(model.gap + 0.5 * model.rest_lengths[0]))
+            reach = 0.5 * model.rest_lengths[0] if model.n > 1 else 1.0
+            pipeline = newton.CollisionPipeline(sim, soft_contact_gap=float(model.gap + reach))
             contacts = pipeline.contacts()
             pipeline.collide(state, contacts)
             pairs = contacts.soft_contact_particle.numpy()[:int(contacts.soft_contact_count.numpy()[0])]
             if list(pairs) != [0]:
                 raise RuntimeError(f"Newton collided particles {list(pairs)} with the wall, expected the front's alone")
+    return sim, solver, state, after, control, contacts
+
+
+def run(model: Model, config: NewtonSettings) -> Trajectory:
+    """Simulate `model` with fixed steps of model.step s, every step recorded."""
+    _import()
+    _unsupported(model, config)
+    if cold(cache_dir()):
+        sys.stderr.write(f"newton: Warp compiles its CPU kernels into {cache_dir()} (once, 10 to 50 s)\n")
+    native = _native_wall(model, config)
+    dt, steps, n = model.step, model.n_steps, model.n
+    m = parameters(model)[0]
+    kw = float(model.wall_stiffness)
+    start, forces, _ = _applied_forces(model, native)
+    _, solver, state, after, control, contacts = build(model, config)
+    with contextlib.redirect_stdout(sys.stderr):
         Q, Vd = np.empty((steps + 2, len(m))), np.empty((steps + 2, len(m)))
         force = np.zeros(steps + 1)
         applied, xs, vs = np.zeros(len(m)), np.empty(len(m)), np.empty(len(m))

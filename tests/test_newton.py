@@ -70,6 +70,18 @@ def test_the_wall_meets_the_front_particle_alone():
     assert "front particle's pair alone" in traj.settings["contact"]
 
 
+def test_an_occupant_on_the_front_mass_is_refused_by_the_native_wall_alone():
+    import dataclasses
+
+    from conftest import SMALL
+
+    model = dataclasses.replace(SMALL, occupant=reference.model.Occupant(75.0, 0, 0.05, 1e5, 0.0))
+    with pytest.raises(NotImplementedError, match="belted to the front mass"):
+        engines.run(model, "newton")
+    traj = engines.run(model, "newton:exact")
+    assert traj.occupant_x is not None and np.isfinite(traj.occupant_x).all()
+
+
 def test_warps_kernel_cache_is_the_stated_folder(monkeypatch, tmp_path):
     monkeypatch.delenv("WARP_CACHE_PATH", raising=False)
     assert newton_engine.cache_dir() == newton_engine.CACHE and str(newton_engine.CACHE).startswith(sys.prefix)
