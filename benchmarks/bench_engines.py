@@ -17,7 +17,12 @@ the process and parallel code timed apart (floor.py says why):
   calls on the same loaded chain (no joint states read, no torques set, no contacts read):
   how far each adapter is from its engine's own limit;
 - each MuJoCo variant's adapter against a bare mj_step loop of the same compiled model
-  (mujoco_engine's MJCF for that variant; no generalised forces set, nothing read).
+  (mujoco_engine's MJCF for that variant; no generalised forces set, nothing read);
+- each Drake variant's adapter against one AdvanceTo(end) of the same plant without the
+  LeafSystem of generalised forces (drake_engine.build(applied=False): nothing recorded,
+  no Python a step), and each Newton variant's against bare SolverSemiImplicit.step calls
+  on the same model (newton_engine.build: no forces added, nothing read). Runs of an
+  optional engine that is not installed are left out, said.
 Every reference run records the full histories: every mass, every step.
 """
 
@@ -97,6 +102,37 @@ def bare_mujoco(model, run_name):
     return run
 
 
+DRAKE = ("drake", "drake:exact", "drake:continuous", "drake:rk3")
+NEWTON = ("newton", "newton:exact")
+
+
+def bare_drake(model, run_name):
+    """One AdvanceTo(end) of the adapter's own plant for `run_name`, no LeafSystem on it."""
+    from crashval.engines import drake_engine as dk
+
+    config = dk.settings(run_name.partition(":")[2])
+
+    def run():
+        system = dk.build(model, config, applied=False)
+        system.simulator.Initialize()
+        system.simulator.AdvanceTo(model.end_time)
+    return run
+
+
+def bare_newton(model, run_name):
+    """The adapter's own Newton model stepped by bare solver.step calls, nothing added or read."""
+    from crashval.engines import newton_engine as nw
+
+    config = nw.settings(run_name.partition(":")[2])
+
+    def run():
+        _, solver, state, after, control, contacts = nw.build(model, config)
+        for _ in range(model.n_steps):
+            solver.step(state, after, control, contacts, model.step)
+            state, after = after, state
+    return run
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--preset", default="seed")
@@ -139,6 +175,11 @@ def main() -> None:
         slow[f"{name} adapter"] = lambda name=name: engines.run(model, name)
         if model.occupant is None:
             slow[f"{name}, bare mj_step"] = bare_mujoco(model, name)
+    optional = [name for name in DRAKE + NEWTON if _supported(model, name, say=True)]
+    for name in optional:
+        slow[f"{name} adapter"] = lambda name=name: engines.run(model, name)
+        bare = bare_drake if name.startswith("drake") else bare_newton
+        slow[f"{name}, bare"] = bare(model, name)
     times = interleaved(slow, max(3, args.rounds // 5), warmup=1)
     for name, t in times.items():
         print(f"  {name:40s} {t * 1e3:9.3f} ms  {t / floor:6.1f} x floor")
@@ -150,15 +191,19 @@ def main() -> None:
         if f"{name}, bare mj_step" in times:
             print(f"  {name} adapter / its bare mj_step loop: "
                   f"{times[f'{name} adapter'] / times[f'{name}, bare mj_step']:.2f} x")
+    for name in optional:
+        print(f"  {name} adapter / its bare loop: {times[f'{name} adapter'] / times[f'{name}, bare']:.2f} x")
     for name, target in TARGETS.items():
         verdict = "met" if ratios[name] <= target else "NOT met"
         print(f"target: {name} at most {target:g}: {ratios[name]:.2f} ({verdict}; floor {floor * 1e3:.3f} ms)")
 
 
-def _supported(model, run_name) -> bool:
+def _supported(model, run_name, say: bool = False) -> bool:
     try:
         engines.run(model, run_name)
-    except NotImplementedError:
+    except NotImplementedError as exc:
+        if say:
+            print(f"  {run_name}: left out ({exc})")
         return False
     return True
 
