@@ -277,7 +277,9 @@ def build(model: Model, config: DrakeSettings, applied: bool = True) -> _System:
         out[order] = tau
         return out
 
-    if applied:
+    # Nothing to apply (the native wall, no stack-up, crush law or belt): no LeafSystem, whose
+    # Python call at each evaluation cost RK3 on the seed 12 x its bare loop.
+    if applied and (not native or model.min_length is not None or model.has_crush or model.occupant is not None):
         forcing = builder.AddSystem(_applied(len(m), forces))
         builder.Connect(plant.get_state_output_port(), forcing.get_input_port(0))
         builder.Connect(forcing.get_output_port(0), plant.get_applied_generalized_force_input_port())
