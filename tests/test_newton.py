@@ -94,3 +94,23 @@ def test_without_the_extra_a_newton_run_is_unsupported_in_one_line(monkeypatch):
     monkeypatch.setitem(sys.modules, "warp", None)
     with pytest.raises(NotImplementedError, match=r"pip install 'crashval\[newton\]'"):
         engines.run(_model("seed"), "newton")
+
+
+def test_its_error_stops_falling_at_its_float32_floor_above_the_seeds_step():
+    # Against the exact solution the displacement error of a float64 run falls with the step
+    # (first order: 1.4e-4, 4.0e-5, 1.3e-5 at 1e-4, 3e-5, 1e-5 s for drake:exact); Newton's
+    # rises again below 3e-5 s (2.6e-4 at 1e-5 s): float32's rounding, more steps of smaller
+    # increments, sets it there. crashval converge names that step (error_floor).
+    import dataclasses
+
+    from crashval.comparisons.studies import convergence
+
+    seed, errors = _model("seed"), []
+    steps = [1e-5, 3e-5, 1e-4]
+    for h in steps:
+        m = dataclasses.replace(seed, step=h)
+        errors.append(convergence.history_errors(m, engines.run(m, "newton:exact"),
+                                                 reference.exact.solve_exact(m))["displacement_max"])
+    assert errors[0] > errors[1] < errors[2]
+    assert convergence.error_floor(steps, errors) == 3e-5
+    assert convergence.error_floor(steps, [1e-5, 3e-5, 1e-4]) is None  # falling all the way

@@ -173,6 +173,18 @@ def build(model: Model, seed: dict[str, Any], smooth: dict[str, Any], stability:
                           "order, scenario (peak force)", f"wall-force error at {steps[first]:g} s",
                           f"wall time at {steps[first]:g} s (s)"], rows)
 
+    floors = []  # where a run's displacement error stops falling with the step (studies.convergence.error_floor)
+    for name, entry in seed.items():
+        h = entry["histories"]["displacement_max"]
+        if h.get("floor_step") is not None:
+            errs = dict(zip(steps[first:], h["errors"][first:]))
+            finer = max(x for x in steps[first:] if x < h["floor_step"])
+            floors.append(Html("<code>{}</code>: the displacement error stops falling below dt = {} s ({} at {} s "
+                               "against {} at {} s): below it rounding, not the step, sets the error.").format(
+                name, f"{h['floor_step']:g}", _fmt(errs[finer]), f"{finer:g}", _fmt(errs[h["floor_step"]]),
+                f"{h['floor_step']:g}"))
+    floor_html = (Html("<p>Error floors:</p>") + bullets(floors)) if floors else Html("")
+
     gci_rows = []
     for name, entry in seed.items():
         g = entry["metrics"]["peak_contact_force_kN"]["gci"]
@@ -244,7 +256,7 @@ def build(model: Model, seed: dict[str, Any], smooth: dict[str, Any], stability:
         ("order", "Observed order", Html("<p>Steps: {} s (scenario); {} s (contact-free). The order is from the two "
                                          "finest steps.</p>").format(", ".join(f"{h:g}" for h in steps),
                                                                      ", ".join(f"{h:g}" for h in smooth_steps))
-         + order_table
+         + order_table + floor_html
          + figure_html(folder / "methods_convergence.png", f"Errors against {against}, log-log, with slopes 1, 2, 4.")),
         ("gci", "Grid Convergence Index of the peak wall force",
          Html("<p>Celik et al. (2008): from the three finest steps, the observed order p, the extrapolated value, "

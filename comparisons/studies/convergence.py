@@ -100,6 +100,22 @@ def observed_order(steps: list[float], errors: list[float]) -> dict[str, float |
     return {"order": finest, "order_fit": fit}
 
 
+def error_floor(steps: list[float], errors: list[float | None]) -> float | None:
+    """The step (s) below which the errors stop falling: the finest step whose next finer
+    step's error is no smaller (steps finest first); None while they fall all the way. Below
+    it something other than the step sets the error: rounding (a float32 engine's
+    positions, or absolute positions large against a step's increment)."""
+    floor = None
+    for i in range(len(steps) - 1, 0, -1):  # coarse to fine
+        coarse, fine = errors[i], errors[i - 1]
+        if coarse is None or fine is None or not (np.isfinite(coarse) and np.isfinite(fine)):
+            continue
+        if fine >= coarse:
+            floor = steps[i]
+            break
+    return floor
+
+
 def gci(steps: list[float], values: list[float]) -> dict[str, Any]:
     """Celik et al.'s GCI from the three finest steps (see the module docstring)."""
     (h1, h2, h3), (f1, f2, f3) = steps[:3], values[:3]
@@ -237,5 +253,6 @@ def _entry(steps: list[float], rows: list, exact: dict, truth: str) -> dict[str,
         histories = [None] + [history_errors(rows[i][3], coarse, fine) for i, (fine, coarse) in enumerate(pairs, 1)]
     for key in HISTORIES:
         errors = [h[key] if h else None for h in histories]
-        entry["histories"][key] = {"errors": errors, **observed_order(steps[first:], errors[first:])}
+        entry["histories"][key] = {"errors": errors, **observed_order(steps[first:], errors[first:]),
+                                   "floor_step": error_floor(steps[first:], errors[first:])}
     return entry
