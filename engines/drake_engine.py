@@ -340,9 +340,18 @@ def run(model: Model, config: DrakeSettings) -> Trajectory:
             Q[j], Vd[j] = plant.GetPositions(context)[order], plant.GetVelocities(context)[order]
             if j == steps + 1:
                 break
+            if not (np.isfinite(Q[j]).all() and np.isfinite(Vd[j]).all()):
+                Q[j:], Vd[j:], force[j:] = np.nan, np.nan, np.nan  # diverged: the NaNs say so
+                break
             start_of_step(Q[j], Vd[j])
-            force[j] = wall_force()
-            simulator.AdvanceTo((j + 1) * dt)
+            try:
+                force[j] = wall_force()
+                simulator.AdvanceTo((j + 1) * dt)
+            except RuntimeError as exc:  # Drake refuses a state past float range (SceneGraph's poses)
+                if "non-finite" not in str(exc):
+                    raise
+                Q[j + 1:], Vd[j + 1:], force[j:] = np.nan, np.nan, np.nan
+                break
         X, V, A = Q[:-1], Vd[:-1], np.diff(Vd, axis=0) / dt
     else:
         log_t, log_q, log_v, log_a = [], [], [], []
@@ -497,12 +506,12 @@ ENGINE = Engine(
     (Variant("", 1, Basis(MECHANISM, "Drake's discrete point contact acts on the step's end position, F = k_w "
                              "max(0, -(x_n + (dt + tau) v_n+1)), the springs from its start: that step reproduced with "
                              f"the reference's forces, x{SAP_SAFETY:g} (SAP's solver tolerance)", native_prediction,
-                             SAP_SAFETY), _native, study=False),
+                             SAP_SAFETY), _native, study=False, stability_as="semi-implicit-euler"),
      # None is in the studies' default runs (study=False, no stability_as): a Drake step costs
      # 70-230 us, 10-20 x the reference's, and the optional extra may be missing; each study
      # takes any of them by name (crashval converge --runs drake:rk3).
-     Variant("exact", 1, SAME_EQUATIONS, _exact, study=False),
-     Variant("continuous", 1, SAME_EQUATIONS, _continuous, study=False),
+     Variant("exact", 1, SAME_EQUATIONS, _exact, study=False, stability_as="semi-implicit-euler"),
+     Variant("continuous", 1, SAME_EQUATIONS, _continuous, study=False, stability_as="semi-implicit-euler"),
      Variant("rk3", 3, UNDER_CONTROL, _rk3, study=False, rtols=(1e-4, 1e-6, 1e-8))),
     settings, run, lambda name: "" if name == "native" else _family(name)[0])
 

@@ -206,7 +206,8 @@ def build(model: Model, seed: dict[str, Any], smooth: dict[str, Any], stability:
                                 f"bounded at {r['bounded_at_s']:g} s: {r['bounded']}", "",
                                 f"rho(G) = {r['spectral_radius_at']:.6f}"])
         for run, r in c.get("engines", {}).items():  # an engine's run beside its method's predicted limit
-            observed = _fmt(r["observed_s"], 6) if "observed_s" in r else r.get("unsupported", r.get("note", ""))
+            observed = (_fmt(r["observed_s"], 6) if "observed_s" in r
+                        else r.get("unsupported", r.get("failed", r.get("note", ""))))
             st_rows.append([case, Html("<code>{}</code> (as <code>{}</code>)").format(run, r["predicted_as"]),
                             _fmt(r.get("predicted_s"), 6), observed,
                             f"{100 * (r['observed_over_predicted'] - 1):+.3f} %" if "observed_s" in r else "",

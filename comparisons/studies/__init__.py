@@ -48,7 +48,8 @@ class StabilityResult:
                         f"{g['growth_per_step']:+.2e} at {g['step_s']:g} s" for g in r["growth"]), ""])
             for run, r in c.get("engines", {}).items():  # each engine run beside its method's prediction
                 rows.append([case, f"{run} (as {r['predicted_as']})", _limit(r.get("predicted_s")),
-                             _limit(r.get("observed_s")) if "observed_s" in r else r.get("unsupported", r.get("note")),
+                             _limit(r.get("observed_s")) if "observed_s" in r
+                             else r.get("unsupported", r.get("failed", r.get("note"))),
                              f"{100 * (r['observed_over_predicted'] - 1):+.3f} %" if "observed_s" in r else ""])
         bonded = self.study.get("bonded_wall", {})
         spring = "" if bonded.get("scenario_law", "kelvin-voigt") == "kelvin-voigt" else (

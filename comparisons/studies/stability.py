@@ -274,6 +274,9 @@ def _engine_rows(m: Model, rows: dict[str, Any], omega: float, engine_runs: list
         except NotImplementedError as exc:
             out[name] = {"unsupported": str(exc), "predicted_as": method}
             continue
+        except Exception as exc:  # an engine's failure is a row of the study, as in a run's results
+            out[name] = {"failed": f"{type(exc).__name__}: {exc}", "predicted_as": method}
+            continue
         if observed is None:
             out[name] = {"predicted_s": predicted, "predicted_as": method,
                          "note": f"no stability edge within 4x of {method}'s limit: {why}"}
