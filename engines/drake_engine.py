@@ -506,12 +506,15 @@ ENGINE = Engine(
     (Variant("", 1, Basis(MECHANISM, "Drake's discrete point contact acts on the step's end position, F = k_w "
                              "max(0, -(x_n + (dt + tau) v_n+1)), the springs from its start: that step reproduced with "
                              f"the reference's forces, x{SAP_SAFETY:g} (SAP's solver tolerance)", native_prediction,
-                             SAP_SAFETY), _native, study=False, stability_as="semi-implicit-euler"),
+                             SAP_SAFETY), _native, study=False),
      # None is in the studies' default runs (study=False, no stability_as): a Drake step costs
-     # 70-230 us, 10-20 x the reference's, and the optional extra may be missing; each study
-     # takes any of them by name (crashval converge --runs drake:rk3).
-     Variant("exact", 1, SAME_EQUATIONS, _exact, study=False, stability_as="semi-implicit-euler"),
-     Variant("continuous", 1, SAME_EQUATIONS, _continuous, study=False, stability_as="semi-implicit-euler"),
+     # 70-230 us, 10-20 x the reference's, and the optional extra may be missing; converge
+     # takes any of them by name (crashval converge --runs drake:rk3). In the stability study
+     # their edges differ from semi-implicit Euler's (tests/test_drake.py says why), so the
+     # two-run edge never holds and each bisects: 20 runs a case, 1180 s for the suite
+     # against 781 s measured with them in it.
+     Variant("exact", 1, SAME_EQUATIONS, _exact, study=False),
+     Variant("continuous", 1, SAME_EQUATIONS, _continuous, study=False),
      Variant("rk3", 3, UNDER_CONTROL, _rk3, study=False, rtols=(1e-4, 1e-6, 1e-8))),
     settings, run, lambda name: "" if name == "native" else _family(name)[0])
 

@@ -340,8 +340,7 @@ def _cause(model: Model, comparison: dict, settings: dict) -> tuple[str, str]:
 FLOAT32 = "Newton rounds to float32: its loop repeated in float32 with the reference's forces, x1"
 ENGINE = Engine(
     "newton",
-    (Variant("", 1, Basis(MECHANISM, FLOAT32, float32_prediction, 1.0), _cause, study=False,
-             stability_as="semi-implicit-euler"),
+    (Variant("", 1, Basis(MECHANISM, FLOAT32, float32_prediction, 1.0), _cause, study=False),
      Variant("exact", 1, Basis(MECHANISM, FLOAT32 + " (the wall a force from the step's start)", _exact_prediction,
-                               1.0), _cause, study=False, stability_as="semi-implicit-euler")),
+                               1.0), _cause, study=False)),
     settings, run, lambda name: "" if name == "native" else name)

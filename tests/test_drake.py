@@ -116,3 +116,36 @@ def test_without_the_extra_a_drake_run_is_unsupported_in_one_line_and_fails_the_
     assert main(["run", "--preset", "seed", "--engines", "drake:exact", "--out", str(tmp_path / "out")]) == 1
     out = capsys.readouterr().out
     assert "drake:exact: Drake is not installed: pip install 'crashval[drake]' installs it" in out
+
+
+def test_its_stability_edge_is_its_distance_springs_not_semi_implicit_eulers():
+    # drake:exact is semi-implicit Euler, yet its edge on the free chain sits 5 % above the
+    # reference's (measured +4.96 %; Newton's +5.19 %, the bonded wall +0.65 %). Past the
+    # edge a segment turns inside out within a few steps, and Drake's LinearSpringDamper acts
+    # on the distance between the bodies: it pushes an inverted segment on, away from rest,
+    # where the model's signed spring (and MuJoCo's joint stiffness) pulls it back. So at
+    # 1.02 x the reference's edge the reference and mujoco:exact diverge and drake:exact stays
+    # bounded, with a segment inverted by then. Physical runs never meet this: the stack-up
+    # contact keeps every segment above a tenth of its rest length.
+    import dataclasses
+
+    import numpy as np
+
+    from crashval.comparisons.studies import stability
+
+    m = stability.linear_cases(reference.load_preset("seed"))["free chain"]
+    omega = float(reference.natural_frequencies(m, wall=False)[-1])
+    near = stability.predicted(m, "semi-implicit-euler", omega)
+    euler = stability.observed_limit(m, "semi-implicit-euler", near)
+    edge, why = stability.engine_limit(m, "drake:exact", near)
+    assert edge is not None, why
+    assert 1.04 < edge / euler < 1.06
+    h = 1.02 * euler
+    probe = dataclasses.replace(m, step=h, duration=stability.OBSERVE_STEPS * h)
+    bounded = {}
+    for name in ("reference", "mujoco:exact", "drake:exact"):
+        traj = engines.run(probe, name)
+        bounded[name] = stability._bounded(probe, traj)
+        if name == "drake:exact":
+            assert (np.diff(traj.x, axis=1) <= 0).any()  # a segment inverted
+    assert bounded == {"reference": False, "mujoco:exact": False, "drake:exact": True}

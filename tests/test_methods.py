@@ -90,27 +90,6 @@ def test_mujoco_variants_are_observed_beside_their_methods_predicted_limits(stab
         assert rows["mujoco:rk4"]["observed_s"] == pytest.approx(own["rk4"]["observed_s"], rel=1e-3)
 
 
-@pytest.mark.parametrize("case", ["bonded wall", "free chain"])
-def test_drake_and_newton_are_observed_beside_semi_implicit_eulers_limit(stability_study, case):
-    # Their fixed-step variants are semi-implicit Euler, yet their edges sit above the
-    # reference's (measured +0.65 % bonded, +4.96 % to +5.24 % free): past the edge a
-    # segment turns inside out within a few steps (step 14 of the free chain at 1.02 x the
-    # limit), and their springs act on the distance between the bodies (Drake's
-    # LinearSpringDamper, Newton's spring), which pushes an inverted segment on, away from
-    # rest, where the model's signed spring pulls it back: a bounded run of another model.
-    # MuJoCo's joint springs are signed, so mujoco:exact's edge is the reference's.
-    pytest.importorskip("pydrake")
-    pytest.importorskip("newton")
-    rows, own = stability_study["cases"][case]["engines"], stability_study["cases"][case]["methods"]
-    euler = own["semi-implicit-euler"]["observed_s"]
-    for name in ("drake:exact", "drake:continuous", "newton", "newton:exact"):
-        assert 1.0 < rows[name]["observed_s"] / euler < 1.06, (name, rows[name])
-    if case == "bonded wall":  # Drake's point contact only pushes
-        assert "bonded wall" in rows["drake"]["unsupported"]
-    else:  # no contact in reach: the native variant is drake:exact
-        assert rows["drake"]["observed_s"] == pytest.approx(rows["drake:exact"]["observed_s"], rel=1e-9)
-
-
 def test_an_engines_two_run_edge_is_the_edge_its_own_bisection_finds(stability_study):
     # engine_limit takes the reference method's observed limit as the engine's edge when two
     # runs bracket it there (+-EDGE): the search that ignores it, bisection from +-2 % about
