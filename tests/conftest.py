@@ -65,6 +65,14 @@ def model(name: str) -> reference.Model:
     return SCENARIOS[name]()
 
 
+def scenario(name: str) -> reference.Model:
+    """A shipped preset, or a scenario of scenarios/, by name (PRESETS_AND_FILES)."""
+    return SCENARIOS[name]() if name in SCENARIOS else reference.load_preset(name)
+
+
+PRESETS_AND_FILES = reference.preset_names() + ["unequal-gap"]
+
+
 @cache
 def trajectory(scenario: str, run_name: str) -> reference.Trajectory:
     """One run per (scenario, run name) per session: the PyBullet runs take 0.5 s each."""

@@ -10,7 +10,8 @@ import sys
 from functools import cache
 
 import pytest
-from conftest import ROOT
+from conftest import PRESETS_AND_FILES as PRESETS
+from conftest import scenario as _model
 
 import crashval
 from crashval import engines, reference
@@ -18,14 +19,7 @@ from crashval.engines import drake_engine
 
 pytest.importorskip("pydrake", reason="crashval[drake] is not installed (make test installs it)")
 
-PRESETS = reference.preset_names() + ["unequal-gap"]
 RUNS = ["drake", "drake:exact", "drake:continuous", "drake:rk3"]
-
-
-def _model(name: str) -> reference.Model:
-    if name == "unequal-gap":
-        return reference.load_file(ROOT / "scenarios" / "unequal-gap.toml")
-    return reference.load_preset(name)
 
 
 @cache

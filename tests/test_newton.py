@@ -12,7 +12,8 @@ from functools import cache
 
 import numpy as np
 import pytest
-from conftest import ROOT
+from conftest import PRESETS_AND_FILES as PRESETS
+from conftest import scenario as _model
 
 import crashval
 from crashval import engines, reference
@@ -20,14 +21,7 @@ from crashval.engines import newton_engine
 
 pytest.importorskip("newton", reason="crashval[newton] is not installed (make test installs it)")
 
-PRESETS = reference.preset_names() + ["unequal-gap"]
 RUNS = ["newton", "newton:exact"]
-
-
-def _model(name: str) -> reference.Model:
-    if name == "unequal-gap":
-        return reference.load_file(ROOT / "scenarios" / "unequal-gap.toml")
-    return reference.load_preset(name)
 
 
 @cache
