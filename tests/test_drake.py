@@ -51,6 +51,7 @@ def test_every_variant_runs_every_preset_within_its_tolerance(preset):
             assert abs(c.value - c.reference) <= 1e-12 * abs(c.reference), (same, key, c.value, c.reference)
 
 
+@pytest.mark.slow  # it reads the seed's runs of the preset test: alone, it makes them (7 s)
 def test_the_native_contact_is_the_implicit_step_that_the_solver_model_predicts():
     # SAP solves the step to its tolerance (relative 1e-6): measured 5.1e-6 of the
     # difference on the peak force, 1.3e-8 m on the positions. The reproduction is held to

@@ -41,6 +41,7 @@ def test_every_variant_runs_every_preset_and_is_its_float32_loop_to_the_bit(pres
                 assert c.value == c.predicted, (name, key, c.value, c.predicted)  # measured: every metric
 
 
+@pytest.mark.slow  # it reads the seed's runs of the preset test: alone, it makes them (7 s)
 def test_the_seeds_float32_difference_has_the_size_its_rounding_gives():
     # Peak force -7.6e-6 relative, front history 6.9e-4 of its range (../shared/notes), and
     # both variants agree bit for bit on the positions: the contact is not the difference.
