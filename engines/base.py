@@ -12,8 +12,11 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
+
 from crashval.reference import Model, Trajectory, compute, solve
 from crashval.reference.contact import KELVIN_VOIGT, closest_kelvin_voigt
+from crashval.reference.integrators.forces import without_wall
 
 IDENTICAL, MECHANISM, DISCRETISATION = "identical", "mechanism", "discretisation"
 
@@ -180,3 +183,24 @@ def closest_wall_cause(engine: str, model: Model, comparison: dict[str, Any], se
             f"{settings.get('wall', '')}. Peak force {said(minus(f.value, f.reference), '+.4g')} kN "
             f"({said(f.value / f.reference - 1 if f.reference else None, '+.3g', 100)} %); that contact, "
             f"reproduced with the reference's forces, predicts {said(minus(f.predicted, f.reference), '+.4g')} kN.")
+
+
+def plastic_segments(model: Model) -> np.ndarray:
+    """Whether each segment's spring has a crush law (bool, one a segment)."""
+    if not model.has_crush:
+        return np.zeros(model.n - 1, dtype=bool)
+    return np.array([law is not None for law in model.crush])
+
+
+def applied_arguments(model: Model, params: tuple, native: bool) -> tuple[np.ndarray, tuple]:
+    """(plastic_segments, the arguments of forces.accelerations after (x, v)) for an engine
+    whose own elements carry the linear springs and every damper, and the wall when `native`:
+    unit masses (forces in N), the crush springs' stiffness alone, no dampers, and the wall's
+    law unless the engine's contact is the wall. Every force the engine has no element for.
+    `params`: the run's forces.parameters(model), whose crush sets and contact rows the run
+    commits into, so the forces must take these same arrays."""
+    m, k, c, rest, kw, cw, bonded, crush, belt, rows = params
+    plastic = plastic_segments(model)
+    kw_a, cw_a, rows_a = (0.0, 0.0, without_wall(rows)) if native else (kw, cw, rows)
+    return plastic, (np.ones(len(m)), np.where(plastic, k, 0.0), np.zeros(model.n - 1), rest, kw_a, cw_a, bonded,
+                     crush, belt, rows_a)

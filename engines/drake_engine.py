@@ -63,6 +63,7 @@ from .base import (
     Basis,
     Engine,
     Variant,
+    applied_arguments,
     closest_wall_cause,
     linear_wall,
     minus,
@@ -247,7 +248,8 @@ def build(model: Model, config: DrakeSettings, applied: bool = True) -> _System:
         body = plant.AddRigidBody(f"m{i}", SpatialInertia(float(mass), np.zeros(3), UnitInertia(1.0, 1.0, 1.0)))
         joints.append(plant.AddJoint(PrismaticJoint(f"q{i}", plant.world_frame(), body.body_frame(), [1.0, 0.0, 0.0])))
         bodies.append(body)
-    plastic = np.zeros(n - 1, dtype=bool) if crush is None else np.array([law is not None for law in model.crush])
+    plastic, applied_args = applied_arguments(model, params, native)
+    rows_a = applied_args[-1]
     for i in range(n - 1):  # a crush law's spring is a generalised force: Drake's spring keeps the damper
         plant.AddForceElement(LinearSpringDamper(bodies[i], [0.0, 0.0, 0.0], bodies[i + 1], [0.0, 0.0, 0.0],
                                                  float(rest[i]), 0.0 if plastic[i] else float(k[i]), float(c[i])))
@@ -265,14 +267,12 @@ def build(model: Model, config: DrakeSettings, applied: bool = True) -> _System:
         raise RuntimeError("Drake numbered the joints' positions and velocities differently")
     # The generalised forces: the reference's forces with the linear springs and every damper
     # left out (Drake's elements), the wall too where the contact is Drake's.
-    ones, k_held, zeros = np.ones(len(m)), np.where(plastic, k, 0.0), np.zeros(n - 1)
-    kw_a, cw_a, rows_a = (0.0, 0.0, without_wall(rows)) if native else (kw, cw, rows)
     tau, xs, vs = np.zeros(len(m)), np.empty(len(m)), np.empty(len(m))
     applied_wall = [0.0]
 
     def forces(q, v):
         xs[:], vs[:] = q[order], v[order]
-        applied_wall[0] = accelerations(xs, vs, ones, k_held, zeros, rest, kw_a, cw_a, bonded, crush, belt, rows_a, tau)
+        applied_wall[0] = accelerations(xs, vs, *applied_args, tau)
         out = np.empty(len(m))
         out[order] = tau
         return out

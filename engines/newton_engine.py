@@ -54,10 +54,9 @@ from crashval.reference.integrators.forces import (
     has_impacts,
     initial_state,
     parameters,
-    without_wall,
 )
 
-from .base import MECHANISM, Basis, Engine, Variant, minus, said
+from .base import MECHANISM, Basis, Engine, Variant, applied_arguments, minus, plastic_segments, said
 
 EXTRA = "pip install 'crashval[newton]'"
 CACHE = Path(sys.prefix) / "share" / "crashval" / "warp-cache"
@@ -126,10 +125,10 @@ def _import():
 def _applied_forces(model: Model, native: bool):
     """forces(x, v, out) -> wall force: every force Newton has no element for (see the
     module docstring), N, from the float64 view of the state, into `out` (float64)."""
-    m, k, c, rest, kw, cw, bonded, crush, belt, rows = parameters(model)
-    plastic = np.zeros(model.n - 1, dtype=bool) if crush is None else np.array([law is not None for law in model.crush])
-    ones, k_held, zeros = np.ones(len(m)), np.where(plastic, k, 0.0), np.zeros(model.n - 1)
-    kw_a, cw_a, rows_a = (0.0, 0.0, without_wall(rows)) if native else (kw, cw, rows)
+    params = parameters(model)
+    m, k, c, rest, kw, cw, bonded, crush, belt, rows = params
+    plastic, args = applied_arguments(model, params, native)
+    rows_a = args[-1]
     impacts = has_impacts(rows)
 
     def start(x, v):  # the reference's commits, once a step from its start
@@ -138,7 +137,7 @@ def _applied_forces(model: Model, native: bool):
             commit_impacts(x, v, rest, bonded, rows_a)
 
     def forces(x, v, out):
-        return accelerations(x, v, ones, k_held, zeros, rest, kw_a, cw_a, bonded, crush, belt, rows_a, out)
+        return accelerations(x, v, *args, out)
 
     return start, forces, plastic
 
@@ -159,9 +158,7 @@ def build(model: Model, config: NewtonSettings):
     x0, v0 = initial_state(model)
     m = parameters(model)[0]
     kw = float(model.wall_stiffness)
-    plastic = np.zeros(model.n - 1, dtype=bool) if not model.has_crush else np.array(
-        [law is not None for law in model.crush])
-    ke, kd = _springs(model, plastic)
+    ke, kd = _springs(model, plastic_segments(model))
     with contextlib.redirect_stdout(sys.stderr):  # Warp prints its kernels' compile times
         builder = newton.ModelBuilder(up_axis=newton.Axis.Z, gravity=(0.0, 0.0, 0.0))
         for i, mass in enumerate(m):
@@ -298,8 +295,9 @@ def float32_prediction(model: Model, config: NewtonSettings = VARIANTS[""]) -> d
     forces: the reference's model, rounded as Newton rounds it."""
     native = _native_wall(model, config)
     x0, v0 = initial_state(model)
-    m, k, c, rest64, kw, cw, bonded, crush, belt, rows = parameters(model)
-    plastic = np.zeros(model.n - 1, dtype=bool) if crush is None else np.array([law is not None for law in model.crush])
+    params = parameters(model)
+    m, k, c, rest64, kw, cw, bonded, crush, belt, rows = params
+    plastic, args = applied_arguments(model, params, native)
     ke, kd = _springs(model, plastic)
     f32 = np.float32
     x, v = x0.astype(f32), v0.astype(f32)
@@ -308,10 +306,9 @@ def float32_prediction(model: Model, config: NewtonSettings = VARIANTS[""]) -> d
     steps, n = model.n_steps, model.n
     X, V = (np.empty((steps + 2, len(m)), dtype=f32) for _ in range(2))  # one step past the end, as the run
     W = np.empty(steps + 2)
-    kw_a, cw_a, rows_a = (0.0, 0.0, without_wall(rows)) if native else (kw, cw, rows)
+    ones, k_held, *rest_of = args  # float32_steps takes k (the commits') between them
     float32_steps(x, v, f32(model.step), steps + 1, inv_mass, ke.astype(f32), kd.astype(f32), rest, native, f32(kw),
-                  np.ones(len(m)), k, np.where(plastic, k, 0.0), np.zeros(n - 1), rest64, kw_a, cw_a, bonded, crush,
-                  belt, rows_a, has_impacts(rows), X, V, W)
+                  ones, k, k_held, *rest_of, has_impacts(rows), X, V, W)
     A = np.diff(V.astype(float), axis=0) / model.step
     X, V, W = X[:-1].astype(float), V[:-1].astype(float), W[:-1]
     occupant = {} if model.occupant is None else {"occupant_x": X[:, n], "occupant_v": V[:, n], "occupant_a": A[:, n]}
