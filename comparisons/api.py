@@ -34,6 +34,7 @@ from . import regression, studies
 from . import sweep as sweeps
 from .files import default_out, output_file, output_folder
 from .publish import write_text
+from .studies import detection
 from .studies.calibrate import Calibration, check_request
 from .studies.calibrate import calibrate as find_factors
 from .verify.results import Results
@@ -132,6 +133,15 @@ def stability(model_or_name: str | Path | Model, out: str | Path | None = None,
     model = load(model_or_name)
     studies.stability.check_size(model)  # as converge
     return studies.stability_study(check_step(model), out, force)
+
+
+def detect(models: list[str | Path | Model] | str | Path | Model, engines: list[str] | None = None,
+           progress: Progress = _quiet) -> list[detection.Detection]:
+    """The verdict's power to detect a fault (studies.detection): every fault seeded into each
+    of `engines` (default: `crashval run`'s) on each model, each given `crashval run`'s verdict."""
+    names = _runs(engines)[1:]
+    return [detection.detect(check_step(load(m)), names, progress)
+            for m in (models if isinstance(models, list) else [models])]
 
 
 def calibrate(model_or_name: str | Path | Model, targets: dict[str, float], vary: list[str],

@@ -7,7 +7,7 @@ tolerance derived from its stated cause. The API (crashval.comparisons.api):
     load(preset | path | TOML text) -> Model
     run(model_or_name, engines=..., method=..., step=...) -> Results
     define_engines(engines.toml): any program as the engine external:NAME
-    converge, stability, calibrate, sweep, baseline, check: the studies, typed results
+    converge, stability, calibrate, sweep, baseline, check, detect: the studies, typed results
     read_test, validate, fit: the model held against a physical crash test
     teach: a local page whose controls rerun the model (the step, the method, the engine)
 
@@ -24,7 +24,7 @@ import importlib
 # load (crashval.cli); `import crashval` itself costs nothing.
 _WHERE = {
     **dict.fromkeys(["baseline", "calibrate", "car_from_test", "check", "check_step", "converge", "define_engines",
-                     "fit", "load", "read_test", "report", "run", "stability", "sweep", "teach", "validate"],
+                     "detect", "fit", "load", "read_test", "report", "run", "stability", "sweep", "teach", "validate"],
                     "crashval.comparisons.api"),
     "CheckResult": "crashval.comparisons.regression",
     "ConvergenceResult": "crashval.comparisons.studies", "StabilityResult": "crashval.comparisons.studies",

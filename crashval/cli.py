@@ -11,7 +11,7 @@
                    [--sample grid|lhs:N|saltelli:N|morris:N] [--all-metrics] [--verify N] [--engines NAME,...]
                    [--db FILE] [--csv FILE] [--dask ADDRESS|local] [--chunk N]
 Each command that writes a folder takes --force (docs/reference/commands.md), each --engines-file FILE (README:
-External programs). Exit codes: 0 every run within tolerance, 1 a difference outside tolerance (or a run that
+External programs). Exit codes: 0 every run identical or explained, 1 a difference unexplained (or a run that
 diverged or failed), 2 bad input (one line on stderr naming the field, nothing written), 130 Ctrl-C.
 A program runs only when this command line names it: --engines-file FILE, or --trust-engines-file for the
 engines.toml beside the scenario (docs/explanation/files-from-others.md).

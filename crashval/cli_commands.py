@@ -72,6 +72,10 @@ def _parser() -> argparse.ArgumentParser:
     converge.add_argument("--steps", help="comma-separated steps in s (default: the scenario's step and 5 "
                                           "doublings; at least 3)")
     command("stability", "predicted and observed stability limits; writes stability.json")
+    detect = command("detect", "seed faults into each engine's build of the model and measure what the verdict "
+                     "catches; prints the table (--out: detection.json)", "detection.json's folder (default: none)")
+    detect.add_argument("--engines", type=listed, help=f"comma-separated runs (default: {','.join(default_runs())})")
+    detect.add_argument("--presets", type=listed, help="every preset named (instead of one scenario), or 'all'")
     base = command("baseline", "write a regression baseline (metrics JSON, 10 kHz history CSVs)",
                    "baseline folder (default: reports/baselines/<scenario name>)")
     base.add_argument("--engines", type=listed, help="comma-separated runs (default: the run command's)")
@@ -143,6 +147,21 @@ def cmd_converge(args: argparse.Namespace, command: str) -> int:
     return 0
 
 
+def cmd_detect(args: argparse.Namespace, command: str) -> int:
+    from crashval.comparisons.studies import detection
+
+    presets = args.presets and (preset_names() if args.presets == ["all"] else args.presets)
+    unknown = [p for p in presets or () if p not in preset_names()]
+    if unknown:
+        raise BadInput(f"--presets: unknown preset {unknown[0]!r}; allowed: {', '.join(preset_names())} or all")
+    out = _out(args, None) if args.out else None
+    found = crashval.detect(presets or [_model(args)], args.engines, progress=_progress)
+    print(table(detection.HEADER, detection.table_rows(found)) + "\n\n" + detection.summary(found))
+    if out is not None:
+        print(f"Wrote {detection.write(found, out, args.force)}")
+    return 0 if all(d.ok for d in found) else 1
+
+
 def cmd_stability(args: argparse.Namespace, command: str) -> int:
     result = crashval.stability(model := _model(args), _out(args, default_out(model.name)), args.force)
     return print(f"{result.table()}\nWrote {result.path}") or 0
@@ -209,7 +228,8 @@ def cmd_presets(args: argparse.Namespace, command: str) -> int:
 
 
 COMMANDS = {"run": cmd_run, "report": cmd_report, "presets": cmd_presets, "converge": cmd_converge, "sweep": cmd_sweep,
-            "stability": cmd_stability, "baseline": cmd_baseline, "check": cmd_check, "calibrate": cmd_calibrate,
+            "stability": cmd_stability, "detect": cmd_detect, "baseline": cmd_baseline, "check": cmd_check,
+            "calibrate": cmd_calibrate,
             **cli_validation.commands(_model, _progress), **cli_teach.commands(_model, _progress)}
 
 

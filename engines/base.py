@@ -23,25 +23,37 @@ IDENTICAL, MECHANISM, DISCRETISATION = "identical", "mechanism", "discretisation
 
 @dataclass(frozen=True)
 class Basis:
-    """How one variant's tolerances are derived from a stated cause:
-
-        tolerance = safety x |predicted - reference| + (1e-6 + own(settings)) |reference| + floor
+    """A variant's stated cause of difference from the reference, and what checks it
+    (comparisons.verify.verdict writes out each check):
 
     kind: IDENTICAL (the engine computes the reference's discrete sequence: only rounding
-    differs; predict None), MECHANISM (one identified mechanism, which `predict`
-    reproduces with the reference: safety 1 when the reproduction is exact, 2 when it is a
-    first-order model of the engine) or DISCRETISATION (another method for the same
-    continuous model: it may differ by the reference's own discretisation error);
-    reason: one line said in every report; predict: model -> the reference's metrics
-    under that cause; safety: the factor on the predicted difference; own: the relative
-    error a run's own settings (its trajectory's) allow it, as an adaptive method's rtol
-    (None: none beyond its prediction)."""
+    differs; predict None), MECHANISM (one identified mechanism, which `predict` reproduces
+    with the reference: the run must equal that reproduction within the reproduction's own
+    error) or DISCRETISATION (another method for the same continuous model: `predict` is the
+    reference's Richardson extrapolation, which the run must approach);
+    reason: one line said in every report; predict: model -> the reference's metrics under
+    that cause; reproduce: model -> the reproduction's Trajectory, where the prediction has
+    histories (the run's histories are then rated against it too); reproduction: the
+    relative error of the prediction beyond float64 rounding, of each metric's scale (0 for
+    an exact reproduction; an iterative solver's tolerance), and reproduction_why its words;
+    safety: the factor on the predicted difference in a band (a first-order discretisation);
+    closer: a DISCRETISATION basis's Richardson check, |v - R| <= |R - r| / closer + U + ...
+    (the run removes at least 1 - 1/closer of the reference's error; None: a band instead,
+    for a method whose own error at dt is not small beside the reference's); label: a few
+    words for the headline ("soft contact");
+    own: the relative error a run's own settings (its trajectory's) allow it, as an adaptive
+    method's rtol (None: none beyond its prediction)."""
 
     kind: str
     reason: str
     predict: Callable[[Model], dict[str, float | None]] | None = None
     safety: float = 1.0
     own: Callable[[dict[str, Any]], float] | None = None
+    reproduce: Callable[[Model], Trajectory] | None = None
+    reproduction: float = 0.0
+    reproduction_why: str = ""
+    closer: float | None = 4.0
+    label: str = ""
 
 
 @dataclass(frozen=True)
@@ -154,11 +166,19 @@ def richardson(model: Model) -> dict[str, float | None]:
 
 
 SAME_EQUATIONS = Basis(IDENTICAL, "same discrete equations as the reference's semi-implicit Euler: "
-                       "agreement to rounding (1e-6 relative)")
+                       "agreement to rounding (8 n_steps eps sqrt(m_max / m_min) of each metric's scale)")
 ANOTHER_METHOD = Basis(DISCRETISATION, "another method for the same continuous model: may differ by "
-                       "the reference's own discretisation error (Richardson estimate from dt and dt/2), x2",
+                       "the reference's own discretisation error: the run approaches the reference's Richardson "
+                       "extrapolation from dt and dt/2 (a band of 2 x that error for a first-order method)",
                        richardson, 2.0)
 
+# Generalized-alpha with rho_inf < 1 damps the high frequencies on purpose: its own error at
+# dt reaches 0.7 of the reference's on the seed's CFC 60 peaks (measured), so it is held to
+# the band, and says so on every cell.
+DISSIPATIVE_METHOD = dataclasses.replace(
+    ANOTHER_METHOD, closer=None, reason="another method for the same continuous model that damps the high "
+    "frequencies (generalized-alpha, rho_inf < 1): within a band of 2 x the reference's own discretisation error "
+    "(Richardson estimate from dt and dt/2), its own error being as large")
 
 ADAPTIVE_FACTOR = 10.0  # a metric of an error-controlled run within 10 rtol (the located seed: 1.25-1.51 rtol)
 UNDER_CONTROL = Basis(DISCRETISATION, "another method for the same continuous model under error control: may "

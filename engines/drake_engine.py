@@ -498,15 +498,19 @@ UNDER_CONTROL = Basis(ANOTHER_METHOD.kind, "another method for the same continuo
 # SAP solves each step's contact iteratively, to its relative tolerance (1e-6): the reproduction
 # matches Drake's metrics to 5e-6 (seed, peak force) - 6e-5 (seed-plastic) of the difference,
 # where TAMSI, which solves this one contact directly, matches it to 1e-12 (its removal is
-# announced, so the variant keeps SAP). The factor on the predicted difference covers that.
-SAP_SAFETY = 1.001
+# announced, so the variant keeps SAP). Its 1e-6 is a step's; over the contact's steps the
+# metrics' residual reached 1.35e-6 of their scale (seed-claims, the rear CFC 60 peak; 1.02e-6
+# unequal-gap's peak force), so the reproduction is held to 10 x the tolerance, of each
+# metric's scale: a bound that does not grow with the difference it explains.
+SAP_REL_TOLERANCE = 1e-5
 
 ENGINE = Engine(
     "drake",
     (Variant("", 1, Basis(MECHANISM, "Drake's discrete point contact acts on the step's end position, F = k_w "
                              "max(0, -(x_n + (dt + tau) v_n+1)), the springs from its start: that step reproduced with "
-                             f"the reference's forces, x{SAP_SAFETY:g} (SAP's solver tolerance)", native_prediction,
-                             SAP_SAFETY), _native, study=False, taught=True),
+                             "the reference's forces, to SAP's relative tolerance", native_prediction,
+                             reproduction=SAP_REL_TOLERANCE, reproduction_why="10 x SAP's relative tolerance",
+                             label="contact at the step's end"), _native, study=False, taught=True),
      # None is in the studies' default runs (study=False, no stability_as): a Drake step costs
      # 70-230 us, 10-20 x the reference's, and the optional extra may be missing; converge
      # takes any of them by name (crashval converge --runs drake:rk3). In the stability study

@@ -34,8 +34,10 @@ from crashval.reference.integrators.forces import (
     PAIR,
     STACK,
     WALL,
+    accelerations,
     commit_impacts,
     contact_rows,
+    parameters,
     start_impact,
 )
 from crashval.reference.metrics import wall_force
@@ -43,6 +45,7 @@ from crashval.reference.metrics import wall_force
 from .base import (
     ANOTHER_METHOD,
     DISCRETISATION,
+    DISSIPATIVE_METHOD,
     MECHANISM,
     Basis,
     Engine,
@@ -512,7 +515,11 @@ def _half_step_velocities(model: Model) -> dict[str, float | None]:
     traj = solve(model)
     v = traj.v + model.step / 2 * traj.a
     v[0] = staggered_start(model)
-    return compute(model, _force_at_samples(model, dataclasses.replace(traj, v=v)))
+    # Exudyn's acceleration at t = 0 is the forces' at that staggered start (its dampers see
+    # v[0]), not at v0: a difference only a front-moving start shows (seed-front, a_0 != 0).
+    a = traj.a.copy()
+    accelerations(model.x0, v[0], *parameters(model), a[0])
+    return compute(model, _force_at_samples(model, dataclasses.replace(traj, v=v, a=a)))
 
 
 def _velocity_verlet(model: Model, comparison: dict, settings: dict) -> tuple[str, str]:
@@ -563,14 +570,16 @@ ENGINE = Engine(
     (Variant("", ORDERS[DEFAULT_SOLVER], Basis(
         MECHANISM, "Exudyn's VelocityVerlet is the reference's velocity Verlet step for step (positions = "
         "semi-implicit Euler's when a_0 = 0, velocities half a step apart; its Force sensor samples a wall damper "
-        "at the full-step velocity): predicted exactly by that integrator", _half_step_verlet, 1.0),
+        "at the full-step velocity): predicted exactly by that integrator", _half_step_verlet, 1.0, label="velocity Verlet"),
         _velocity_verlet, default=True),)
-    + tuple(Variant(s, ORDERS[s], ANOTHER_METHOD, _forward_euler if s == "expliciteuler" else another_method,
+    + tuple(Variant(s, ORDERS[s], DISSIPATIVE_METHOD if s == "generalizedalpha" else ANOTHER_METHOD,
+                    _forward_euler if s == "expliciteuler" else another_method,
                     study=s in STUDIED) for s in SOLVERS if s != DEFAULT_SOLVER)
     # rtols: Exudyn's ODE23 at 1e-6 takes 1.0 s on the seed (1e-8: 6.6 s), its DOPRI5 at 1e-9 1.2 s.
     + tuple(Variant(name, order, AUTOMATIC_BASIS, _automatic, study=False, rtols=rtols)
             for name, order, rtols in (("dopri5", 5, (1e-5, 1e-7, 1e-9)), ("ode23", 3, (1e-3, 1e-4, 1e-5))))
     + (Variant(SE_START, ORDERS[DEFAULT_SOLVER], Basis(
         MECHANISM, "VelocityVerlet started on semi-implicit Euler's staggered grid: the reference's positions "
-        "exactly, velocities v + dt/2 a", _half_step_velocities, 1.0), _velocity_verlet, study=False),),
+        "exactly, velocities v + dt/2 a", _half_step_velocities, 1.0,
+        label="velocity Verlet on the staggered grid"), _velocity_verlet, study=False),),
     settings, run, lambda name: "" if name == DEFAULT_SOLVER else name.partition("-rtol")[0])

@@ -439,19 +439,22 @@ def _rk4(model: Model, comparison: dict, settings: dict) -> tuple[str, str]:
 
 
 IMPLICIT = Basis(MECHANISM, "MuJoCo's Euler takes joint damping implicitly, (M + dt C) a = F - C v: that step "
-                 "reproduced with the reference's forces, x1", implicit_damping_prediction, 1.0)
+                 "reproduced with the reference's forces, to rounding", implicit_damping_prediction, 1.0,
+                 label="implicit dampers")
 
 ENGINE = Engine(
     "mujoco",
     (Variant("", 1, Basis(MECHANISM, "MuJoCo's soft contact solves for a reference acceleration, F = (K imp p - "
                              "a_free) / (1 / m_0 + R) (it also holds back the springs' push): that law reproduced "
-                             "with the reference's forces, x1", native_prediction, 1.0), _native, default=True, smooth=True,
+                             "with the reference's forces, to rounding", native_prediction, 1.0, label="soft contact"),
+             _native, default=True, smooth=True,
              stability_as="semi-implicit-euler"),
      Variant("exact", 1, SAME_EQUATIONS, _exact, default=True, smooth=True, stability_as="semi-implicit-euler"),
      Variant("implicit-damping", 1, IMPLICIT, _implicit, smooth=True, stability_as="semi-implicit-euler"),
      Variant("implicitfast", 1, IMPLICIT, _implicit, smooth=True, stability_as="semi-implicit-euler"),
      Variant("rk4", 4, Basis(MECHANISM, "MuJoCo's RK4 with the wall force held over each step (set once a step "
-                             "as a generalised force): that method reproduced with the reference's forces, x1",
-                             rk4_prediction, 1.0), _rk4, smooth=True, stability_as="rk4")),
+                             "as a generalised force): that method reproduced with the reference's forces, to rounding",
+                             rk4_prediction, 1.0, label="RK4, the wall held over a step"),
+             _rk4, smooth=True, stability_as="rk4")),
     settings, run, lambda name: "" if name == "native" else name)
 

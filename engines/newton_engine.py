@@ -352,14 +352,15 @@ def _cause(model: Model, comparison: dict, settings: dict) -> tuple[str, str]:
 # scenarios/unequal-gap.toml (measured: every metric equal), so its factor is 1; a compiler
 # that rounds Warp's kernels otherwise (a fused multiply-add) moves a metric by float32 ulps,
 # 6e-8 relative, inside the 1e-6 every tolerance has.
-FLOAT32 = "Newton rounds to float32: its loop repeated in float32 with the reference's forces, x1"
+FLOAT32 = "Newton rounds to float32: its loop repeated in float32 with the reference's forces, to rounding"
 FEATHERSTONE = ("Newton's reduced coordinates round to float32: the joints' loop repeated in float32 with the "
-                "reference's forces, in its kernels' order, x1")
+                "reference's forces, in its kernels' order, to rounding")
 ENGINE = Engine(
     "newton",
-    (Variant("", 1, Basis(MECHANISM, FLOAT32, float32_prediction, 1.0), _cause, study=False, taught=True),
+    (Variant("", 1, Basis(MECHANISM, FLOAT32, float32_prediction, 1.0, label="float32"), _cause, study=False, taught=True),
      Variant("exact", 1, Basis(MECHANISM, FLOAT32 + " (the wall a force from the step's start)", _exact_prediction,
-                               1.0), _cause, study=False),
-     Variant("featherstone", 1, Basis(MECHANISM, FEATHERSTONE, newton_featherstone.float32_prediction, 1.0),
+                               1.0, label="float32"), _cause, study=False),
+     Variant("featherstone", 1, Basis(MECHANISM, FEATHERSTONE, newton_featherstone.float32_prediction, 1.0,
+                                     label="float32, reduced coordinates"),
              newton_featherstone.cause, study=False)),
     settings, run, lambda name: "" if name == "native" else name)

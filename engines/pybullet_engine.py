@@ -361,6 +361,7 @@ ENGINE = Engine(
     "pybullet",
     (Variant("", 1, Basis(MECHANISM, "Bullet's native soft contact is solved implicitly, from the end-of-step "
                              "penetration (about an extra wall damper k_w dt): that solve reproduced with the "
-                             "reference's forces, x1", native_prediction, 1.0), _native, default=True),
+                             "reference's forces, to rounding", native_prediction, 1.0, label="implicit contact"),
+             _native, default=True),
      Variant("exact", 1, SAME_EQUATIONS, _exact, default=True)),
     settings, run, lambda name: "" if name == "native" else name)

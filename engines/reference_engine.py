@@ -8,7 +8,7 @@ from dataclasses import dataclass
 from crashval.reference import DEFAULT_METHOD, METHODS, ORDERS, Model, Trajectory, check_method, family, solve
 from crashval.reference.integrators import ADAPTIVE
 
-from .base import ANOTHER_METHOD, UNDER_CONTROL, Engine, Variant, another_method
+from .base import ANOTHER_METHOD, DISSIPATIVE_METHOD, UNDER_CONTROL, Engine, Variant, another_method
 from .base import SAME_EQUATIONS as _SEED
 
 
@@ -40,7 +40,8 @@ def _lookup(variant: str) -> str:
 ENGINE = Engine(
     "reference",
     (Variant("", ORDERS[DEFAULT_METHOD], _SEED, default=True, smooth=True),)
-    + tuple(Variant(m, ORDERS[m], ANOTHER_METHOD, another_method, smooth=True) for m in METHODS if m != DEFAULT_METHOD)
+    + tuple(Variant(m, ORDERS[m], DISSIPATIVE_METHOD if getattr(METHODS[m], "NUMERICAL_DISSIPATION", False)
+                    else ANOTHER_METHOD, another_method, smooth=True) for m in METHODS if m != DEFAULT_METHOD)
     # Adaptive: their error is rtol's, not the step's, so the step sweep leaves them out
     # (study False); the work-precision study (comparisons.studies.adaptive) sweeps rtol.
     + tuple(Variant(p, module.ORDER, UNDER_CONTROL, another_method, study=False, rtols=RTOLS[p])

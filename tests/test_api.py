@@ -47,7 +47,7 @@ def test_the_readme_example_runs_and_prints_what_it_says(tmp_path, monkeypatch, 
 def test_results_are_typed_and_results_json_is_their_serialisation(seed_report):
     results = crashval.Results.read(seed_report)
     doc = json.loads((seed_report / "results.json").read_text())
-    assert doc["schema_version"] == 2 and doc == json.loads(results.to_json())
+    assert doc["schema_version"] == 3 and doc == json.loads(results.to_json())
     entry = results.comparison["pybullet"]["peak_contact_force_kN"]
     assert isinstance(entry, crashval.MetricComparison) and entry.basis == "mechanism" and entry.ok
     assert results.runs["pybullet"].tolerance_basis.safety == 1.0  # an exact reproduction of its contact solve
@@ -106,8 +106,9 @@ def test_an_engine_registered_from_outside_is_compared_under_its_derived_toleran
     results = crashval.run("seed", engines=["numpy-loop"])
     assert list(results.runs) == ["reference", "numpy-loop"] and results.ok
     force = results.comparison["numpy-loop"]["peak_contact_force_kN"]
-    # Its basis says "the same discrete equations": tolerance 1e-6 relative + 1e-9 kN.
-    assert force.basis == "identical" and force.tolerance == pytest.approx(1e-6 * force.reference + 1e-9)
+    # Its basis says "the same discrete equations": within rounding, 8 n_steps eps of the peak.
+    assert force.basis == "identical" and force.state == "identical"
+    assert force.bound == pytest.approx(8 * 15000 * np.finfo(float).eps * force.reference)  # equal masses
     assert force.rel_diff < 1e-12  # measured: the same sums in another order
     assert results.runs["numpy-loop"].tolerance_basis.kind == "identical"
 

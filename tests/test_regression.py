@@ -31,7 +31,9 @@ def test_shipped_baselines_hold(preset, tmp_path):
                  "--junit", str(tmp_path / "j.xml")])
     suite = ET.parse(tmp_path / "j.xml").getroot()[0]
     assert code == 0, [c.get("name") for c in suite if c.find("failure") is not None]
-    assert int(suite.get("tests")) == 4 * (len(DEFINITIONS) + len(ratings.HISTORIES))
+    # Every metric and history of the four runs, and each engine run's verdict against the reference.
+    assert int(suite.get("tests")) == 4 * (len(DEFINITIONS) + len(ratings.HISTORIES)) + 3
+    assert sum(c.get("name") == "verdict" for c in suite) == 3
     assert (tmp_path / "r" / "index.html").exists()
 
 

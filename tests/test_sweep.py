@@ -264,7 +264,7 @@ def test_sweep_writes_its_report_and_verifies_engines_across_the_space(tmp_path,
     assert "sweep_map.png" in page and "sweep_metrics_1.png" in page and "Engines across the space" in page
     # pybullet:exact is semi-implicit Euler itself: equal to rounding over the whole space.
     assert float(cells[("pybullet:exact", "max_crush_mm")]) < 1e-9
-    assert "Every value within tolerance." in printed
+    assert "Every value identical or explained." in printed
     assert (tmp_path / "s.csv").read_text().count("\n") == 21
 
 
@@ -329,7 +329,7 @@ def test_an_engine_outside_tolerance_over_the_space_is_exit_1(tmp_path, capsys):
     argv = ["sweep", "--preset", "seed", "--vary", "impact.speed=10:12:2", "--verify", "1",
             "--engines", "exudyn:expliciteuler", "--out", str(tmp_path / "o")]
     assert main(argv) == 1
-    assert "metric values outside tolerance" in capsys.readouterr().out
+    assert "metric values unexplained" in capsys.readouterr().out
 
 
 def test_a_sweep_where_nothing_finishes_still_writes_its_page(tmp_path, capsys):

@@ -20,6 +20,7 @@ from crashval.reference import DEFINITIONS, Model, reading
 from crashval.reference.scenario import to_dict
 
 from ..render.numbers import shown
+from ..render.summary import verdict_cell
 from ..verify import ratings
 from ..verify.results import Rating
 from .baseline import BaselineError
@@ -35,8 +36,10 @@ INF = float("inf")
 @dataclass(frozen=True)
 class Case:
     """One checked quantity: a run's metric ("metric"), history ("history"), a metric the
-    baseline lacks ("new") or the run itself ("run": it did not finish). ratio: difference
-    / tolerance (> 1 fails); message: baseline, now, difference and tolerance in words."""
+    baseline lacks ("new"), the run itself ("run": it did not finish) or its verdict against
+    the reference ("verdict": crashval run's, failing where a metric is unexplained). ratio:
+    difference / tolerance (residual / bound for a verdict; > 1 fails); message: baseline,
+    now, difference and tolerance in words."""
 
     run: str
     quantity: str
@@ -157,7 +160,23 @@ def compare_runs(doc: dict[str, Any], results: Any, tol: Tolerances) -> list[Cas
         now = ratings.resampled(run.trajectory)
         for history in ratings.HISTORIES:
             cases.append(_history_case(name, history, base["histories"], now, tol))
+        if name in results.comparison:
+            cases.append(_verdict_case(name, results.comparison[name], results.states().get(name, "identical")))
     return sorted(cases, key=lambda c: -c.ratio)
+
+
+def _verdict_case(run: str, comparison: dict[str, Any], state: str) -> Case:
+    """The run's verdict against the reference, as `crashval run` gives it: it fails where a
+    metric is unexplained, its message naming measured, predicted, residual and bound."""
+    ratios = {k: abs(e.residual) / e.bound if e.bound else (0.0 if not e.residual else INF)
+              for k, e in comparison.items() if e.residual is not None}
+    bad = [k for k, e in comparison.items() if not e.ok]
+    worst = max(ratios, key=ratios.get, default=None)
+    shown = bad or ([worst] if worst else [])
+    message = f"{state} against the reference" + "".join(
+        f"; {k}: {verdict_cell(comparison[k])}" for k in shown)
+    return Case(run, "verdict", "verdict", not bad, max(ratios.values(), default=0.0) if not bad else
+                max([ratios.get(k, INF) for k in bad]), message)
 
 
 def _metric_case(run: str, key: str, base: float | None, value: float | None, tol: Tolerances) -> Case:

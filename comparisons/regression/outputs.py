@@ -44,6 +44,9 @@ def cells(c: Case) -> list[str]:
         r = c.rating
         return [c.run, c.quantity, "-", f"ISO 18571 {shown(r.overall)} ({r.grade})",
                 f"max {r.max_error:.2e}, RMS {r.rms_error:.2e}", "see message", f"{c.ratio:.3g}"]
+    if c.kind == "verdict":
+        return [c.run, c.quantity, "-", c.message.split(";")[0], c.message.partition("; ")[2] or "-",
+                "residual <= bound", f"{c.ratio:.3g}"]
     if c.kind == "new":
         return [c.run, c.quantity, "not in the baseline", "-", c.message, "-", "-"]
     return [c.run, c.quantity, "-", "-", c.message, "-", "inf"]

@@ -12,7 +12,16 @@ from crashval.reference.scenario import to_toml
 from .causes import causes
 from .html import Html, bullets, figure_html, html_table, join, page
 from .numbers import number
-from .summary import RATING_HEADER, comparison_notes, rating_rows, run_rows, scenario_line, verdict
+from .summary import (
+    BOUNDS,
+    RATING_HEADER,
+    comparison_notes,
+    rating_rows,
+    run_rows,
+    scenario_line,
+    verdict,
+    verdict_cell,
+)
 
 SEED_TERMS = [("max_crush_mm", "maximum crush"), ("max_front_penetration_mm", "front penetration (seed's \"crush depth\")"),
               ("peak_contact_force_kN", "peak wall force"), ("peak_deceleration_g", "peak deceleration"),
@@ -59,21 +68,14 @@ def _all_metrics(results: Any) -> str:
 
 
 def _verdict_class(entry: Any) -> str:
+    """A cell's colour by its state: dark green identical, light green explained, red unexplained."""
     if not entry.ok:
         return "num bad"
-    if entry.abs_diff is None:
-        return "num"
-    ratio = entry.abs_diff / entry.tolerance if entry.tolerance else 0.0
-    return "num ok0" if ratio < 0.1 else "num ok1" if ratio < 0.5 else "num ok2"
+    return "num ok0" if entry.word == "identical" else "num ok1"
 
 
 def _cell(entry: Any) -> tuple[str, str]:
-    if entry.abs_diff is None:
-        return ("ok (not defined)" if entry.ok else "FAIL (defined in one run only)", _verdict_class(entry))
-    rel = entry.tolerance / abs(entry.reference) if entry.reference else None
-    diff = f"{entry.rel_diff:.1e}" if entry.rel_diff is not None else f"{entry.abs_diff:.1e} abs"
-    tol = f"{rel:.1e}" if rel is not None else f"{entry.tolerance:.1e} abs"
-    return f"{entry.verdict} {diff} / {tol}", _verdict_class(entry)
+    return verdict_cell(entry), _verdict_class(entry)
 
 
 def _comparison(results: Any) -> str:
@@ -83,9 +85,10 @@ def _comparison(results: Any) -> str:
     rows = [[Html("<code>{}</code>").format(key)]
             + [_cell(results.comparison[n][key]) if key in results.comparison.get(n, {})
                else (results.runs[n].status.value, "num bad") for n in others] for key in DEFINITIONS]
-    legend = Html("<p class='small'>Each cell: verdict, relative difference from the reference / relative "
-              "tolerance. Colour: dark green under a tenth of the tolerance, light green under half, "
-              "amber up to the tolerance, red outside it.</p>")
+    legend = Html("<p class='small'>Each cell: the verdict, the measured difference from the reference, the "
+                  "predicted one, and the residual (measured &minus; predicted) against the bound of its "
+                  "reproduction, relative to the reference. Colour: dark green identical (within rounding), "
+                  "light green explained (the predicted difference), red unexplained.</p>")
     out = [legend, html_table(["metric"] + others, rows), _bases(results)]
     if results.ratings:
         out += [Html("<h3>Time-history ratings</h3>"),
@@ -101,14 +104,11 @@ def _comparison(results: Any) -> str:
 
 
 def _bases(results: Any) -> str:
-    items = [Html("<b>{}</b> ({}, safety {:g}): {}.").format(n, r.tolerance_basis.kind, r.tolerance_basis.safety,
-                                                            r.tolerance_basis.reason)
+    items = [Html("<b>{}</b> ({}): {}.").format(n, r.tolerance_basis.kind, r.tolerance_basis.reason)
              for n, r in results.runs.items() if r.tolerance_basis]
     if not items:
         return Html("")
-    return (Html("<p>tolerance = safety &times; |predicted &minus; reference| + 10<sup>&minus;6</sup> &times; |reference| "
-            "+ floor (10<sup>&minus;9</sup> in the metric's unit; dt/2 for times). <i>Predicted</i> is the "
-            "reference's own reproduction of the engine's known difference.</p>") + bullets(items))
+    return Html("<p>{}</p>").format(BOUNDS) + bullets(items)
 
 
 def _causes(results: Any) -> str:

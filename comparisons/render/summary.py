@@ -20,14 +20,36 @@ def table(header: list[str], rows: list[list[str]]) -> str:
     return "\n".join([line(header), "|" + "|".join("-" * (w + 2) for w in widths) + "|"] + [line(r) for r in rows])
 
 
+def _relative(x: float | None, reference: float | None, spec: str, percent: bool = True) -> str:
+    """`x` (in a metric's unit) relative to |reference|, in % (or as a fraction); absolute
+    where the reference is 0."""
+    if x is None:
+        return "none"
+    if not reference:
+        return f"{x:{spec}} abs"
+    return f"{100 * x / abs(reference):{spec}} %" if percent else f"{x / abs(reference):{spec}}"
+
+
 def verdict_cell(entry: Any) -> str:
-    """A MetricComparison as `ok 1.2e-07 <= 1.0e-06` (relative; absolute where the reference is 0)."""
-    word = entry.verdict
+    """A MetricComparison as `explained +10.12 % (predicted +10.12 %, residual 1.7e-15 <= 2.9e-11)`:
+    the state, the measured difference, the predicted one, and the residual against its bound
+    (relative to the reference; absolute where it is 0). A band says so. A file older than
+    schema 3 (no state): its `ok 1.2e-07 <= 1.0e-06`."""
+    word = entry.word
     if entry.abs_diff is None:
-        return f"{word} (not defined: {entry.reference} / {entry.value})" if not entry.ok else "ok (not defined)"
-    if entry.rel_diff is None or entry.reference == 0:
-        return f"{word} {entry.abs_diff:.1e} {'<=' if entry.ok else '>'} {entry.tolerance:.1e} abs"
-    return f"{word} {entry.rel_diff:.1e} {'<=' if entry.ok else '>'} {entry.tolerance / abs(entry.reference):.1e}"
+        return f"{word} (not defined)" if entry.ok else f"{word} (not defined: {entry.reference} / {entry.value})"
+    r = entry.reference
+    if entry.state is None:
+        if entry.rel_diff is None or r == 0:
+            return f"{entry.verdict} {entry.abs_diff:.1e} {'<=' if entry.ok else '>'} {entry.tolerance:.1e} abs"
+        return f"{entry.verdict} {entry.rel_diff:.1e} {'<=' if entry.ok else '>'} {entry.tolerance / abs(r):.1e}"
+    sign = "<=" if entry.ok else ">"
+    measured = _relative(entry.diff, r, "+.4g")
+    if entry.check == "band":
+        return (f"{word} {measured} (band: |difference| {sign} {_relative(entry.bound, r, '.2e')}; Richardson "
+                f"{_relative(entry.predicted_diff, r, '+.3g')})")
+    return (f"{word} {measured} (predicted {_relative(entry.predicted_diff, r, '+.4g')}, residual "
+            f"{_relative(abs(entry.residual), r, '.1e', False)} {sign} {_relative(entry.bound, r, '.1e', False)})")
 
 
 def scenario_line(results: Any) -> str:
@@ -51,10 +73,40 @@ def scenario_line(results: Any) -> str:
 
 
 def verdict(results: Any) -> str:
-    failed = results.failures()
-    if not failed:
-        return "Verdict: every run agrees with the reference within its tolerance."
-    return f"Verdict: {len(failed)} outside tolerance or not finished: " + ", ".join(failed) + "."
+    """The headline: the runs counted by state (a run's state is its worst metric's), the
+    largest explained difference in peak force and its cause, what is unexplained, and the
+    runs that did not finish."""
+    states = results.states()
+    count = {s: [n for n, st in states.items() if st == s] for s in ("identical", "explained", "unexplained")}
+    parts = [f"{len(count['identical'])} identical"]
+    explained = f"{len(count['explained'])} explained"
+    force = {n: results.comparison[n].get("peak_contact_force_kN") for n in count["explained"]}
+    force = {n: e for n, e in force.items() if e is not None and e.word == "explained" and e.reference}
+    if force:
+        n, e = max(force.items(), key=lambda item: abs(item[1].diff))
+        basis = results.runs[n].tolerance_basis
+        label = (basis.label if basis is not None and basis.label else basis.kind if basis is not None else "")
+        explained += f" (largest: {n}, {100 * e.diff / abs(e.reference):+.3g} % peak force" + \
+            (f", {label}" if label else "") + ")"
+    parts.append(explained)
+    unexplained = f"{len(count['unexplained'])} unexplained"
+    if count["unexplained"]:
+        unexplained += ": " + "; ".join(
+            f"{n} ({', '.join(k for k, e in results.comparison[n].items() if not e.ok)})" for n in count["unexplained"])
+    parts.append(unexplained)
+    unfinished = [f"{n}: {r.status.value}" for n, r in results.runs.items() if not r.ok]
+    tail = f"; not finished: {', '.join(unfinished)}" if unfinished else ""
+    return "Verdict: " + ", ".join(parts) + tail + "."
+
+
+BOUNDS = ("The prediction p is the reference's own reproduction of the engine's stated cause; r the "
+          "reference, v the run. identical and mechanism: |v - p| <= (8 n_steps eps sqrt(m_max / m_min) + the reproduction's "
+          "own error) x scale (scale: the larger of |r|, |p| and the metric's natural size; dt/2 for a time); "
+          "p = r when identical. Another method (discretisation): p = R, the reference's Richardson "
+          "extrapolation, and |v - R| <= |R - r| / 4 + U (U: R from dt/2 and dt/4 against R) + rounding "
+          "(the run removes 3/4 of the reference's error); "
+          "a band |v - r| <= 2 |R - r| + U for a first-order method or a time. identical: |v - r| within "
+          "rounding; explained: the check holds; unexplained: it does not.")
 
 
 RUN_HEADER = ["run", "status", "wall time s", "versions", "settings"]
@@ -110,8 +162,12 @@ def tables(results: Any) -> str:
         rows = [[key] + [verdict_cell(results.comparison[n][key]) if key in results.comparison[n]
                          else runs[n].status.value for n in others] for key in DEFINITIONS]
         out += ["## Comparison with the reference", "",
-                "Each cell: verdict, relative difference from the reference, relative tolerance "
-                "(absolute where the reference is 0).", "",
+                "Each cell: the verdict (identical: within rounding of the reference; explained: the "
+                "difference its stated cause predicts, within that reproduction's bound; unexplained: "
+                "neither), the measured difference from the reference, the predicted one, and the "
+                "residual (measured - predicted) against its bound, relative to the reference (absolute "
+                "where it is 0). A band (another method of first order, or a time) bounds the difference "
+                "itself.", "",
                 table(["metric"] + others, rows), ""]
     out += [verdict(results), ""]
     if results.ratings:
@@ -131,13 +187,10 @@ def markdown(results: Any) -> str:
     if s.get("description"):
         out += [s["description"][0].upper() + s["description"][1:] + ".", ""]
     out += [scenario_line(results), "", tables(results)]
-    bases = [f"- **{n}** ({r.tolerance_basis.kind}, safety {r.tolerance_basis.safety:g}): {r.tolerance_basis.reason}."
+    bases = [f"- **{n}** ({r.tolerance_basis.kind}): {r.tolerance_basis.reason}."
              for n, r in runs.items() if r.tolerance_basis]
     if bases:
-        out += ["## Why each tolerance is what it is", "",
-                "tolerance = safety x |predicted - reference| + 1e-6 x |reference| + floor "
-                "(1e-9 in the metric's unit; dt/2 for times). The prediction is the reference's own "
-                "reproduction of the engine's known difference.", ""] + bases + [""]
+        out += ["## What each verdict checks", "", BOUNDS, ""] + bases + [""]
     known = causes(results)
     if known:
         out += ["## Why the engines differ", ""] + [f"- **{n}: {head}** {detail}" for n, head, detail in known] + [""]

@@ -43,7 +43,7 @@ class SweepResult:
 
     @property
     def ok(self) -> bool:
-        """No engine outside tolerance or unfinished on a verified variant (a sweep's diverged
+        """No engine unexplained or unfinished on a verified variant (a sweep's diverged
         variants are results, not failures)."""
         return self.verification is None or self.verification.ok
 

@@ -1,5 +1,5 @@
 """Engines across a sweep's space: variants spread over the finished ones, each run on the
-engines and compared with the reference's single run under the derived tolerances. An
+engines and given the verdict `crashval run` gives (comparisons.verify.verdict). An
 engine that does not finish a variant (it fails, as an external program can, is
 unsupported or diverges) is a result of the verification, as in `crashval run`."""
 
@@ -23,9 +23,10 @@ from .spec import Vary, build
 
 @dataclass(frozen=True)
 class Spread:
-    """One run and metric over the verified variants: the largest relative difference, the
-    largest difference / tolerance, the variant where that ratio peaks, and how many
-    variants were outside tolerance."""
+    """One run and metric over the verified variants: the largest relative difference from
+    the reference, the largest residual / bound (the residual: measured - predicted
+    difference; > 1 unexplained), the variant where that ratio peaks, and how many variants
+    were unexplained."""
 
     rel: float
     ratio: float
@@ -59,11 +60,11 @@ class Verification:
 
     @property
     def ok(self) -> bool:
-        """Every verified variant finished on every run, every value within tolerance."""
+        """Every verified variant finished on every run, every value identical or explained."""
         return self.outside == 0 and not self.failures
 
-    HEADER = ("run", "metric", "largest relative difference", "largest difference / tolerance", "at",
-              "outside tolerance")
+    HEADER = ("run", "metric", "largest relative difference", "largest residual / bound", "at",
+              "unexplained")
 
     def rows(self) -> list[list[str]]:
         return [[name, key, f"{s.rel:.2e}", f"{s.ratio:.3g}", s.at, f"{s.outside} of {self.picked}"]
@@ -71,9 +72,10 @@ class Verification:
 
     def intro(self) -> str:
         return (f"Verified {self.picked} variants spread over the sweep on {', '.join(self.runs)} against the "
-                "reference's single run, each under its derived tolerance: per run and metric the largest "
-                "difference, and where its ratio to the tolerance peaks. "
-                + (f"{self.outside} metric values outside tolerance." if self.outside else "Every value within tolerance.")
+                "reference's single run, each given its verdict: per run and metric the largest difference from "
+                "the reference, and where the residual (measured - predicted difference) peaks against its bound. "
+                + (f"{self.outside} metric values unexplained." if self.outside
+                   else "Every value identical or explained.")
                 + (f" {len(self.failures)} of the runs did not finish every variant." if self.failures else ""))
 
     def failed(self) -> list[str]:
@@ -112,12 +114,12 @@ def verify(model: Model, varies: list[Vary], rows: list[dict], count: int, runs:
                                   else dataclasses.replace(first, count=first.count + 1))
                 continue
             for key, e in compare(variant, name, ref, run.metrics, ref_traj, run.trajectory).items():
-                if e.tolerance is None:
+                if e.bound is None:
                     continue
                 w = worst.setdefault((name, key), {"rel": 0.0, "ratio": -1.0, "at": "", "outside": 0})
                 w["rel"] = max(w["rel"], e.rel_diff or 0.0)
                 w["outside"] += not e.ok
-                ratio = e.abs_diff / e.tolerance
+                ratio = abs(e.residual) / e.bound if e.bound else 0.0
                 if ratio > w["ratio"]:
                     w.update(ratio=ratio, at=at)
     return Verification(tuple(runs), len(picks), {k: Spread(**w) for k, w in worst.items()}, failures)

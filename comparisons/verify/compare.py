@@ -7,8 +7,9 @@ import numpy as np
 from crashval import engines
 from crashval.reference import DEFAULT_METHOD, Model, Trajectory
 
+from . import verdict
 from .results import MetricComparison
-from .tolerances import predicted, tolerances
+from .tolerances import predicted
 
 NEAR_EQUAL_PEAKS = 0.01  # pulses whose peaks are within 1 % make the time of peak fragile
 
@@ -49,23 +50,42 @@ def peak_note(ref_traj: Trajectory, run_traj: Trajectory, ref_time: float, run_t
     return "; ".join(notes) or None
 
 
+def prediction_of(model: Model, run_name: str, reference_method: str = DEFAULT_METHOD) -> tuple:
+    """(the prediction's metrics, the reference's at dt/2 and dt/4 for a discretisation basis)."""
+    basis = engines.variant_of(run_name).basis
+    return predicted(model, basis, reference_method), verdict.levels_for(model, basis)
+
+
 def compare(model: Model, run_name: str, ref: dict[str, float | None], value: dict[str, float | None],
             ref_traj: Trajectory, run_traj: Trajectory,
-            reference_method: str = DEFAULT_METHOD) -> dict[str, MetricComparison]:
-    """Per metric the comparison of run `run_name`'s `value` with the reference's `ref`,
-    under the tolerance its variant's basis derives (tolerances)."""
-    basis = engines.variant_of(run_name).basis
-    guess = predicted(model, basis, reference_method)
-    tol = tolerances(model, basis, ref, guess, run_traj.settings)
+            reference_method: str = DEFAULT_METHOD, prediction: tuple | None = None) -> dict[str, MetricComparison]:
+    """Per metric the verdict on run `run_name`'s `value` against the reference's `ref`:
+    identical, explained by its variant's stated cause (the prediction within the
+    reproduction's bound) or unexplained (comparisons.verify.verdict). `prediction`: what
+    `prediction_of` returned for this model and run, to judge many values against one."""
+    variant = engines.variant_of(run_name)
+    basis = variant.basis
+    guess, levels = prediction or prediction_of(model, run_name, reference_method)
+    own = basis.own(run_traj.settings or {}) if basis.own else 0.0
     out = {}
     for key, r in ref.items():
         v = value[key]
-        p = guess[key] if guess else None
+        # No prediction of an identical basis: the reference's own; of another, none could be made.
+        p = guess[key] if guess is not None else (r if basis.predict is None else None)
         if r is None or v is None:  # an optional metric, not defined: equal only if neither is
-            out[key] = MetricComparison(r, v, None, None, None, r is None and v is None, p, basis=basis.kind)
+            same = r is None and v is None
+            out[key] = MetricComparison(r, v, None, None, None, same, guess[key] if guess else None, basis=basis.kind,
+                                        state=verdict.State.IDENTICAL if same else verdict.State.UNEXPLAINED)
             continue
+        found = verdict.metric_verdict(key, model, basis, variant.order, ref, v, p, levels, own)
         diff = abs(v - r)
         note = peak_note(ref_traj, run_traj, r, v) if key == "peak_contact_force_time_s" else None
-        out[key] = MetricComparison(r, v, diff, diff / abs(r) if r else None, tol[key], bool(diff <= tol[key]), p,
-                                    note, basis.kind)
+        band = found.check == verdict.BAND
+        p_diff = None if found.predicted is None else found.predicted - r
+        tolerance = found.bound if band else abs(p_diff or 0.0) + found.bound
+        out[key] = MetricComparison(r, v, diff, diff / abs(r) if r else None, tolerance,
+                                    found.state is not verdict.State.UNEXPLAINED, guess[key] if guess else None,
+                                    note, basis.kind, found.state, v - r, p_diff,
+                                    (v - r) if band or found.predicted is None else v - found.predicted,
+                                    found.bound, found.check, found.bound_basis)
     return out

@@ -8,7 +8,8 @@ results.json is `Results.to_dict()` (an interface: fields are added, never renam
      (the seed's "seed_claims", "seed_calibrated", "seed_parameter_claims": null for
      another car)}
 
-schema_version 2 is the first with typed results; a file without the field is version 1,
+schema_version 2 is the first with typed results, 3 the first with the three-state verdict
+(MetricComparison.state and its numbers); a file without the field is version 1,
 which has the same fields less those added since, and reads as well.
 """
 
@@ -31,19 +32,23 @@ from ..publish import publish
 from ..render import report, summary
 from ..status import Status
 from . import shapes
+from .verdict import State
 
-SCHEMA_VERSION = 2
+SCHEMA_VERSION = 3
 MAX_RUNS = 500  # in one results.json: a run is an engine's variant, and crashval's run makes about ten
 TRAJECTORIES = "trajectories.npz"
 
 
 @dataclass(frozen=True)
 class ToleranceBasis:
-    """What a run's tolerances are derived from (engines.Basis, less its prediction)."""
+    """What a run's verdict is derived from (engines.Basis, less its prediction); label and
+    reproduction (the reproduction's relative error beyond rounding) added in schema 3."""
 
     kind: str
     reason: str
     safety: float
+    label: str = ""
+    reproduction: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -75,11 +80,18 @@ class Run:
 
 @dataclass(frozen=True)
 class MetricComparison:
-    """A run's metric against the reference's: abs_diff = |value - reference| (in the
-    metric's unit), rel_diff = abs_diff / |reference| (None when the reference is 0), the
-    tolerance (absolute; None for a metric not defined in the reference), ok (the verdict),
-    predicted (the reference's reproduction of the engine's value, None when identical),
-    basis (the tolerance basis's kind) and a note on a fragile value."""
+    """A run's metric against the reference's, and its verdict (comparisons.verify.verdict).
+
+    abs_diff = |value - reference| (in the metric's unit), rel_diff = abs_diff / |reference|
+    (None when the reference is 0); tolerance: the largest |value - reference| the verdict
+    admits, |predicted - reference| + bound (None for a metric not defined in the reference);
+    ok: the verdict holds (state not unexplained); predicted: the reference's reproduction of
+    the engine's value (None when that is the reference's own); basis: the tolerance basis's
+    kind; note: on a fragile value. Added in schema 3 (None in older files): state
+    (identical, explained, unexplained), diff = value - reference and predicted_diff =
+    predicted - reference (signed), residual = value - predicted (value - reference for a
+    band), bound on |residual|, check (reproduction, richardson or band) and bound_basis,
+    the bound in words."""
 
     reference: float | None
     value: float | None
@@ -90,10 +102,22 @@ class MetricComparison:
     predicted: float | None = None
     note: str | None = None
     basis: str | None = None
+    state: State | None = None
+    diff: float | None = None
+    predicted_diff: float | None = None
+    residual: float | None = None
+    bound: float | None = None
+    check: str | None = None
+    bound_basis: str | None = None
 
     @property
     def verdict(self) -> str:
         return "ok" if self.ok else "FAIL"
+
+    @property
+    def word(self) -> str:
+        """The state, or for a file older than schema 3 what its ok said."""
+        return self.state or ("ok" if self.ok else "unexplained")
 
 
 @dataclass(frozen=True)
@@ -152,6 +176,12 @@ def _check_document(doc: Any, path: Path) -> None:
         bad("scenario", f"is not a valid scenario ({exc})")
 
 
+def _comparison(d: dict[str, Any]) -> MetricComparison:
+    known = {f.name for f in dataclasses.fields(MetricComparison)}
+    entry = MetricComparison(**{k: v for k, v in d.items() if k in known})
+    return dataclasses.replace(entry, state=State(entry.state)) if entry.state is not None else entry
+
+
 def _run_dict(run: Run) -> dict[str, Any]:
     out = {f.name: getattr(run, f.name) for f in dataclasses.fields(run) if f.name != "trajectory"}
     out["status"] = run.status.value
@@ -192,7 +222,7 @@ class Results:
 
     @property
     def ok(self) -> bool:
-        """Every run finished and every compared metric is within its tolerance."""
+        """Every run finished and no compared metric is unexplained."""
         return all(r.ok for r in self.runs.values()) and all(e.ok for c in self.comparison.values()
                                                               for e in c.values())
 
@@ -204,6 +234,18 @@ class Results:
     def trajectories(self) -> dict[str, Trajectory]:
         """Run name -> Trajectory, of the runs that produced one."""
         return {n: r.trajectory for n, r in self.runs.items() if r.trajectory is not None}
+
+    def states(self) -> dict[str, str]:
+        """Each compared run's state: unexplained if any metric is, else explained if any is,
+        else identical (runs that did not finish are not compared)."""
+        out = {}
+        for name, c in self.comparison.items():
+            if not self.runs[name].ok or not c:
+                continue
+            words = {e.word for e in c.values()}
+            out[name] = next((w for w in ("unexplained", "explained", "ok") if w in words), "identical")
+            out[name] = "explained" if out[name] == "ok" else out[name]
+        return out
 
     def failures(self) -> list[str]:
         """Each run that did not finish, and each run's metric outside its tolerance."""
@@ -230,7 +272,7 @@ class Results:
                 "comparison", "ratings"}
         runs = {n: dataclasses.replace(_run(n, r), trajectory=trajectories.get(n)) for n, r in d["runs"].items()}
         return cls(scenario=d["scenario"], stability=d["stability"], runs=runs,
-                   comparison={n: {k: MetricComparison(**e) for k, e in c.items()} for n, c in d["comparison"].items()},
+                   comparison={n: {k: _comparison(e) for k, e in c.items()} for n, c in d["comparison"].items()},
                    ratings={n: {h: Rating(**r) for h, r in per.items()} for n, per in d.get("ratings", {}).items()},
                    crashval_version=d["crashval_version"], created=d["created"], command=d.get("command", ""),
                    extensions={k: v for k, v in d.items() if k not in core}, schema_version=d.get("schema_version", 1))

@@ -65,7 +65,7 @@ def run_one(model: Model, name: str, reference_method: str = DEFAULT_METHOD,
     fails is a Run with that status and why."""
     engine, variant, config = engines.parse(f"reference:{reference_method}" if name == "reference" else name)
     basis = None if name == "reference" else engines.variant_of(name).basis
-    tolerance_basis = basis and ToleranceBasis(basis.kind, basis.reason, basis.safety)
+    tolerance_basis = basis and ToleranceBasis(basis.kind, basis.reason, basis.safety, basis.label, basis.reproduction)
     progress(f"running {name} ...")
     start = time.perf_counter()
     try:

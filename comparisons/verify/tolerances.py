@@ -1,16 +1,9 @@
-"""Tolerances per run and metric, each derived from the run variant's stated cause.
+"""The reference's prediction of a run under its variant's basis, and a plain tolerance.
 
-Every engine variant carries its Basis (crashval.engines.Basis): the kind of difference it
-has from the reference, and a prediction of the reference's metrics under that cause,
-computed by the reference itself. Then per metric
-
-    tolerance = safety x |predicted - reference| + (FLOOR_REL + own) x |reference| + floor
-
-with the floor 1e-9 in the metric's unit, dt/2 for times (the peak must fall on the same
-sample), and own the relative error the run's settings allow it (Basis.own: an adaptive
-method's 10 rtol; 0 for a fixed step). An IDENTICAL basis predicts the reference's semi-implicit Euler itself: nothing
-when the reference runs that method, and when it runs another, that method's difference
-from the seed's (which the engine, computing the seed's sequence, must show).
+`predicted` is what the verdict (comparisons.verify.verdict) holds a run to. `tolerances`
+is the older plain band, (FLOOR_REL + own) x |reference| + floor (plus safety x |predicted -
+reference| when given a prediction), which the relation tests (tests/test_relations.py) hold
+a scaled run to: no longer a run's verdict.
 """
 
 from __future__ import annotations

@@ -13,6 +13,7 @@ STABILITY = stability.UNCONDITIONAL
 EVALUATIONS = None  # implicit: its cost is a tridiagonal solve per Newton iteration, not evaluations
 
 RHO_INF = 0.9  # the default, as Exudyn's generalized-alpha
+NUMERICAL_DISSIPATION = True  # rho_inf < 1: its error at dt is not small beside a first-order method's
 
 
 def integrate(x, v, dt, n_steps, m, k, c, rest, kw, cw, bonded, crush, belt, contact, X, V, A, W,
