@@ -17,7 +17,7 @@ def test_calibrates_stiffness_to_a_crush_and_verifies_on_every_engine(tmp_path, 
     got = reference.compute(m, reference.solve(m))
     assert got["max_crush_mm"] == pytest.approx(1000, rel=0.01)
     expected("calibrate.seed_stiffness_factor_for_1000mm", m.stiffness[0] / 8e5)
-    assert "every run agrees with the reference" in capsys.readouterr().out
+    assert ", 0 unexplained." in capsys.readouterr().out
 
 
 def test_calibrates_a_plastic_car_to_its_permanent_crush():
@@ -36,7 +36,7 @@ def test_the_seed_claims_calibration_meets_both_and_verifies_on_every_engine(tmp
     code = main(["calibrate", "--preset", "seed-plastic", "--vary", "vehicle.stiffness",
                  "--vary", "vehicle.crush.yield_force", "--vary", "wall.stiffness", "--vary", "wall.damping",
                  "--target", "max_crush_mm=400", "--target", "peak_deceleration_g=20", "--out", str(out)])
-    assert code == 0 and "every run agrees with the reference" in capsys.readouterr().out
+    assert code == 0 and ", 0 unexplained." in capsys.readouterr().out
     m = reference.load_file(out)
     got = reference.compute(m, reference.solve(m))
     assert got["max_crush_mm"] == pytest.approx(400, rel=0.01)

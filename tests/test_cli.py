@@ -40,7 +40,7 @@ def test_seed_front_run_writes_results_and_summary(capsys, tmp_path):
     assert results["runs"]["reference"]["metrics"]["initial_kinetic_energy_kJ"] == pytest.approx(0.5 * 1400 / 15 * 12**2 / 1e3)
     summary = (out / "summary.md").read_text()
     assert "## Comparison with the reference" in summary and "## Metric definitions" in summary
-    assert "Verdict: every run agrees" in stdout and "| peak_contact_force_kN" in stdout
+    assert re.search(r"Verdict: \d+ identical, \d+ explained.*, 0 unexplained", stdout) and "| peak_contact_force_kN" in stdout
 
 
 def test_difference_outside_tolerance_exits_1(capsys, tmp_path):

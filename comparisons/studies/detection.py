@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from crashval import engines
-from crashval.reference import Model, compute, solve
+from crashval.reference import Model, ModelError, compute, solve
 
 from ..publish import publish
 from ..verify.compare import compare, prediction_of
@@ -82,6 +82,7 @@ class Detection:
     scenario: str
     outcomes: list[Outcome]
     false_alarms: dict[str, tuple[str, ...]] = field(default_factory=dict)
+    refused: dict[str, str] = field(default_factory=dict)  # fault -> why the model cannot be built so
 
     @property
     def missed(self) -> list[Outcome]:
@@ -128,7 +129,7 @@ def detect(model: Model, runs: list[str], progress: Callable[[str], None] = lamb
     """Seed every fault into each of `runs` (engine variants) on `model` and give each its verdict."""
     ref_traj = solve(model)
     ref = compute(model, ref_traj)
-    outcomes, alarms = [], {}
+    outcomes, alarms, refused = [], {}, {}
     for name in runs:
         progress(f"detect: {model.name} {name} ...")
         engine, _, config = engines.parse(name)
@@ -151,13 +152,18 @@ def detect(model: Model, runs: list[str], progress: Callable[[str], None] = lamb
 
         for kind, apply in list(PARAMETERS.items()) + [("step", _step)]:
             for e in SIZES if kind != "step" else SIZES[:2]:
-                traj = engine.run(apply(model, e), config)
+                try:
+                    faulty = apply(model, e)
+                except ModelError as exc:  # a crush curve's elastic slope is its spring's stiffness
+                    refused[f"{kind} {e:+.0e}"] = str(exc)
+                    continue
+                traj = engine.run(faulty, config)
                 traj = dataclasses.replace(traj, t=ref_traj.t)  # its samples labelled as the model's
                 judge(kind, e, compute(model, traj), traj)
         judge("mechanism removed", None, dict(ref), clean_traj)
         mirrored = {k: None if r is None or prediction.get(k) is None else 2 * r - prediction[k] for k, r in ref.items()}
         judge("mechanism's sign flipped", None, mirrored, clean_traj)
-    return Detection(model.name, outcomes, alarms)
+    return Detection(model.name, outcomes, alarms, refused)
 
 
 def table_rows(detections: list[Detection]) -> list[list[str]]:
@@ -169,15 +175,17 @@ def summary(detections: list[Detection]) -> str:
     outcomes = [o for d in detections for o in d.outcomes]
     must = [o for o in outcomes if o.must]
     alarms = sum(len(a) for d in detections for a in d.false_alarms.values())
+    refused = sorted({f"{d.scenario}: {k}" for d in detections for k in d.refused})
     return (f"{sum(o.caught for o in outcomes)} of {len(outcomes)} seeded faults caught "
             f"({100 * np.mean([o.caught for o in outcomes]) if outcomes else 0:.1f} %); "
             f"{sum(o.caught for o in must)} of {len(must)} that moved a metric by more than {MUST:g} x its bound; "
-            f"{alarms} false alarms on the clean runs.")
+            f"{alarms} false alarms on the clean runs."
+            + (f" Not seeded, the model refusing such a build: {', '.join(refused)}." if refused else ""))
 
 
 def write(detections: list[Detection], out: Path, force: bool = False) -> Path:
     """detection.json (every outcome, and the clean runs' false alarms) into the folder `out`."""
-    doc = [{"scenario": d.scenario, "false_alarms": d.false_alarms,
+    doc = [{"scenario": d.scenario, "false_alarms": d.false_alarms, "refused": d.refused,
             "outcomes": [dataclasses.asdict(o) | {"must": o.must} for o in d.outcomes]} for d in detections]
     publish(out, {"detection": lambda staging: (staging / "detection.json").write_text(json.dumps(doc, indent=1))},
             force)
