@@ -436,9 +436,14 @@ def implicit_contact_steps(x, v, dt, n_steps, m, k, c, rest, kw, tau, bonded, cr
 
 
 def native_prediction(model: Model) -> dict[str, float | None]:
-    """The metrics of Drake's discrete point contact reproduced with the reference's forces
+    """The metrics of native_reproduction."""
+    return compute(model, native_reproduction(model))
+
+
+def native_reproduction(model: Model) -> Trajectory:
+    """Drake's discrete point contact reproduced with the reference's forces
     (implicit_contact_steps; for another wall law, on the closest Kelvin-Voigt wall it runs)."""
-    scenario, model = model, linear_wall(model, "Drake")[0]
+    model = linear_wall(model, "Drake")[0]
     x, v = initial_state(model)
     steps, n = model.n_steps, model.n
     X, V, A = (np.empty((steps + 1, x.shape[0])) for _ in range(3))
@@ -447,8 +452,8 @@ def native_prediction(model: Model) -> dict[str, float | None]:
     implicit_contact_steps(x.copy(), v.copy(), model.step, steps, m, k, c, rest, kw, cw / kw, bonded, crush, belt,
                            without_wall(contact), X, V, A, W)
     occupant = {} if model.occupant is None else {"occupant_x": X[:, n], "occupant_v": V[:, n], "occupant_a": A[:, n]}
-    return compute(scenario, Trajectory(t=np.arange(steps + 1) * model.step, x=X[:, :n], v=V[:, :n], a=A[:, :n],
-                                     wall_force=W, engine="drake-model", **occupant))
+    return Trajectory(t=np.arange(steps + 1) * model.step, x=X[:, :n], v=V[:, :n], a=A[:, :n], wall_force=W,
+                      engine="drake-model", **occupant)
 
 
 def _native(model: Model, comparison: dict, settings: dict) -> tuple[str, str]:
@@ -510,7 +515,8 @@ ENGINE = Engine(
                              "max(0, -(x_n + (dt + tau) v_n+1)), the springs from its start: that step reproduced with "
                              "the reference's forces, to SAP's relative tolerance", native_prediction,
                              reproduction=SAP_REL_TOLERANCE, reproduction_why="10 x SAP's relative tolerance",
-                             label="contact at the step's end"), _native, study=False, taught=True),
+                             label="contact at the step's end", reproduce=native_reproduction),
+             _native, study=False, taught=True),
      # None is in the studies' default runs (study=False, no stability_as): a Drake step costs
      # 70-230 us, 10-20 x the reference's, and the optional extra may be missing; converge
      # takes any of them by name (crashval converge --runs drake:rk3). In the stability study

@@ -504,12 +504,20 @@ def _force_at_samples(model: Model, traj: Trajectory) -> Trajectory:
     return dataclasses.replace(traj, wall_force=wall_force(model, traj.x[:, 0], traj.v[:, 0]))
 
 
-def _half_step_verlet(model: Model) -> dict[str, float | None]:
+def _half_step_verlet_run(model: Model) -> Trajectory:
     """The reference's half-step velocity Verlet, sampled as Exudyn samples."""
-    return compute(model, _force_at_samples(model, solve(model, "velocity-verlet-half-step")))
+    return _force_at_samples(model, solve(model, "velocity-verlet-half-step"))
+
+
+def _half_step_verlet(model: Model) -> dict[str, float | None]:
+    return compute(model, _half_step_verlet_run(model))
 
 
 def _half_step_velocities(model: Model) -> dict[str, float | None]:
+    return compute(model, _half_step_velocities_run(model))
+
+
+def _half_step_velocities_run(model: Model) -> Trajectory:
     """Semi-implicit Euler's positions with velocity Verlet's velocities: v + dt/2 a, and at
     t = 0 the staggered start itself; sampled as Exudyn samples."""
     traj = solve(model)
@@ -519,7 +527,7 @@ def _half_step_velocities(model: Model) -> dict[str, float | None]:
     # v[0]), not at v0: a difference only a front-moving start shows (seed-front, a_0 != 0).
     a = traj.a.copy()
     accelerations(model.x0, v[0], *parameters(model), a[0])
-    return compute(model, _force_at_samples(model, dataclasses.replace(traj, v=v, a=a)))
+    return _force_at_samples(model, dataclasses.replace(traj, v=v, a=a))
 
 
 def _velocity_verlet(model: Model, comparison: dict, settings: dict) -> tuple[str, str]:
@@ -570,7 +578,8 @@ ENGINE = Engine(
     (Variant("", ORDERS[DEFAULT_SOLVER], Basis(
         MECHANISM, "Exudyn's VelocityVerlet is the reference's velocity Verlet step for step (positions = "
         "semi-implicit Euler's when a_0 = 0, velocities half a step apart; its Force sensor samples a wall damper "
-        "at the full-step velocity): predicted exactly by that integrator", _half_step_verlet, 1.0, label="velocity Verlet"),
+        "at the full-step velocity): predicted exactly by that integrator", _half_step_verlet, 1.0, label="velocity Verlet",
+        reproduce=_half_step_verlet_run),
         _velocity_verlet, default=True),)
     + tuple(Variant(s, ORDERS[s], DISSIPATIVE_METHOD if s == "generalizedalpha" else ANOTHER_METHOD,
                     _forward_euler if s == "expliciteuler" else another_method,
@@ -581,5 +590,5 @@ ENGINE = Engine(
     + (Variant(SE_START, ORDERS[DEFAULT_SOLVER], Basis(
         MECHANISM, "VelocityVerlet started on semi-implicit Euler's staggered grid: the reference's positions "
         "exactly, velocities v + dt/2 a", _half_step_velocities, 1.0,
-        label="velocity Verlet on the staggered grid"), _velocity_verlet, study=False),),
+        label="velocity Verlet on the staggered grid", reproduce=_half_step_velocities_run), _velocity_verlet, study=False),),
     settings, run, lambda name: "" if name == DEFAULT_SOLVER else name.partition("-rtol")[0])

@@ -384,20 +384,32 @@ def _steps_trajectory(model: Model, native: bool, rk4: bool = False) -> Trajecto
                       engine="mujoco-model", **occupant)
 
 
+def native_reproduction(model: Model) -> Trajectory:
+    """MuJoCo's native contact reproduced with the reference's forces (for another wall law,
+    on the closest Kelvin-Voigt wall it runs: base.linear_wall)."""
+    return _steps_trajectory(linear_wall(model, "MuJoCo")[0], native=True)
+
+
+def implicit_damping_reproduction(model: Model) -> Trajectory:
+    """Semi-implicit Euler with implicit dampers (implicit_damping_steps)."""
+    return _steps_trajectory(model, native=False)
+
+
+def rk4_reproduction(model: Model) -> Trajectory:
+    """RK4 with the wall held over each step (rk4_held_wall_steps)."""
+    return _steps_trajectory(model, native=False, rk4=True)
+
+
 def native_prediction(model: Model) -> dict[str, float | None]:
-    """The metrics of MuJoCo's native contact reproduced with the reference's forces (for
-    another wall law, on the closest Kelvin-Voigt wall it runs: base.linear_wall)."""
-    return compute(model, _steps_trajectory(linear_wall(model, "MuJoCo")[0], native=True))
+    return compute(model, native_reproduction(model))
 
 
 def implicit_damping_prediction(model: Model) -> dict[str, float | None]:
-    """The metrics of semi-implicit Euler with implicit dampers (implicit_damping_steps)."""
-    return compute(model, _steps_trajectory(model, native=False))
+    return compute(model, implicit_damping_reproduction(model))
 
 
 def rk4_prediction(model: Model) -> dict[str, float | None]:
-    """The metrics of RK4 with the wall held over each step (rk4_held_wall_steps)."""
-    return compute(model, _steps_trajectory(model, native=False, rk4=True))
+    return compute(model, rk4_reproduction(model))
 
 
 def _native(model: Model, comparison: dict, settings: dict) -> tuple[str, str]:
@@ -440,13 +452,14 @@ def _rk4(model: Model, comparison: dict, settings: dict) -> tuple[str, str]:
 
 IMPLICIT = Basis(MECHANISM, "MuJoCo's Euler takes joint damping implicitly, (M + dt C) a = F - C v: that step "
                  "reproduced with the reference's forces, to rounding", implicit_damping_prediction, 1.0,
-                 label="implicit dampers")
+                 label="implicit dampers", reproduce=implicit_damping_reproduction)
 
 ENGINE = Engine(
     "mujoco",
     (Variant("", 1, Basis(MECHANISM, "MuJoCo's soft contact solves for a reference acceleration, F = (K imp p - "
                              "a_free) / (1 / m_0 + R) (it also holds back the springs' push): that law reproduced "
-                             "with the reference's forces, to rounding", native_prediction, 1.0, label="soft contact"),
+                             "with the reference's forces, to rounding", native_prediction, 1.0, label="soft contact",
+                          reproduce=native_reproduction),
              _native, default=True, smooth=True,
              stability_as="semi-implicit-euler"),
      Variant("exact", 1, SAME_EQUATIONS, _exact, default=True, smooth=True, stability_as="semi-implicit-euler"),
@@ -454,7 +467,8 @@ ENGINE = Engine(
      Variant("implicitfast", 1, IMPLICIT, _implicit, smooth=True, stability_as="semi-implicit-euler"),
      Variant("rk4", 4, Basis(MECHANISM, "MuJoCo's RK4 with the wall force held over each step (set once a step "
                              "as a generalised force): that method reproduced with the reference's forces, to rounding",
-                             rk4_prediction, 1.0, label="RK4, the wall held over a step"),
+                             rk4_prediction, 1.0, label="RK4, the wall held over a step",
+                          reproduce=rk4_reproduction),
              _rk4, smooth=True, stability_as="rk4")),
     settings, run, lambda name: "" if name == "native" else name)
 

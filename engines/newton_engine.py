@@ -46,7 +46,7 @@ from pathlib import Path
 import numpy as np
 from numba import njit
 
-from crashval.reference import Model, Trajectory
+from crashval.reference import Model, Trajectory, compute
 from crashval.reference.contact import KELVIN_VOIGT
 from crashval.reference.crush import commit
 from crashval.reference.integrators.forces import (
@@ -316,8 +316,13 @@ def float32_steps(x, v, dt, n_steps, inv_mass, ke, kd, rest, native, kw, ones, k
 
 
 def float32_prediction(model: Model, config: NewtonSettings = VARIANTS[""]) -> dict[str, float | None]:
-    """The metrics of Newton's loop repeated in float32 (float32_steps) with the run's applied
-    forces: the reference's model, rounded as Newton rounds it."""
+    """The metrics of float32_reproduction."""
+    return compute(model, float32_reproduction(model, config))
+
+
+def float32_reproduction(model: Model, config: NewtonSettings = VARIANTS[""]) -> Trajectory:
+    """Newton's loop repeated in float32 (float32_steps) with the run's applied forces: the
+    reference's model, rounded as Newton rounds it."""
     native = _native_wall(model, config)
     x0, v0 = initial_state(model)
     params = parameters(model)
@@ -334,11 +339,15 @@ def float32_prediction(model: Model, config: NewtonSettings = VARIANTS[""]) -> d
     ones, k_held, *rest_of = args  # float32_steps takes k (the commits') between them
     float32_steps(x, v, f32(model.step), steps + 1, inv_mass, ke.astype(f32), kd.astype(f32), rest, native, f32(kw),
                   ones, k, k_held, *rest_of, has_impacts(rows), X, V, W)
-    return newton_featherstone.repeat_metrics(model, X, V, W, "newton-model")
+    return newton_featherstone.repeat_trajectory(model, X, V, W, "newton-model")
 
 
 def _exact_prediction(model: Model) -> dict[str, float | None]:
     return float32_prediction(model, VARIANTS["exact"])
+
+
+def _exact_reproduction(model: Model) -> Trajectory:
+    return float32_reproduction(model, VARIANTS["exact"])
 
 
 def _cause(model: Model, comparison: dict, settings: dict) -> tuple[str, str]:
@@ -357,10 +366,12 @@ FEATHERSTONE = ("Newton's reduced coordinates round to float32: the joints' loop
                 "reference's forces, in its kernels' order, to rounding")
 ENGINE = Engine(
     "newton",
-    (Variant("", 1, Basis(MECHANISM, FLOAT32, float32_prediction, 1.0, label="float32"), _cause, study=False, taught=True),
+    (Variant("", 1, Basis(MECHANISM, FLOAT32, float32_prediction, 1.0, label="float32",
+                          reproduce=float32_reproduction), _cause, study=False, taught=True),
      Variant("exact", 1, Basis(MECHANISM, FLOAT32 + " (the wall a force from the step's start)", _exact_prediction,
-                               1.0, label="float32"), _cause, study=False),
+                               1.0, label="float32", reproduce=_exact_reproduction), _cause, study=False),
      Variant("featherstone", 1, Basis(MECHANISM, FEATHERSTONE, newton_featherstone.float32_prediction, 1.0,
-                                     label="float32, reduced coordinates"),
+                                     label="float32, reduced coordinates",
+                                     reproduce=newton_featherstone.float32_reproduction),
              newton_featherstone.cause, study=False)),
     settings, run, lambda name: "" if name == "native" else name)

@@ -189,7 +189,12 @@ def float32_steps(q, qd, dt, n_steps, n, mass, ke, kd, rest, ones, k, k_held, ze
 
 
 def float32_prediction(model: Model) -> dict[str, float | None]:
-    """The metrics of the reduced-coordinate loop repeated in float32 (float32_steps)."""
+    """The metrics of float32_reproduction."""
+    return compute(model, float32_reproduction(model))
+
+
+def float32_reproduction(model: Model) -> Trajectory:
+    """The reduced-coordinate loop repeated in float32 (float32_steps)."""
     params, args, ke, kd = _joints(model)
     m, k = params[0], params[1]
     x0, v0 = initial_state(model)
@@ -203,19 +208,19 @@ def float32_prediction(model: Model) -> dict[str, float | None]:
     ones, k_held, *rest_of = args
     float32_steps(q, qd, f32(model.step), steps + 1, n, m.astype(f32), ke.astype(f32), kd.astype(f32),
                   model.rest_lengths.astype(f32), ones, k, k_held, *rest_of, has_impacts(params[-1]), X, V, W)
-    return repeat_metrics(model, X, V, W, "newton-featherstone-model")
+    return repeat_trajectory(model, X, V, W, "newton-featherstone-model")
 
 
-def repeat_metrics(model: Model, X: np.ndarray, V: np.ndarray, W: np.ndarray, engine: str) -> dict[str, float | None]:
-    """The metrics of a float32 repeat's histories, recorded one step past the end as the
-    runs record them (X, V float32; W the wall force), sampled as the runs are: a the step's
-    (v_j+1 - v_j) / dt, the bodies from model.n on the occupant."""
+def repeat_trajectory(model: Model, X: np.ndarray, V: np.ndarray, W: np.ndarray, engine: str) -> Trajectory:
+    """A float32 repeat's histories, recorded one step past the end as the runs record them
+    (X, V float32; W the wall force), sampled as the runs are: a the step's (v_j+1 - v_j) /
+    dt, the bodies from model.n on the occupant."""
     n = model.n
     A = np.diff(V.astype(float), axis=0) / model.step
     X, V, W = X[:-1].astype(float), V[:-1].astype(float), W[:-1]
     occupant = {} if model.occupant is None else {"occupant_x": X[:, n], "occupant_v": V[:, n], "occupant_a": A[:, n]}
-    return compute(model, Trajectory(t=np.arange(model.n_steps + 1) * model.step, x=X[:, :n], v=V[:, :n],
-                                     a=A[:, :n], wall_force=W, engine=engine, **occupant))
+    return Trajectory(t=np.arange(model.n_steps + 1) * model.step, x=X[:, :n], v=V[:, :n], a=A[:, :n],
+                      wall_force=W, engine=engine, **occupant)
 
 
 def cause(model: Model, comparison: dict, settings: dict) -> tuple[str, str]:

@@ -361,7 +361,8 @@ ENGINE = Engine(
     "pybullet",
     (Variant("", 1, Basis(MECHANISM, "Bullet's native soft contact is solved implicitly, from the end-of-step "
                              "penetration (about an extra wall damper k_w dt): that solve reproduced with the "
-                             "reference's forces, to rounding", native_prediction, 1.0, label="implicit contact"),
+                             "reference's forces, to rounding", native_prediction, 1.0, label="implicit contact",
+                          reproduce=native_trajectory),
              _native, default=True),
      Variant("exact", 1, SAME_EQUATIONS, _exact, default=True)),
     settings, run, lambda name: "" if name == "native" else name)

@@ -147,6 +147,15 @@ def test_the_seed_report_shows_measured_predicted_and_the_three_counts(seed_repo
     assert "explained +10.12 % (predicted +10.12 %, residual" in html and "amber" not in html
 
 
+def test_an_explained_run_is_poor_against_the_reference_and_excellent_against_its_explanation(seed_report):
+    results = crashval.Results.read(seed_report)
+    against, explained = results.ratings["mujoco"]["wall_force"], results.explained_ratings["mujoco"]["wall_force"]
+    assert against.grade == "poor" and against.overall < 0.5  # measured 0.474: the soft contact's +10 %
+    assert explained.grade == "excellent" and explained.max_error < 1e-9  # measured 3.7e-13
+    assert "pybullet:exact" not in results.explained_ratings  # an identical basis: its explanation is the reference
+    assert "1.000 excellent, max error" in (seed_report / "summary.md").read_text()
+
+
 def test_results_json_carries_the_verdicts_numbers_and_a_schema_2_file_still_reads(seed_report):
     doc = json.loads((seed_report / "results.json").read_text())
     entry = doc["comparison"]["mujoco"]["peak_contact_force_kN"]
@@ -157,7 +166,9 @@ def test_results_json_carries_the_verdicts_numbers_and_a_schema_2_file_still_rea
             for key in ("state", "diff", "predicted_diff", "residual", "bound", "check", "bound_basis"):
                 del e[key]
     doc["schema_version"] = 2
+    del doc["explained_ratings"]
     old = crashval.Results.from_dict(doc)
+    assert old.explained_ratings == {}
     e = old.comparison["mujoco"]["peak_contact_force_kN"]
     assert e.state is None and e.word == "ok" and verdict_cell(e).startswith("ok ")
 

@@ -96,7 +96,10 @@ def _comparison(results: Any) -> str:
                 "of each run's wall force, front displacement and rear velocity against the reference's, "
                 "resampled at 10 kHz; grades: excellent "
                 "&gt; 0.94, good &gt; 0.8, fair &gt; 0.58, else poor. Errors are normalised by the reference's "
-                "largest value.</p>"), html_table(RATING_HEADER, rating_rows(results.ratings), numeric_from=2)]
+                "largest value. The last column rates the same histories against the run's explanation, the "
+                "reference's reproduction of its stated cause: poor against the reference and excellent against "
+                "its explanation is a difference explained.</p>"),
+                html_table(RATING_HEADER, rating_rows(results.ratings, results.explained_ratings), numeric_from=2)]
     fragile = comparison_notes(results)
     if fragile:
         out.append(bullets(fragile))

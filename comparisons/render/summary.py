@@ -120,13 +120,18 @@ def run_rows(results: Any) -> list[list[str]]:
 
 
 RATING_HEADER = ["run", "history", "corridor", "phase", "magnitude", "slope", "overall", "grade",
-                 "max error", "RMS error"]
+                 "max error", "RMS error", "against its explanation"]
 
 
-def rating_rows(ratings: dict[str, dict[str, Any]]) -> list[list[str]]:
-    """Rows of RATING_HEADER: per run and history the ISO 18571 ratings and normalised errors."""
+def rating_rows(ratings: dict[str, dict[str, Any]], explained: dict[str, dict[str, Any]] | None = None) -> list[list[str]]:
+    """Rows of RATING_HEADER: per run and history the ISO 18571 ratings and normalised errors
+    against the reference, and the overall rating, grade and max error against the run's
+    explanation (the reproduction of its stated cause; "-" where it has none)."""
+    def against(name: str, history: str) -> str:
+        e = (explained or {}).get(name, {}).get(history)
+        return "-" if e is None else f"{shown(e.overall)} {e.grade}, max error {e.max_error:.1e}"
     return [[name, history] + [shown(getattr(r, k)) for k in ("corridor", "phase", "magnitude", "slope", "overall")]
-            + [r.grade, f"{r.max_error:.2e}", f"{r.rms_error:.2e}"]
+            + [r.grade, f"{r.max_error:.2e}", f"{r.rms_error:.2e}", against(name, history)]
             for name, per in ratings.items() for history, r in per.items()]
 
 
@@ -172,7 +177,9 @@ def tables(results: Any) -> str:
     out += [verdict(results), ""]
     if results.ratings:
         out += ["## Time-history ratings (ISO/TS 18571, against the reference, 10 kHz)", "",
-                table(RATING_HEADER, rating_rows(results.ratings)), ""]
+                "The last column rates the same histories against the run's explanation: the reference's "
+                "reproduction of its stated cause.", "",
+                table(RATING_HEADER, rating_rows(results.ratings, results.explained_ratings)), ""]
     lines = notes(results)
     if lines:
         out += ["Notes:", ""] + [f"- {line}" for line in lines] + [""]

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from crashval import engines
-from crashval.reference import DEFAULT_METHOD, Model, Trajectory
+from crashval.reference import DEFAULT_METHOD, Model, ModelError, Trajectory, compute
 
 from . import verdict
 from .results import MetricComparison
@@ -51,9 +51,16 @@ def peak_note(ref_traj: Trajectory, run_traj: Trajectory, ref_time: float, run_t
 
 
 def prediction_of(model: Model, run_name: str, reference_method: str = DEFAULT_METHOD) -> tuple:
-    """(the prediction's metrics, the reference's at dt/2 and dt/4 for a discretisation basis)."""
+    """(the prediction's metrics, the reference's at dt/2 and dt/4 for a discretisation basis,
+    the reproduction's Trajectory where the basis makes one: basis.reproduce)."""
     basis = engines.variant_of(run_name).basis
-    return predicted(model, basis, reference_method), verdict.levels_for(model, basis)
+    if basis.reproduce is not None:
+        try:
+            traj = basis.reproduce(model)
+        except ModelError:  # as predicted(): none can be made
+            return None, None, None
+        return compute(model, traj), None, traj
+    return predicted(model, basis, reference_method), verdict.levels_for(model, basis), None
 
 
 def compare(model: Model, run_name: str, ref: dict[str, float | None], value: dict[str, float | None],
@@ -65,7 +72,7 @@ def compare(model: Model, run_name: str, ref: dict[str, float | None], value: di
     `prediction_of` returned for this model and run, to judge many values against one."""
     variant = engines.variant_of(run_name)
     basis = variant.basis
-    guess, levels = prediction or prediction_of(model, run_name, reference_method)
+    guess, levels, _ = prediction or prediction_of(model, run_name, reference_method)
     own = basis.own(run_traj.settings or {}) if basis.own else 0.0
     out = {}
     for key, r in ref.items():

@@ -4,7 +4,8 @@ results.json is `Results.to_dict()` (an interface: fields are added, never renam
 
     {"schema_version", "crashval_version", "created", "command", "scenario": {...},
      "stability": {...}, "ok", "runs": {NAME: Run}, "comparison": {NAME: {METRIC:
-     MetricComparison}}, "ratings": {NAME: {HISTORY: Rating}}, and each extension's keys
+     MetricComparison}}, "ratings": {NAME: {HISTORY: Rating}}, "explained_ratings": {NAME:
+     {HISTORY: Rating}} (schema 3), and each extension's keys
      (the seed's "seed_claims", "seed_calibrated", "seed_parameter_claims": null for
      another car)}
 
@@ -156,8 +157,8 @@ def _check_document(doc: Any, path: Path) -> None:
             bad(f"runs.{name}.status", f"must be one of {', '.join(sorted(statuses))}")
         if problem := shapes.mismatch(Run, run, skip=("trajectory",)):
             bad(f"runs.{name}.{problem.split(':')[0]}", f"must be of type {problem.split(': ', 1)[1]}")
-    for key, hint in (("comparison", MetricComparison), ("ratings", Rating)):
-        table = doc.get(key, {} if key == "ratings" else None)  # ratings came with schema 2
+    for key, hint in (("comparison", MetricComparison), ("ratings", Rating), ("explained_ratings", Rating)):
+        table = doc.get(key, None if key == "comparison" else {})  # ratings came with schema 2, explained with 3
         if not isinstance(table, dict) or not set(table) <= set(runs):
             bad(key, f"must map names of its runs to their {hint.__name__} entries")
         for name, entries in table.items():
@@ -166,7 +167,8 @@ def _check_document(doc: Any, path: Path) -> None:
                     field = f"{key}.{name}.{entry}" + (f".{problem.split(':')[0]}" if isinstance(value, dict) else "")
                     bad(field, f"is not one of crashval's {hint.__name__} entries"
                         + (f" (type {problem.split(': ', 1)[1]})" if isinstance(value, dict) else ""))
-    if problem := shapes.mismatch(Results, doc, skip=("runs", "comparison", "ratings", "extensions")):
+    if problem := shapes.mismatch(Results, doc, skip=("runs", "comparison", "ratings", "explained_ratings",
+                                                      "extensions")):
         bad(problem.split(":")[0], f"must be of type {problem.split(': ', 1)[1]}")
     try:
         from_dict(doc["scenario"], str(doc["scenario"].get("name", "scenario")))
@@ -204,6 +206,9 @@ class Results:
     stability: omega_max with and without the wall spring (rad/s), the stable step and the
     step (s); runs: name -> Run, the reference first; comparison: name -> metric ->
     MetricComparison (empty for a run that is not OK); ratings: name -> history -> Rating;
+    explained_ratings: the same against the run's explanation (the reproduction's histories,
+    for a variant whose basis makes them: "poor against the reference, excellent against its
+    explanation");
     extensions: the keys of scenario-specific material (comparisons.extensions)."""
 
     scenario: dict[str, Any]
@@ -216,6 +221,7 @@ class Results:
     command: str = ""
     extensions: dict[str, Any] = field(default_factory=dict)
     schema_version: int = SCHEMA_VERSION
+    explained_ratings: dict[str, dict[str, Rating]] = field(default_factory=dict)
 
     def __repr__(self) -> str:  # the scenario and the histories are too long to show
         return f"Results({self.scenario['name']!r}, runs={list(self.runs)}, ok={self.ok})"
@@ -259,6 +265,8 @@ class Results:
                 "runs": {n: _run_dict(r) for n, r in self.runs.items()},
                 "comparison": {n: {k: dataclasses.asdict(e) for k, e in c.items()} for n, c in self.comparison.items()},
                 "ratings": {n: {h: dataclasses.asdict(r) for h, r in per.items()} for n, per in self.ratings.items()},
+                "explained_ratings": {n: {h: dataclasses.asdict(r) for h, r in per.items()}
+                                      for n, per in self.explained_ratings.items()},
                 **self.extensions}
 
     def to_json(self) -> str:
@@ -269,11 +277,13 @@ class Results:
         """The Results of a results.json document (any schema version), with `trajectories`."""
         trajectories = trajectories or {}
         core = {"schema_version", "crashval_version", "created", "command", "scenario", "stability", "ok", "runs",
-                "comparison", "ratings"}
+                "comparison", "ratings", "explained_ratings"}
         runs = {n: dataclasses.replace(_run(n, r), trajectory=trajectories.get(n)) for n, r in d["runs"].items()}
         return cls(scenario=d["scenario"], stability=d["stability"], runs=runs,
                    comparison={n: {k: _comparison(e) for k, e in c.items()} for n, c in d["comparison"].items()},
                    ratings={n: {h: Rating(**r) for h, r in per.items()} for n, per in d.get("ratings", {}).items()},
+                   explained_ratings={n: {h: Rating(**r) for h, r in per.items()}
+                                      for n, per in d.get("explained_ratings", {}).items()},
                    crashval_version=d["crashval_version"], created=d["created"], command=d.get("command", ""),
                    extensions={k: v for k, v in d.items() if k not in core}, schema_version=d.get("schema_version", 1))
 

@@ -22,7 +22,7 @@ from crashval.reference.scenario import to_dict
 
 from .. import extensions, forked
 from . import ratings
-from .compare import compare
+from .compare import compare, prediction_of
 from .results import Results, Run, Status, ToleranceBasis
 
 
@@ -126,18 +126,21 @@ def run_all(model: Model, names: list[str], progress: Callable[[str], None] = la
     runs |= done
     runs = {name: runs[name] for name in names}
     ref = runs["reference"]
-    comparison, history_ratings = {}, {}
+    comparison, history_ratings, explained = {}, {}, {}
     for name in names[1:]:
         comparison[name] = {}
         if runs[name].ok and ref.ok:
+            guess = prediction_of(model, name, reference_method)
             comparison[name] = compare(model, name, ref.metrics, runs[name].metrics, ref.trajectory,
-                                       runs[name].trajectory, reference_method)
+                                       runs[name].trajectory, reference_method, guess)
             progress(f"rating {name}'s histories (ISO/TS 18571) ...")
-            history_ratings[name] = ratings.rate(ratings.resampled(ref.trajectory),
-                                                 ratings.resampled(runs[name].trajectory))
+            mine = ratings.resampled(runs[name].trajectory)
+            history_ratings[name] = ratings.rate(ratings.resampled(ref.trajectory), mine)
+            if guess[2] is not None:  # against its explanation too: the reproduction's histories
+                explained[name] = ratings.rate(ratings.resampled(guess[2]), mine)
     scenario = to_dict(model)
     scenario["description"] = model.description
     return Results(scenario=scenario, stability=facts, runs=runs, comparison=comparison,
-                   ratings=history_ratings, crashval_version=crashval_version(),
+                   ratings=history_ratings, explained_ratings=explained, crashval_version=crashval_version(),
                    created=datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
                    command=command, extensions=extras)

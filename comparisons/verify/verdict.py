@@ -39,6 +39,7 @@ a speed against the impact speed, ...): rounding in a sum is relative to its lar
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from dataclasses import dataclass
 from enum import Enum
@@ -46,7 +47,8 @@ from enum import Enum
 import numpy as np
 
 from crashval import engines
-from crashval.reference import DEFINITIONS, Model, ModelError, compute, solve
+from crashval.reference import DEFINITIONS, Model, ModelError, compute, natural_frequencies, solve
+from crashval.reference.model import STANDARD_GRAVITY
 
 EPS = float(np.finfo(float).eps)
 # Each step rounds a coordinate through at most this many float64 operations of the
@@ -96,21 +98,30 @@ def rounding(model: Model) -> float:
     return ROUNDING_PER_STEP * model.n_steps * EPS * float(np.sqrt(masses.max() / masses.min()))
 
 
-def natural_scale(key: str, model: Model, ref: dict[str, float | None]) -> float:
-    """The magnitude a metric's rounding is relative to, in its unit, for `model` whose
-    reference metrics are `ref`: a percentage of KE_0 against 100, an energy against KE_0, a
-    length against the car's, a speed against the impact speed, an impulse against the
-    momentum; a force or an acceleration against the reference's largest (rounding in a force
-    sum is relative to its largest terms)."""
+def natural_scale(key: str, model: Model) -> float:
+    """The magnitude a metric's rounding is relative to, in its unit, for `model`: a
+    percentage of KE_0 against 100, an energy against KE_0, a length against the car's, a
+    speed against the impact speed, an impulse against the momentum, a force against the
+    wall's half-sine peak v0 sqrt(k_w m_0), an acceleration against v0 omega_max (the largest a
+    mode of the chain and wall takes at the impact speed). A metric of a run where nothing
+    happens (no contact: its peaks rounding's noise) is held to these, not to itself."""
     unit = DEFINITIONS[key][0]
     mass = float(np.sum(model.masses))
-    largest = {"kN": ref.get("peak_contact_force_kN"), "g": ref.get("peak_front_deceleration_g")}.get(unit)
+    if unit == "kN":
+        return model.speed * math.sqrt(model.wall_stiffness * float(model.masses[0])) / 1e3
+    if unit == "g":
+        return model.speed * _omega_max(model) / STANDARD_GRAVITY
     return {"%": 100.0, "kJ": 0.5 * mass * model.speed ** 2 / 1e3, "m/s": model.speed, "N s": mass * model.speed,
-            "mm": 1e3 * model.length, "-": 1.0}.get(unit, abs(largest or 0.0))
+            "mm": 1e3 * model.length, "-": 1.0}.get(unit, 0.0)
 
 
-def scale(key: str, model: Model, ref: dict[str, float | None], *values: float | None) -> float:
-    return max([abs(v) for v in values if v is not None] + [natural_scale(key, model, ref), FLOOR_ABS])
+@functools.lru_cache(maxsize=64)
+def _omega_max(model: Model) -> float:  # an eigenproblem of the chain's size: once a model, not once a metric
+    return float(natural_frequencies(model)[-1])
+
+
+def scale(key: str, model: Model, *values: float | None) -> float:
+    return max([abs(v) for v in values if v is not None] + [natural_scale(key, model), FLOOR_ABS])
 
 
 def richardson_levels(model: Model) -> tuple[dict, dict]:
@@ -135,7 +146,7 @@ def metric_verdict(key: str, model: Model, basis: engines.Basis, order: int | No
     (a discretisation basis)."""
     time, r = key in TIME_METRICS, ref[key]
     rnd = rounding(model)
-    s = scale(key, model, ref, r, p)
+    s = scale(key, model, r, p)
     same = model.step / 2 if time else rnd * s
     if p is None:
         state = State.IDENTICAL if abs(v - r) <= same else State.UNEXPLAINED
