@@ -54,7 +54,7 @@ nav:
   - Explanation:
       - Numerical methods: explanation/methods.md
       - Contact laws: explanation/contact-laws.md
-      - Where tolerances come from: explanation/tolerances.md
+      - "Verdicts: what each state tests": explanation/tolerances.md
       - What the seed comparison shows: explanation/seed-comparison.md
       - Files from others: explanation/files-from-others.md
   - Reference:

@@ -32,21 +32,23 @@ def _(crashval, mo):
 @app.cell
 def _(crashval, seed):
     results = crashval.run(seed, ["exudyn", "mujoco"], extensions=False)
-    assert results.ok, results.failures()  # every difference within its derived tolerance
+    assert results.ok, results.failures()  # every difference identical or explained by its stated cause
     return (results,)
 
 
 @app.cell
 def _(mo, results):
-    _rows = ["| run | peak force (kN) | difference | tolerance | within |", "|---|---|---|---|---|"]
+    _rows = ["| run | peak force (kN) | difference | predicted | residual | its bound | verdict |",
+             "|---|---|---|---|---|---|---|"]
     for _name, _comparison in results.comparison.items():
         _c = _comparison["peak_contact_force_kN"]
-        _rows.append(f"| {_name} | {_c.value:.3f} | {_c.value - _c.reference:+.3g} | {_c.tolerance:.3g} | "
-                     f"{'yes' if _c.ok else 'NO'} |")
+        _rows.append(f"| {_name} | {_c.value:.3f} | {_c.diff:+.3g} | {_c.predicted_diff:+.3g} | {abs(_c.residual):.1e} | "
+                     f"{_c.bound:.1e} | {_c.state} |")
     mo.md(f"Reference peak force: {results.runs['reference'].metrics['peak_contact_force_kN']:.3f} kN.\n\n"
           + "\n".join(_rows)
           + "\n\nMuJoCo's contact is its own law: it also holds back the springs' push, so its peak is higher; "
-            "its tolerance is the reproduction of that law by the reference, not a widened band.")
+            "the reference reproduces that law, and the run is held to that reproduction within rounding, "
+            "not to a band as wide as the difference.")
     return
 
 

@@ -194,3 +194,12 @@ def test_the_detection_study_catches_every_fault_that_moves_a_metric_and_no_clea
         assert all(found.smallest(run, k) == 1e-3 for k in list(detection.PARAMETERS) + ["step"])
     silent = {(o.run, o.fault) for o in found.outcomes if not o.caught}
     assert silent == {("pybullet:exact", "mechanism removed"), ("pybullet:exact", "mechanism's sign flipped")}
+
+
+def test_the_teach_page_says_an_engines_verdict_against_the_reference():
+    from crashval.comparisons.teach import lesson
+
+    m = model("seed")
+    shown = lesson.lesson(m, lesson.parse({"engine": "mujoco"}, m))
+    assert shown["verdict"]["state"] == "explained"
+    assert "against the reference: explained, peak force explained +10.12 % (predicted +10.12 %" in shown["message"]

@@ -24,6 +24,7 @@ import numpy as np
 
 from crashval import engines
 from crashval.reference import Model, ModelError, compute, solve
+from crashval.reference.crush import CrushLaw
 
 from ..publish import publish
 from ..verify.compare import compare, prediction_of
@@ -44,15 +45,34 @@ def _scaled(field_name: str, index: int | None = None) -> Callable[[Model, float
     return apply
 
 
+def _stiffer(index: int | None = None) -> Callable[[Model, float], Model]:
+    """Every spring (or the segment `index`'s) stiffer by 1 + e, its crush law's forces with it
+    (a law's elastic slope is its spring's stiffness)."""
+    def apply(model: Model, e: float) -> Model:
+        picked = range(model.n - 1) if index is None else [min(index, model.n - 2)]
+        k = list(model.stiffness)
+        for i in picked:
+            k[i] *= 1 + e
+        if not model.has_crush:
+            return dataclasses.replace(model, stiffness=tuple(k))
+        laws = list(model.crush)
+        for i in picked:
+            if laws[i] is not None:
+                laws[i] = CrushLaw(tuple((d, f * (1 + e)) for d, f in laws[i].compression),
+                                   tuple((d, f * (1 + e)) for d, f in laws[i].tension))
+        return dataclasses.replace(model, stiffness=tuple(k), crush=tuple(laws))
+    return apply
+
+
 def _step(model: Model, e: float) -> Model:
     return dataclasses.replace(model, step=model.step * (1 + e), duration=model.duration * (1 + e))
 
 
 # Parameter kind -> how a faulty build applies it (the middle mass, the middle segment).
 PARAMETERS: dict[str, Callable[[Model, float], Model]] = {
-    "spring": _scaled("stiffness"), "damper": _scaled("damping"), "wall": _scaled("wall_stiffness"),
+    "spring": _stiffer(), "damper": _scaled("damping"), "wall": _scaled("wall_stiffness"),
     "one mass": lambda m, e: _scaled("masses", m.n // 2)(m, e),
-    "one segment": lambda m, e: _scaled("stiffness", (m.n - 1) // 2)(m, e),
+    "one segment": lambda m, e: _stiffer((m.n - 1) // 2)(m, e),
     "speed": _scaled("speed"),
 }
 

@@ -30,6 +30,7 @@ from crashval.reference import (
     divergence,
     energies,
     natural_frequencies,
+    solve,
     stable_step,
 )
 from crashval.reference.contact import KELVIN_VOIGT, LAWS
@@ -38,7 +39,9 @@ from crashval.reference.integrators import ADAPTIVE, adaptive
 from crashval.reference.integrators import stability as classes
 
 from ..render.figures import keep
+from ..render.summary import verdict_cell
 from ..studies.stability import linear_cases, predicted
+from ..verify.compare import compare
 from .truth import Truth, truth
 
 STEP_RANGE = (1e-7, 1e-1)  # s: the slider's ends (a run over 0.15 s at 1e-7 s is 1.5e6 steps)
@@ -287,6 +290,19 @@ def lesson(model: Model, c: Controls) -> dict[str, Any]:
                "stored at the end (kJ)": 1e-3 * (e.spring[-1] + e.wall[-1]),
                "dissipated (kJ)": 1e-3 * (e.damper_work[-1] + e.plastic_work[-1]),
                "largest balance error (% of KE_0)": float(np.max(np.abs(e.total - ke0)) / ke0 * 100)}
+    verdict = _verdict(m, name, traj) if c.engine != "reference" else None
+    against = (f"; against the reference: {verdict['state']}, peak force {verdict['cells']['peak_contact_force_kN']}"
+               if verdict else "")
     return {**out, **shown, "status": "ok", "message": f"{name} at dt = {c.step:.4g} s (limit {said_limit}): "
-            f"{out['seconds'] * 1e3:.0f} ms", "metrics": {k: metrics[k] for k in SHOWN},
-            "balance": balance}
+            f"{out['seconds'] * 1e3:.0f} ms{against}", "metrics": {k: metrics[k] for k in SHOWN},
+            "balance": balance, "verdict": verdict}
+
+
+def _verdict(model: Model, name: str, traj: Trajectory) -> dict[str, Any]:
+    """An engine's run against the reference at the same step, as `crashval run` gives it: its
+    state and each shown metric's cell (measured, predicted, residual and bound)."""
+    ref_traj = solve(model)
+    found = compare(model, name, compute(model, ref_traj), compute(model, traj), ref_traj, traj)
+    state = ("unexplained" if any(not e.ok for e in found.values())
+             else "explained" if any(e.word == "explained" for e in found.values()) else "identical")
+    return {"state": state, "cells": {k: verdict_cell(found[k]) for k in SHOWN}}
