@@ -138,10 +138,12 @@ def stability(model_or_name: str | Path | Model, out: str | Path | None = None,
 def detect(models: list[str | Path | Model] | str | Path | Model, engines: list[str] | None = None,
            progress: Progress = _quiet) -> list[detection.Detection]:
     """The verdict's power to detect a fault (studies.detection): every fault seeded into each
-    of `engines` (default: `crashval run`'s) on each model, each given `crashval run`'s verdict."""
+    of `engines` (default: `crashval run`'s) on each model (a preset's name, "all": every
+    preset), each given `crashval run`'s verdict."""
     names = _runs(engines)[1:]
-    return [detection.detect(check_step(load(m)), names, progress)
-            for m in (models if isinstance(models, list) else [models])]
+    models = models if isinstance(models, list) else [models]
+    models = [p for m in models for p in (preset_names() if m == "all" else [m])]
+    return [detection.detect(check_step(load(m)), names, progress) for m in models]
 
 
 def calibrate(model_or_name: str | Path | Model, targets: dict[str, float], vary: list[str],

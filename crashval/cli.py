@@ -4,6 +4,7 @@
     crashval converge [SCENARIO.toml | --preset NAME] [--runs NAME,...] [--steps DT,...] [--out DIR]
     crashval stability [SCENARIO.toml | --preset NAME] [--out DIR]    crashval report RESULTS_DIR    crashval presets
     crashval teach [SCENARIO.toml | --preset NAME] [--port PORT] [--host HOST] [--no-browser]
+    crashval detect [SCENARIO.toml | --preset NAME | --presets NAME,...|all] [--engines NAME,...] [--out DIR]
     crashval baseline [SCENARIO.toml | --preset NAME] [--engines NAME,...] [--out DIR]
     crashval check BASELINE [--scenario FILE] [--tolerances FILE] [--junit FILE] [--summary FILE] [--out DIR]
     crashval calibrate [SCENARIO.toml | --preset NAME] --target METRIC=VALUE [...] --vary KEY [...] [--out FILE]

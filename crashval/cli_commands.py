@@ -9,7 +9,7 @@ import sys
 from pathlib import Path
 
 import crashval
-from crashval import cli_teach, cli_validation
+from crashval import cli_detect, cli_teach, cli_validation
 from crashval.comparisons.files import REPORTS, check_out, default_out, output_file, output_folder
 from crashval.comparisons.regression import BaselineError, NotFinished
 from crashval.comparisons.render.summary import scenario_line, table, tables, verdict
@@ -72,10 +72,6 @@ def _parser() -> argparse.ArgumentParser:
     converge.add_argument("--steps", help="comma-separated steps in s (default: the scenario's step and 5 "
                                           "doublings; at least 3)")
     command("stability", "predicted and observed stability limits; writes stability.json")
-    detect = command("detect", "seed faults into each engine's build of the model and measure what the verdict "
-                     "catches; prints the table (--out: detection.json)", "detection.json's folder (default: none)")
-    detect.add_argument("--engines", type=listed, help=f"comma-separated runs (default: {','.join(default_runs())})")
-    detect.add_argument("--presets", type=listed, help="every preset named (instead of one scenario), or 'all'")
     base = command("baseline", "write a regression baseline (metrics JSON, 10 kHz history CSVs)",
                    "baseline folder (default: reports/baselines/<scenario name>)")
     base.add_argument("--engines", type=listed, help="comma-separated runs (default: the run command's)")
@@ -108,7 +104,7 @@ def _parser() -> argparse.ArgumentParser:
     sw.add_argument("--chunk", type=int, default=500, help="variants per batch call and per transaction (default 500)")
     sw.add_argument("--all-metrics", action="store_true", help="also the CFC-filtered peaks and the OLC in the batch "
                     "kernel (keeps three histories; about 20 ms more a variant)")
-    cli_validation.add(command), cli_teach.add(command)
+    cli_validation.add(command), cli_teach.add(command), cli_detect.add(command, listed)
     sub.add_parser("report", help="rebuild index.html and its figures from a finished run").add_argument("results_dir")
     sub.add_parser("presets", help="list the shipped scenarios")
     return p
@@ -145,21 +141,6 @@ def cmd_converge(args: argparse.Namespace, command: str) -> int:
     print(result.order_table())
     print(f"Wrote {out / 'convergence.json'}, {out / 'stability.json'} and {result.page} in {result.seconds:.1f} s")
     return 0
-
-
-def cmd_detect(args: argparse.Namespace, command: str) -> int:
-    from crashval.comparisons.studies import detection
-
-    presets = args.presets and (preset_names() if args.presets == ["all"] else args.presets)
-    unknown = [p for p in presets or () if p not in preset_names()]
-    if unknown:
-        raise BadInput(f"--presets: unknown preset {unknown[0]!r}; allowed: {', '.join(preset_names())} or all")
-    out = _out(args, None) if args.out else None
-    found = crashval.detect(presets or [_model(args)], args.engines, progress=_progress)
-    print(table(detection.HEADER, detection.table_rows(found)) + "\n\n" + detection.summary(found))
-    if out is not None:
-        print(f"Wrote {detection.write(found, out, args.force)}")
-    return 0 if all(d.ok for d in found) else 1
 
 
 def cmd_stability(args: argparse.Namespace, command: str) -> int:
@@ -228,9 +209,10 @@ def cmd_presets(args: argparse.Namespace, command: str) -> int:
 
 
 COMMANDS = {"run": cmd_run, "report": cmd_report, "presets": cmd_presets, "converge": cmd_converge, "sweep": cmd_sweep,
-            "stability": cmd_stability, "detect": cmd_detect, "baseline": cmd_baseline, "check": cmd_check,
+            "stability": cmd_stability, "baseline": cmd_baseline, "check": cmd_check,
             "calibrate": cmd_calibrate,
-            **cli_validation.commands(_model, _progress), **cli_teach.commands(_model, _progress)}
+            **cli_validation.commands(_model, _progress), **cli_teach.commands(_model, _progress),
+            **cli_detect.commands(_model, _progress, _out)}
 
 
 def dispatch(argv: list[str]) -> int:

@@ -498,7 +498,10 @@ ACCURACY_FACTOR = 10.0
 UNDER_CONTROL = Basis(ANOTHER_METHOD.kind, "another method for the same continuous model under Drake's error "
                       "control, its contact kink not located: may differ by the reference's own discretisation error "
                       f"(Richardson estimate from dt and dt/2), x2, and by {ACCURACY_FACTOR:g} x its target accuracy",
-                      richardson, 2.0, lambda settings: ACCURACY_FACTOR * settings["target_accuracy"])
+                      richardson, 2.0, lambda settings: ACCURACY_FACTOR * settings["target_accuracy"],
+                      # Its kinks not located, its own error there is its control's, not small beside the
+                      # reference's (seed-occupant's rear CFC 180 peak: 0.85 of it): the band, said so.
+                      closer=None)
 
 # SAP solves each step's contact iteratively, to its relative tolerance (1e-6): the reproduction
 # matches Drake's metrics to 5e-6 (seed, peak force) - 6e-5 (seed-plastic) of the difference,

@@ -559,7 +559,8 @@ KINK_FACTOR = 100.0
 AUTOMATIC_BASIS = Basis(DISCRETISATION, "another method for the same continuous model under Exudyn's error control, "
                         "its contact kinks not located: may differ by the reference's own discretisation error "
                         f"(Richardson estimate from dt and dt/2), x2, and by {KINK_FACTOR:g} x its relativeTolerance",
-                        richardson, 2.0, lambda settings: KINK_FACTOR * settings["relativeTolerance"])
+                        richardson, 2.0, lambda settings: KINK_FACTOR * settings["relativeTolerance"],
+                        closer=None)  # its kinks not located: its own error is its control's (the band)
 
 
 def _automatic(model: Model, comparison: dict, settings: dict) -> tuple[str, str]:

@@ -47,7 +47,7 @@ def test_difference_outside_tolerance_exits_1(capsys, tmp_path):
     code, stdout, _ = run(capsys, "run", "--preset", "seed-front", "--engines", "exudyn:expliciteuler",
                           "--out", str(tmp_path / "out"))
     assert code == 1
-    assert "FAIL" in stdout
+    assert "unexplained" in stdout and ", 1 unexplained: exudyn:expliciteuler (" in stdout
     results = json.loads((tmp_path / "out" / "results.json").read_text())
     assert results["ok"] is False and not results["comparison"]["exudyn:expliciteuler"]["energy_balance_error_pct"]["ok"]
 

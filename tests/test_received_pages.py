@@ -107,11 +107,11 @@ def _payloads():
 
 
 def _is_structural(path: tuple) -> bool:
-    """A string results.json holds that the report parses rather than shows: a run's status
-    and the scenario's fields other than its name and description (each validated on
-    reading)."""
-    return (path[0] == "runs" and path[-1] == "status") or (path[0] == "scenario" and path[1:] not in
-                                                              (("name",), ("description",)))
+    """A string results.json holds that the report parses rather than shows: a run's status,
+    a comparison's state (both enums) and the scenario's fields other than its name and
+    description (each validated on reading)."""
+    return ((path[0] == "runs" and path[-1] == "status") or (path[0] == "comparison" and path[-1] == "state")
+            or (path[0] == "scenario" and path[1:] not in (("name",), ("description",))))
 
 
 def poison(doc, texts, path=()):

@@ -9,7 +9,7 @@ reproduction (an IDENTICAL basis, p = r, or a MECHANISM basis): the residual v -
     the reproduction's own error,
 
         |v - p| <= bound = (rounding + basis.reproduction + own(settings)) x scale,
-        rounding = ROUNDING_PER_STEP x n_steps x eps x sqrt(m_max / m_min)  (eps = 2.2e-16);
+        rounding = ROUNDING_PER_STEP x max(n_steps, 1000) x eps x sqrt(m_max / m_min)  (eps = 2.2e-16);
 
     times (the peak force's) within half a sample, dt/2: the same sample. The bound does not
     depend on p - r, so a run that lost its mechanism (v = r) misses by |p - r|, one whose
@@ -59,6 +59,11 @@ EPS = float(np.finfo(float).eps)
 # residual at most 0.14 of this bound (camry-2018-ncap, MuJoCo's contact solve, where the
 # bound without the mass ratio is exceeded 8 times over).
 ROUNDING_PER_STEP = 8
+# A run of few steps is held to this many steps' rounding: a metric's own sums reach further
+# than its steps (the CFC 60 filter's memory is about fs / f_c = 170 samples at 10 kHz, its
+# padding more), and an engine's step is itself many operations (Bullet's two-step seed:
+# the front deceleration's residual 150 eps of its scale, 75 a step).
+ROUNDING_MIN_STEPS = 1000
 FLOOR_ABS = 1e-9  # in the metric's unit: a metric of 0 whose natural scale is 0 (a force, a g)
 TIME_METRICS = ("peak_contact_force_time_s",)
 ASYMPTOTIC = 0.25  # |observed order - 1| from m(dt), m(dt/2), m(dt/4) for Richardson to apply
@@ -92,10 +97,11 @@ class Verdict:
 
 
 def rounding(model: Model) -> float:
-    """The relative rounding bound of a run of `model`: ROUNDING_PER_STEP x n_steps x eps x
-    sqrt(m_max / m_min)."""
+    """The relative rounding bound of a run of `model`: ROUNDING_PER_STEP x max(n_steps,
+    ROUNDING_MIN_STEPS) x eps x sqrt(m_max / m_min)."""
     masses = np.asarray(model.masses, dtype=float)
-    return ROUNDING_PER_STEP * model.n_steps * EPS * float(np.sqrt(masses.max() / masses.min()))
+    steps = max(model.n_steps, ROUNDING_MIN_STEPS)
+    return ROUNDING_PER_STEP * steps * EPS * float(np.sqrt(masses.max() / masses.min()))
 
 
 def natural_scale(key: str, model: Model) -> float:
