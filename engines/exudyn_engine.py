@@ -495,13 +495,16 @@ class _Plastic:
         return True
 
 
-def _force_at_samples(model: Model, traj: Trajectory) -> Trajectory:
+def _force_at_samples(model: Model, traj: Trajectory, v_onset: np.ndarray | None = None) -> Trajectory:
     """`traj` with its wall force evaluated at its own sampled (x, v), as Exudyn's Force
     sensor does. Exudyn's step uses the half-step velocity, its sample the full-step one:
-    with a wall damper the two differ by c_w dt/2 a_0 (without one they are equal)."""
+    with a wall damper the two differ by c_w dt/2 a_0 (without one they are equal). A
+    restitution law's v_i is the closing speed it committed (_Impacts): `v_onset`'s where
+    given (the staggered grid's, semi-implicit Euler's velocities), else the samples'."""
     if not model.wall_contact.dissipates:
         return traj
-    return dataclasses.replace(traj, wall_force=wall_force(model, traj.x[:, 0], traj.v[:, 0]))
+    onset = None if v_onset is None else v_onset[:, 0]
+    return dataclasses.replace(traj, wall_force=wall_force(model, traj.x[:, 0], traj.v[:, 0], onset))
 
 
 def _half_step_verlet_run(model: Model) -> Trajectory:
@@ -527,7 +530,10 @@ def _half_step_velocities_run(model: Model) -> Trajectory:
     # v[0]), not at v0: a difference only a front-moving start shows (seed-front, a_0 != 0).
     a = traj.a.copy()
     accelerations(model.x0, v[0], *parameters(model), a[0])
-    return _force_at_samples(model, dataclasses.replace(traj, v=v, a=a))
+    # Its impacts commit semi-implicit Euler's closing speeds (_Impacts, staggered), whose
+    # positions these are: on the two-mass Hunt-Crossley case the samples' own moved v_i,
+    # the peak force by 0.037 kN of its -0.33 kN difference (1.7e-5 of its scale, 2236 kN).
+    return _force_at_samples(model, dataclasses.replace(traj, v=v, a=a), traj.v)
 
 
 def _velocity_verlet(model: Model, comparison: dict, settings: dict) -> tuple[str, str]:

@@ -87,15 +87,19 @@ class Energies:
         return self.kinetic + self.spring + self.wall + self.damper_work + self.plastic_work
 
 
-def wall_force(model: Model, x_front: np.ndarray, v_front: np.ndarray) -> np.ndarray:
+def wall_force(model: Model, x_front: np.ndarray, v_front: np.ndarray,
+               v_onset: np.ndarray | None = None) -> np.ndarray:
     """The wall's force on the front mass, N, at sampled front positions (m) and velocities
     (m/s): its law (reference.contact; k_w p - c_w v_0 for kelvin-voigt) while p = -x_0 > 0,
     held at >= 0 (the wall only pushes); a bonded wall acts for any x_0, unheld. Each
-    impact's v_i is the closing speed at its first sample in contact (contact.onset_speeds)."""
+    impact's v_i is the closing speed at its first sample in contact (contact.onset_speeds),
+    of `v_onset` (m/s) where given: a run that committed its impacts from other velocities
+    than it samples (semi-implicit Euler's, of a run on its staggered grid)."""
     if model.wall_bonded:
         return model.wall_stiffness * -x_front - model.wall_damping * v_front
     law = model.wall_contact
-    onset = onset_speeds(-x_front, -v_front, RESTING * model.speed) if law.law in DISSIPATIVE else model.speed
+    closing = -(v_front if v_onset is None else v_onset)
+    onset = onset_speeds(-x_front, closing, RESTING * model.speed) if law.law in DISSIPATIVE else model.speed
     return law.force(-x_front, -v_front, onset)
 
 
