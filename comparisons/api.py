@@ -136,14 +136,22 @@ def stability(model_or_name: str | Path | Model, out: str | Path | None = None,
 
 
 def detect(models: list[str | Path | Model] | str | Path | Model, engines: list[str] | None = None,
-           progress: Progress = _quiet) -> list[detection.Detection]:
+           progress: Progress = _quiet, sizes: list[float] | None = None) -> list[detection.Detection]:
     """The verdict's power to detect a fault (studies.detection): every fault seeded into each
     of `engines` (default: `crashval run`'s) on each model (a preset's name, "all": every
-    preset), each given `crashval run`'s verdict."""
+    preset), each given `crashval run`'s verdict; `sizes`: the faults' relative sizes
+    (default +-1e-3, +-1e-2; the step +-1e-3), each 1e-12 <= |e| <= 0.5."""
+    if sizes is not None:
+        try:
+            sizes = [float(e) for e in sizes]
+        except (TypeError, ValueError):
+            raise ModelError("--sizes", "give comma-separated numbers, each 1e-12 <= |e| <= 0.5") from None
+        if not sizes or not all(1e-12 <= abs(e) <= 0.5 for e in sizes):
+            raise ModelError("--sizes", f"each size must be 1e-12 <= |e| <= 0.5, got {sizes}")
     names = _runs(engines)[1:]
     models = models if isinstance(models, list) else [models]
     models = [p for m in models for p in (preset_names() if m == "all" else [m])]
-    return [detection.detect(check_step(load(m)), names, progress) for m in models]
+    return [detection.detect(check_step(load(m)), names, progress, sizes) for m in models]
 
 
 def calibrate(model_or_name: str | Path | Model, targets: dict[str, float], vary: list[str],

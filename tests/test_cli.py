@@ -127,9 +127,13 @@ def test_bad_scenario_is_one_line_exit_2_and_writes_nothing(capsys, write_scenar
     (["run", "--engines", "exudyn:rk5"], "unknown Exudyn solver"),
     (["run", "--frobnicate"], "unrecognized arguments"),
     (["walk"], "invalid choice"),
+    (["detect", "--sizes", "1e-3,x"], "--sizes: give comma-separated numbers, each 1e-12 <= |e| <= 0.5"),
+    (["detect", "--sizes", "0"], "--sizes: each size must be 1e-12 <= |e| <= 0.5, got [0.0]"),
+    (["detect", "--sizes", "1e-3,-1"], "--sizes: each size must be 1e-12 <= |e| <= 0.5"),
 ])
 def test_bad_command_line_is_one_line_exit_2(capsys, tmp_path, argv, field):
-    code, stdout, err = run(capsys, *argv, "--out", str(tmp_path / "o")) if argv[0] == "run" else run(capsys, *argv)
+    with_out = argv[0] in ("run", "detect")
+    code, stdout, err = run(capsys, *argv, "--out", str(tmp_path / "o")) if with_out else run(capsys, *argv)
     assert code == 2 and err.count("\n") == 1 and field in err and stdout == ""
     assert not (tmp_path / "o").exists()
 

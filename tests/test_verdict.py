@@ -196,6 +196,16 @@ def test_the_detection_study_catches_every_fault_that_moves_a_metric_and_no_clea
     assert silent == {("pybullet:exact", "mechanism removed"), ("pybullet:exact", "mechanism's sign flipped")}
 
 
+def test_below_the_seeded_faults_the_verdict_sees_a_parameter_off_by_1e_8(seed):
+    # The resolution probe of docs/explanation/tolerances.md: on the seed every parameter at
+    # 1e-8 still moves some metric by 17 x its bound or more (measured), so each is caught;
+    # a fault that moved no metric beyond its bound would not be (seed-claims' dampers, 0.18).
+    found = detection.detect(seed[0], ["exudyn"], sizes=(1e-8, -1e-8))
+    assert len(found.outcomes) == 7 * 2 + 2 and not found.false_alarms["exudyn"]
+    assert all(o.caught for o in found.outcomes), [(o.fault, o.size, o.moved) for o in found.outcomes if not o.caught]
+    assert min(o.moved for o in found.outcomes if o.size) > 1.0  # each moved beyond its bound
+
+
 def test_the_teach_page_says_an_engines_verdict_against_the_reference():
     from crashval.comparisons.teach import lesson
 

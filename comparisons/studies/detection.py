@@ -145,8 +145,12 @@ def _moved(clean: dict, faulty: dict, bounds: dict) -> float:
     return max(ratios, default=0.0)
 
 
-def detect(model: Model, runs: list[str], progress: Callable[[str], None] = lambda s: None) -> Detection:
-    """Seed every fault into each of `runs` (engine variants) on `model` and give each its verdict."""
+def detect(model: Model, runs: list[str], progress: Callable[[str], None] = lambda s: None,
+           sizes: tuple[float, ...] | None = None) -> Detection:
+    """Seed every fault into each of `runs` (engine variants) on `model` and give each its
+    verdict; `sizes` (relative, e.g. 1e-8) instead of SIZES, for the step too, to probe the
+    suite's resolution below the seeded faults."""
+    parameter_sizes, step_sizes = (SIZES, SIZES[:2]) if sizes is None else (tuple(sizes), tuple(sizes))
     ref_traj = solve(model)
     ref = compute(model, ref_traj)
     outcomes, alarms, refused = [], {}, {}
@@ -171,7 +175,7 @@ def detect(model: Model, runs: list[str], progress: Callable[[str], None] = lamb
             outcomes.append(Outcome(name, fault, size, bool(by), by, _moved(clean, metrics, bounds)))
 
         for kind, apply in list(PARAMETERS.items()) + [("step", _step)]:
-            for e in SIZES if kind != "step" else SIZES[:2]:
+            for e in parameter_sizes if kind != "step" else step_sizes:
                 try:
                     faulty = apply(model, e)
                 except ModelError as exc:  # a crush curve's elastic slope is its spring's stiffness

@@ -56,8 +56,9 @@ EPS = float(np.finfo(float).eps)
 # velocity and position updates); N steps add at most linearly. A chain of unequal masses
 # carries a heavy mass's force scale onto a light one: sqrt(m_max / m_min), the frequency
 # ratio that spread gives. Measured (every preset, every engine's exact reproduction): the
-# residual at most 0.14 of this bound (camry-2018-ncap, MuJoCo's contact solve, where the
-# bound without the mass ratio is exceeded 8 times over).
+# residual at most 0.18 of this bound (camry-2018-ncap's front deceleration, MuJoCo's
+# contact solve; its mass ratio's factor is 57, so without it the bound would be exceeded
+# 10 times over); every other default run at most 0.04.
 ROUNDING_PER_STEP = 8
 # A run of few steps is held to this many steps' rounding: a metric's own sums reach further
 # than its steps (the CFC 60 filter's memory is about fs / f_c = 170 samples at 10 kHz, its
