@@ -5,6 +5,7 @@ fit keys that do not apply to the car (refused before any run)."""
 from __future__ import annotations
 
 import contextlib
+import csv
 import io
 import os
 import sqlite3
@@ -94,9 +95,23 @@ def _damaged(how: str, small: Path, tmp_path: Path) -> Path:
         return _foreign(tmp_path / "db" / "f.sqlite", ["CREATE TABLE sweep (name TEXT PRIMARY KEY, value TEXT)",
                                                        "CREATE TABLE variants (key TEXT PRIMARY KEY, idx INTEGER)"])
     db = _crashval_db(small, tmp_path)
-    with contextlib.closing(sqlite3.connect(db)) as con, con:  # "text in a number column"
-        con.execute("UPDATE variants SET \"impact.speed\" = 'fast' WHERE idx = 0")
+    with contextlib.closing(sqlite3.connect(db)) as con, con:
+        con.execute(TAMPERED.get(how, "UPDATE variants SET \"impact.speed\" = 'fast' WHERE idx = 0"))
     return db
+
+
+# A received database's own schema or rows, each once a silent rewrite or a traceback: the
+# trigger rewrote every new row (exit 0), the raising one was an IntegrityError traceback,
+# a NULL status or parameter a traceback in the sweep's page.
+TAMPERED = {
+    "a trigger": "CREATE TRIGGER t AFTER INSERT ON variants BEGIN UPDATE variants SET max_crush_mm = 12345; END",
+    "a raising trigger": "CREATE TRIGGER t BEFORE INSERT ON variants BEGIN SELECT RAISE(ABORT, 'no'); END",
+    "a view": "CREATE VIEW v AS SELECT * FROM variants",
+    "an index of its own": "CREATE INDEX i ON variants (status)",
+    "a NULL status": "UPDATE variants SET status = NULL WHERE idx = 0",
+    "an unknown status": "UPDATE variants SET status = 'PASS' WHERE idx = 0",
+    "a NULL parameter": "UPDATE variants SET \"impact.speed\" = NULL WHERE idx = 0",
+}
 
 
 @pytest.mark.parametrize("how, words", [
@@ -111,6 +126,38 @@ def test_a_refused_db_is_left_as_it_was(small, tmp_path, refused, how, words):
     err = refused(_sweep(small, tmp_path / "o", "--db", str(db), vary="impact.speed=8:12:3"), "--db", tmp_path / "o")
     assert words in err and str(db) in err, err
     assert _state(db) == before
+
+
+@pytest.mark.parametrize("how, words", [
+    ("a trigger", "holds schema crashval does not write (trigger t)"),
+    ("a raising trigger", "holds schema crashval does not write (trigger t)"),
+    ("a view", "holds schema crashval does not write (view v)"),
+    ("an index of its own", "holds schema crashval does not write (index i)"),
+    ("a NULL status", "1 of its variants lack a key, an index, a parameter or a known status"),
+    ("an unknown status", "1 of its variants lack a key, an index, a parameter or a known status"),
+    ("a NULL parameter", "1 of its variants lack a key, an index, a parameter or a known status"),
+])
+def test_a_tampered_db_of_the_same_sweep_is_refused_before_a_row_is_written(small, tmp_path, refused, how, words):
+    # The same sweep, resumed with one more variant: only the tampering refuses it.
+    db = _damaged(how, small, tmp_path)
+    before = _state(db)
+    err = refused(_sweep(small, tmp_path / "o", "--db", str(db)), "--db", tmp_path / "o")
+    assert words in err and str(db) in err, err
+    assert _state(db) == before
+
+
+def test_a_received_reason_that_is_a_formula_is_exported_as_text(small, tmp_path, capsys):
+    db = _crashval_db(small, tmp_path)
+    with contextlib.closing(sqlite3.connect(db)) as con, con:
+        con.execute("UPDATE variants SET reason = '=HYPERLINK(\"http://x\",\"y\")' WHERE idx = 0")
+        con.execute("UPDATE variants SET reason = '@SUM(A1)' WHERE idx = 1")
+    csv_file = tmp_path / "s.csv"
+    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
+        assert main(_sweep(small, tmp_path / "o", "--db", str(db), "--csv", str(csv_file))) == 0
+    rows = list(csv.DictReader(csv_file.open()))
+    assert [r["reason"] for r in rows] == ["'=HYPERLINK(\"http://x\",\"y\")", "'@SUM(A1)"]
+    assert not any(v.startswith(("=", "+", "@")) for r in rows for v in r.values())
+    assert float(rows[0]["impact.speed"]) == 8.0  # numbers stay numbers
 
 
 def test_a_db_that_is_not_a_regular_file_is_refused_before_it_is_opened(small, tmp_path, refused):

@@ -28,11 +28,21 @@ from typing import Any
 from crashval.reference import DEFINITIONS
 
 from ..publish import write_text
+from ..status import Status
 
 
 def variant_key(params: dict[str, float]) -> str:
     """The canonical key of a variant: its parameters, sorted, floats by repr."""
     return json.dumps({k: float(v) for k, v in sorted(params.items())}, separators=(",", ":"))
+
+
+def _cell(value: Any) -> Any:
+    """A CSV cell a spreadsheet will not run: text that starts with = + - @, a tab or a
+    carriage return is a formula to Excel and LibreOffice, so it is prefixed with ' (OWASP's
+    CSV injection advice). Numbers stay numbers (a negative one is not text)."""
+    if isinstance(value, str) and value[:1] in ("=", "+", "-", "@", "\t", "\r"):
+        return "'" + value
+    return value
 
 
 def _quote(name: str) -> str:
@@ -86,11 +96,28 @@ def check_file(path: str | Path, params: list[str] | None = None, meta: dict[str
             if missing:
                 raise ValueError(f"{path}: its table {name} lacks the columns {', '.join(missing)} (a schema cut "
                                  "short, or written by another crashval); give another --db")
+        # A trigger would run on crashval's inserts (rewriting rows, or raising mid-sweep), a
+        # view or an index of its own is schema crashval did not write: only its tables and
+        # their primary keys' automatic indexes (no sql) are accepted.
+        foreign = [f"{kind} {name}" for kind, name, sql in
+                   db.execute("SELECT type, name, sql FROM sqlite_master WHERE type != 'table'")
+                   if not (kind == "index" and sql is None)]
+        if foreign:
+            raise ValueError(f"{path} holds schema crashval does not write ({', '.join(sorted(foreign))}); "
+                             "give another --db")
         if "variants" in tables:
             typed = " OR ".join(f"typeof({_quote(c)}) NOT IN ('real', 'integer', 'null')" for c in numbers)
             (wrong,) = db.execute(f"SELECT COUNT(*) FROM variants WHERE {typed}").fetchone()
             if wrong:
                 raise ValueError(f"{path}: {wrong} of its variants hold text where a number belongs; give another --db")
+            statuses = ", ".join(f"'{s.value}'" for s in Status)
+            required = " OR ".join([f"{_quote(c)} IS NULL" for c in ["key", "idx"] + (params or [])]
+                                   + ["typeof(idx) != 'integer'", f"status IS NULL OR status NOT IN ({statuses})",
+                                      "reason IS NOT NULL AND typeof(reason) != 'text'"])
+            (wrong,) = db.execute(f"SELECT COUNT(*) FROM variants WHERE {required}").fetchone()
+            if wrong:
+                raise ValueError(f"{path}: {wrong} of its variants lack a key, an index, a parameter or a known "
+                                 f"status ({', '.join(s.value for s in Status)}); give another --db")
         held = dict(db.execute("SELECT name, value FROM sweep")) if "sweep" in tables else {}
     except sqlite3.DatabaseError as exc:
         raise ValueError(f"{path} is not an SQLite database ({exc}); give another --db") from None
@@ -164,7 +191,7 @@ class Store:
         writer = csv.writer(buffer)
         names = ["idx"] + self.params + self.metrics + ["status", "reason"]
         writer.writerow(names)
-        writer.writerows([[row[n] for n in names] for row in self.rows()])
+        writer.writerows([[_cell(row[n]) for n in names] for row in self.rows()])
         write_text(path, buffer.getvalue())
 
     def close(self) -> None:
