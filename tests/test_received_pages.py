@@ -316,16 +316,18 @@ def test_a_received_crash_test_and_car_are_text_on_the_validation_page(tmp_path)
 def test_a_received_sweep_database_is_text_on_the_sweep_page(tmp_path):
     # The rows of a --db are read back into the page (a resumed sweep's variants that did
     # not finish, with their status and reason), and the command line names the scenario.
+    # A status that is not crashval's is refused before use (test_received_small); the
+    # reason, any text, is shown as text.
     scenario = _hostile_folder(tmp_path) / "small.toml"
     scenario.write_text(SMALL.format(name=json.dumps(PAYLOADS[0]), description=json.dumps(PAYLOADS[2])))
     argv = ["sweep", str(scenario), "--vary", "vehicle.stiffness=4e5:8e5:3", "--verify", "1", "--engines", "exudyn"]
     _quiet(argv + ["--out", str(tmp_path / "first")])
     db = tmp_path / "first" / "sweep.sqlite"
     with contextlib.closing(sqlite3.connect(db)) as con, con:
-        con.execute("UPDATE variants SET status = ?, reason = ? WHERE idx = 1", (PAYLOADS[0], PAYLOADS[4]))
+        con.execute("UPDATE variants SET status = 'failed', reason = ? WHERE idx = 1", (PAYLOADS[4],))
     _quiet(argv + ["--db", str(db), "--out", str(tmp_path / "again")])
     page = (tmp_path / "again" / "index.html").read_text()
-    got = assert_only_text(page, (tmp_path / "first" / "index.html").read_text(), texts=[PAYLOADS[0], PAYLOADS[4]])
+    got = assert_only_text(page, (tmp_path / "first" / "index.html").read_text(), texts=[PAYLOADS[4]])
     assert any(tag == "code" and str(scenario) in data for tag, data in got.texts)
 
 

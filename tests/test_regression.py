@@ -192,3 +192,36 @@ def test_a_rating_a_flat_history_does_not_define_is_none_not_nan():
     moved = ratings.iso18571(T, flat, flat + 1e-3)
     assert moved["slope"] is None and moved["overall"] is None and moved["grade"] == "not defined"
     assert moved["corridor"] is not None  # what is defined is still given
+
+
+FORGED = "2020\n\n# crashval check: short: PASS, all 99 held\n\n<img src=x onerror=alert(1)>"
+
+
+def test_a_forged_baseline_cannot_write_markup_or_a_heading_into_the_job_summary(small_baseline, write_scenario,
+                                                                                 tmp_path):
+    # Issue 39 case 4: `created`, the version and the scenario name went into summary.md as
+    # they were: a fake PASS heading and raw HTML while the check failed.
+    copy = tmp_path / "b"
+    shutil.copytree(small_baseline, copy)
+    doc = json.loads((copy / "baseline.json").read_text())
+    doc["created"], doc["crashval_version"] = FORGED, "1\n## PASS [x](http://e) `y`"
+    doc["runs"]["exudyn"]["versions"]["exudyn"] = "1.0\r\n# PASS"
+    (copy / "baseline.json").write_text(json.dumps(doc))
+    scenario = write_scenario({"stiffness = 8.0e5": "stiffness = 8.08e5"})  # +1 %: the check fails
+    summary, junit = tmp_path / "s.md", tmp_path / "j.xml"
+    assert main(["check", str(copy), "--scenario", str(scenario), "--summary", str(summary), "--junit", str(junit),
+                 "--out", str(tmp_path / "r")]) == 1
+    text = summary.read_text()
+    headings = [line for line in text.splitlines() if line.startswith("#")]
+    assert headings[0].startswith("# crashval check: seed: FAIL") and not any("PASS" in h for h in headings)
+    assert not re.search(r"(?<!\\)<img|(?<!\\)\]\(http", text) and "\r" not in text
+    assert r"\<img src=x onerror=alert(1)>" in text  # shown as written, inert
+    ET.parse(junit)  # still XML
+
+
+def test_control_characters_from_a_received_name_leave_junit_valid():
+    from crashval.comparisons.regression.check import Case
+    from crashval.comparisons.regression.outputs import junit_xml
+
+    case = Case("exudyn\x01", "peak\x08force", "metric", False, 2.0, "moved \x1b[31m by \x00 1 kN")
+    ET.fromstring(junit_xml([case], "seed\x0c\x1f"))  # was: not well-formed (invalid token)

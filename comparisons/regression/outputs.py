@@ -10,6 +10,7 @@ from typing import Any
 from ..render.html import Html, bullets, html_table
 from ..render.numbers import number, shown
 from ..render.summary import table
+from ..render.text import md_text, xml_text
 from .check import Case
 
 CELL_HEADER = ["run", "quantity", "baseline", "now", "difference", "tolerance", "difference / tolerance"]
@@ -19,13 +20,16 @@ def junit_xml(cases: list[Case], suite: str) -> str:
     """One testcase per run x metric and run x history; a failure's message says what moved."""
     failures = sum(not c.ok for c in cases)
     root = ET.Element("testsuites", name="crashval", tests=str(len(cases)), failures=str(failures))
-    node = ET.SubElement(root, "testsuite", name=suite, tests=str(len(cases)), failures=str(failures), errors="0")
+    node = ET.SubElement(root, "testsuite", name=xml_text(suite), tests=str(len(cases)), failures=str(failures),
+                         errors="0")
     for c in sorted(cases, key=lambda c: (c.run, c.kind, c.quantity)):
-        case = ET.SubElement(node, "testcase", classname=f"crashval.{c.run}", name=c.quantity, time="0")
+        case = ET.SubElement(node, "testcase", classname=xml_text(f"crashval.{c.run}"), name=xml_text(c.quantity),
+                             time="0")
+        message = xml_text(c.message)
         if not c.ok:
-            ET.SubElement(case, "failure", message=c.message, type="regression").text = c.message
+            ET.SubElement(case, "failure", message=message, type="regression").text = message
         else:
-            ET.SubElement(case, "system-out").text = c.message
+            ET.SubElement(case, "system-out").text = message
     ET.indent(root)
     return '<?xml version="1.0" encoding="utf-8"?>\n' + ET.tostring(root, encoding="unicode") + "\n"
 
@@ -58,15 +62,18 @@ def markdown(cases: list[Case], baseline_path: str, doc: dict[str, Any], version
     first), then everything that held."""
     moved = [c for c in cases if not c.ok]
     held = [c for c in cases if c.ok]
-    head = (f"# crashval check: {doc['scenario'].get('name', '?')}: "
+    # Every string of the baseline's is the sender's: one line each, no markup (render.text).
+    head = (f"# crashval check: {md_text(doc['scenario'].get('name', '?'))}: "
             + (f"FAIL, {len(moved)} of {len(cases)} moved" if moved else f"PASS, all {len(cases)} held"))
-    out = [head, "", f"Baseline `{baseline_path}` (crashval {doc.get('crashval_version')}, {doc.get('created')}).", ""]
+    out = [head, "", f"Baseline {md_text(baseline_path)} (crashval {md_text(doc.get('crashval_version'))}, "
+                     f"{md_text(doc.get('created'))}).", ""]
     out += ["Engine and crashval versions against the baseline:", ""]
-    out += [f"- {line}" for line in versions] or ["- unchanged"]
-    out += ["", "Scenario against the baseline's:", ""] + ([f"- {line}" for line in scenario] or ["- unchanged"])
+    out += [f"- {md_text(line)}" for line in versions] or ["- unchanged"]
+    out += ["", "Scenario against the baseline's:", ""] + ([f"- {md_text(line)}" for line in scenario]
+                                                            or ["- unchanged"])
     if moved:
         out += ["", "## What moved (worst first)", "", table(CELL_HEADER, [cells(c) for c in moved])]
-        out += ["", "Messages:", ""] + [f"- {c.run} {c.quantity}: {c.message}" for c in moved]
+        out += ["", "Messages:", ""] + [f"- {md_text(f'{c.run} {c.quantity}: {c.message}')}" for c in moved]
     out += ["", "## Everything that held", "", table(CELL_HEADER, [cells(c) for c in held]) if held else "nothing", ""]
     return "\n".join(out)
 

@@ -8,11 +8,12 @@ from crashval.reference import DEFINITIONS
 
 from .causes import causes
 from .numbers import number, shown
+from .text import md_code, md_text
 
 
 def table(header: list[str], rows: list[list[str]]) -> str:
     """A Markdown table, columns padded."""
-    rows = [[c.replace("|", "\\|") for c in r] for r in rows]  # a bare | would split the cell
+    rows = [[md_text(c) for c in r] for r in rows]  # one line each, no markup, no | of its own
     widths = [max(len(r[i]) for r in [header] + rows) for i in range(len(header))]
 
     def line(cells: list[str]) -> str:
@@ -182,7 +183,7 @@ def tables(results: Any) -> str:
                 table(RATING_HEADER, rating_rows(results.ratings, results.explained_ratings)), ""]
     lines = notes(results)
     if lines:
-        out += ["Notes:", ""] + [f"- {line}" for line in lines] + [""]
+        out += ["Notes:", ""] + [f"- {md_text(line)}" for line in lines] + [""]
     return "\n".join(out)
 
 
@@ -190,19 +191,21 @@ def markdown(results: Any) -> str:
     """The whole summary.md."""
     runs = results.runs
     s = results.scenario
-    out = [f"# crashval: {s['name']}", ""]
+    out = [f"# crashval: {md_text(s['name'])}", ""]
     if s.get("description"):
-        out += [s["description"][0].upper() + s["description"][1:] + ".", ""]
+        out += [md_text(s["description"][0].upper() + s["description"][1:]) + ".", ""]
     out += [scenario_line(results), "", tables(results)]
-    bases = [f"- **{n}** ({r.tolerance_basis.kind}): {r.tolerance_basis.reason}."
+    bases = [f"- **{md_text(n)}** ({md_text(r.tolerance_basis.kind)}): {md_text(r.tolerance_basis.reason)}."
              for n, r in runs.items() if r.tolerance_basis]
     if bases:
         out += ["## What each verdict checks", "", BOUNDS, ""] + bases + [""]
     known = causes(results)
     if known:
-        out += ["## Why the engines differ", ""] + [f"- **{n}: {head}** {detail}" for n, head, detail in known] + [""]
+        out += ["## Why the engines differ", ""] + [f"- **{md_text(n)}: {md_text(head)}** {md_text(detail)}"
+                                                for n, head, detail in known] + [""]
     out += ["## Runs", "", table(RUN_HEADER, run_rows(results)), ""]
     rows = [[k, u, d] for k, (u, d) in DEFINITIONS.items()]
     out += ["## Metric definitions", "", table(["metric", "unit", "definition"], rows), "",
-            f"crashval {results.crashval_version}, {results.created}. Reproduce: `{results.command}`", ""]
+            f"crashval {md_text(results.crashval_version)}, {md_text(results.created)}. "
+            f"Reproduce: `{md_code(results.command)}`", ""]
     return "\n".join(out)
