@@ -11,7 +11,7 @@ from pathlib import Path
 
 from crashval.reference import ModelError, reading
 
-from .manifest import MANIFEST, foreign
+from .manifest import MANIFEST, foreign, unhashed
 
 __all__ = ["MANIFEST", "REPORTS", "check_out", "default_out", "output_file", "output_folder", "safe_name"]
 
@@ -115,8 +115,10 @@ def check_out(out: Path, force: bool = False, option: str = "--out", entries: di
     `force`; else that file (None if there is none). `entries`: as manifest.foreign."""
     theirs = foreign(out, entries)
     if theirs and not force:
-        raise ModelError(option, f"{out} holds files crashval did not write ({theirs}, ...); give a new or empty "
-                         "folder, or --force to replace only crashval's own files there")
+        why = (" (its manifest records no hashes, so none of its files counts as crashval's)" if unhashed(out)
+               else "")
+        raise ModelError(option, f"{out} holds files crashval did not write ({theirs}, ...){why}; give a new or "
+                         "empty folder, or --force to replace only crashval's own files there")
     return theirs
 
 

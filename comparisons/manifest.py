@@ -11,8 +11,9 @@ entry counts only when it holds up:
 - its content is the one crashval wrote: the SHA-256 the manifest records (`sha256`) for
   the file; for an owner whose file changes after it is written (the sweep's SQLite
   database, KINDS), the magic bytes of that kind of file (or no byte yet) and no other name
-  (hard link) for it, since crashval writes into it; for an entry of a manifest written
-  before crashval recorded hashes, a file not changed since the manifest was;
+  (hard link) for it, since crashval writes into it. A manifest without hashes claims
+  nothing: a file's mtime is the sender's to set (a tar or zip restores any), and a user's
+  older file moved in would be claimed with it (`unhashed` says so, for the message);
 - the files SQLite keeps beside such a database (its -wal, -shm and -journal, COMPANIONS)
   are the database's when it holds up, checked the same way by their own magic bytes.
 
@@ -83,29 +84,27 @@ def _regular(path: Path) -> os.stat_result | None:
     return found if stat.S_ISREG(found.st_mode) else None
 
 
-def _raw(out: Path) -> tuple[dict, dict | None, int]:
-    """(files, sha256 or None when the manifest records none, its mtime in ns)."""
+def _raw(out: Path) -> tuple[dict, dict | None]:
+    """(files, sha256 or None when the manifest records none)."""
     path = Path(out) / MANIFEST
     found = _regular(path)
     try:
         if found is None or found.st_size > MAX_MANIFEST_BYTES:
-            return {}, {}, 0
+            return {}, {}
         doc = json.loads(path.read_bytes())
         files, hashes = doc["files"], doc.get("sha256")
         if isinstance(files, dict) and (hashes is None or isinstance(hashes, dict)):
-            return files, hashes, found.st_mtime_ns
+            return files, hashes
     except (OSError, ValueError, KeyError, TypeError, AttributeError, RecursionError):
         pass
-    return {}, {}, 0
+    return {}, {}
 
 
-def _holds(path: Path, owner: str, recorded: object, hashes: dict | None, written_ns: int) -> bool:
+def _holds(path: Path, owner: str, recorded: object, hashes: dict | None) -> bool:
     try:
         if owner in KINDS:
             return _starts(path, (KINDS[owner],))
-        if hashes is None:  # a manifest from before the hashes: the file as it was then
-            return os.lstat(path).st_mtime_ns <= written_ns
-        return isinstance(recorded, str) and digest(path) == recorded
+        return hashes is not None and isinstance(recorded, str) and digest(path) == recorded
     except OSError:
         return False
 
@@ -134,17 +133,23 @@ def _companions(out: Path, entries: dict[str, tuple[str, str | None]]) -> dict[s
 
 def verified(out: Path) -> dict[str, tuple[str, str | None]]:
     """The manifest's entries that hold up (the module's rules), and the COMPANIONS of its
-    databases: {name: (owner, sha256, or None for a KINDS owner and its companions and for a
-    manifest from before the hashes)}. A missing or unreadable manifest holds none."""
-    files, hashes, written_ns = _raw(out)
+    databases: {name: (owner, sha256, or None for a KINDS owner and its companions)}. A
+    missing or unreadable manifest, or one without hashes, holds none."""
+    files, hashes = _raw(out)
     entries: dict[str, tuple[str, str | None]] = {}
     for name, owner in files.items():
         path = entry_path(Path(out), name)
-        if path is not None and isinstance(owner, str) and _holds(path, owner, (hashes or {}).get(name), hashes,
-                                                                  written_ns):
-            recorded = None if owner in KINDS else hashes[name] if hashes is not None else digest(path)
+        if path is not None and isinstance(owner, str) and _holds(path, owner, (hashes or {}).get(name), hashes):
+            recorded = None if owner in KINDS else hashes[name]
             entries[name] = (owner, recorded)
     return {**entries, **_companions(Path(out), entries)}
+
+
+def unhashed(out: Path) -> bool:
+    """Whether `out`'s manifest names files but records no hashes (crashval before it did,
+    or anyone): none of them counts as crashval's."""
+    files, hashes = _raw(out)
+    return bool(files) and hashes is None
 
 
 def manifest(out: Path) -> dict[str, str]:

@@ -243,7 +243,8 @@ CLAIMS = st.dictionaries(NAMES, st.sampled_from(["report", "run", "sweep-db", "b
 HASHES = st.one_of(st.none(), st.sampled_from(["0" * 64, "", "right"]), st.integers(), st.lists(st.integers()))
 
 
-@given(claims=CLAIMS, hashes=st.dictionaries(NAMES, HASHES, max_size=6), force=st.booleans(), whole=st.booleans())
+@given(claims=CLAIMS, hashes=st.one_of(st.none(), st.dictionaries(NAMES, HASHES, max_size=6)), force=st.booleans(),
+       whole=st.booleans())
 def test_no_manifest_makes_publish_touch_a_file_crashval_did_not_write(tmp_path_factory, claims, hashes, force,
                                                                        whole):
     root = tmp_path_factory.mktemp("m")
@@ -255,9 +256,13 @@ def test_no_manifest_makes_publish_touch_a_file_crashval_did_not_write(tmp_path_
     (out / "notes.txt").write_text("notes\n")
     (out / "linked").symlink_to(outside)
     (out / "index.html").write_text("a user's page\n")  # no hash of crashval's: the user's
-    sha = {k: (digest(out / "notes.txt") if v == "right" else v) for k, v in hashes.items() if v is not None}
-    doc = {"files": claims, "sha256": sha}
+    # hashes None: a manifest without any (crashval's before it recorded them, or a forgery),
+    # dated after every file: it claims nothing (it once claimed every older file).
+    sha = None if hashes is None else {k: (digest(out / "notes.txt") if v == "right" else v)
+                                       for k, v in hashes.items() if v is not None}
+    doc = {"files": claims} if sha is None else {"files": claims, "sha256": sha}
     (out / MANIFEST).write_text(json.dumps(doc))
+    os.utime(out / MANIFEST, (4070908800, 4070908800))  # 2099-01-01
     theirs = [root / "victim.txt", outside / "v.txt", out / "linked"]
     before = _snapshot(*theirs)
     notes = (out / "notes.txt").read_bytes()
@@ -268,9 +273,33 @@ def test_no_manifest_makes_publish_touch_a_file_crashval_did_not_write(tmp_path_
         assert type(exc).__name__ == "ModelError", exc
     assert (out / "index.html").read_text() == "a user's page\n"  # no claim holds it: never replaced
     assert _snapshot(*theirs) == before
-    if "notes.txt" not in claims or claims["notes.txt"] in ("sweep-db", "") or sha.get("notes.txt") != digest(
+    if "notes.txt" not in claims or claims["notes.txt"] in ("sweep-db", "") or (sha or {}).get("notes.txt") != digest(
             out / "notes.txt"):
         assert (out / "notes.txt").read_bytes() == notes  # unless the manifest truly holds it, it stays
+
+
+@pytest.mark.parametrize("second", [["report", "{o}"], ["run", "{s}", "--engines", "reference", "--out", "{o}",
+                                                           "--force"]], ids=["report", "run --force"])
+def test_a_manifest_without_hashes_dated_2099_claims_none_of_the_users_files(tmp_path, capsys, second):
+    # Issue 39 case 6: the legacy rule (no sha256, a file not newer than the manifest) let
+    # a received manifest claim the user's notes.txt, and `crashval report` deleted it.
+    scenario = tmp_path / "small.toml"
+    scenario.write_text(SMALL_TEXT)
+    out = tmp_path / "r"
+    assert main(["run", str(scenario), "--engines", "reference", "--out", str(out)]) == 0
+    (out / "notes.txt").write_text("my notes\n")
+    os.utime(out / "notes.txt", (946684800, 946684800))  # 2000: older than anything
+    doc = json.loads((out / MANIFEST).read_text())
+    doc["files"]["notes.txt"] = "report"
+    del doc["sha256"]
+    (out / MANIFEST).write_text(json.dumps(doc))
+    os.utime(out / MANIFEST, (4070908800, 4070908800))  # 2099-01-01
+    capsys.readouterr()
+    assert main(["run", str(scenario), "--engines", "reference", "--out", str(out)]) == 2  # no --force
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "its manifest records no hashes, so none of its files counts as crashval's" in err
+    main([a.format(o=out, s=scenario) for a in second])
+    assert (out / "notes.txt").read_text() == "my notes\n"
 
 
 def test_manifest_entries_that_hold_up(tmp_path):
