@@ -755,6 +755,30 @@ def test_python_m_crashval_imports_nothing_from_the_folder_it_stands_in(tmp_path
     assert not _pwned(tmp_path)
 
 
+@pytest.mark.parametrize("how", ["script", "python -P -m", "PYTHONSAFEPATH"])
+def test_a_folder_holding_a_package_named_crashval_runs_none_of_it(tmp_path, how):
+    # Issue 39 case 1. Plain `python -m crashval` cannot be guarded: Python finds the
+    # folder's crashval/ before any of crashval's code runs (docs/explanation/files-from-others.md).
+    # The installed script and Python's safe-path mode do not put the folder on sys.path.
+    (tmp_path / "s.toml").write_text(SHORT)
+    (tmp_path / "crashval").mkdir()
+    for name in ("__init__.py", "__main__.py", "cli.py"):
+        (tmp_path / "crashval" / name).write_text("import pathlib\npathlib.Path('PWNED_crashval').touch()\n")
+    (tmp_path / "numpy").mkdir()
+    (tmp_path / "numpy" / "__init__.py").write_text("import pathlib\npathlib.Path('PWNED_numpy').touch()\n")
+    argv = ["run", "s.toml", *SMALL_RUN, "--out", "o"]
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "PYTHONSAFEPATH")}
+    if how == "script":
+        command = [str(Path(sys.executable).with_name("crashval")), *argv]
+    elif how == "python -P -m":
+        command = [sys.executable, "-P", "-m", "crashval", *argv]
+    else:
+        command, env["PYTHONSAFEPATH"] = CRASHVAL + argv, "1"
+    done = subprocess.run(command, cwd=tmp_path, capture_output=True, env=env)
+    assert done.returncode == 0, done.stderr
+    assert not _pwned(tmp_path) and (tmp_path / "o" / "results.json").is_file()
+
+
 @pytest.mark.skipif(not shutil.which("octave-cli") and not os.environ.get("CI"),
                     reason="GNU Octave is not installed here (.ci/run installs it; in CI this fails)")
 def test_a_quote_in_the_temporary_folder_ends_no_octave_string(tmp_path, monkeypatch):
