@@ -192,6 +192,27 @@ def test_default_steps_sit_in_the_asymptotic_range(tmp_path, capsys):
             for key in ("displacement_max", "displacement_rms"):
                 got = entry["histories"][key]["order"]
                 assert got == pytest.approx(nominal, abs=0.1), (name, key, got)
+                assert entry["histories"][key]["asymptotic"] is True, (name, key, entry["histories"][key])
+
+
+def test_an_order_outside_the_asymptotic_range_is_flagged_with_finer_steps():
+    # Issue 39 case 15: `converge --preset seed` printed RK4's -0.657 on the peak force
+    # without a word. Errors of the seed's reference peak force (measured, finest first):
+    # pairs 0.845, 0.367, -0.263; a clean C h^2; a flat error (MuJoCo's wall force).
+    from crashval.comparisons.studies import ConvergenceResult, convergence
+
+    steps = [4e-5, 8e-5, 1.6e-4, 3.2e-4]
+    seed = convergence.observed_order(steps, [9.490e-5, 1.7047e-4, 2.1983e-4, 1.8310e-4])
+    clean = convergence.observed_order(steps, [3 * h**2 for h in steps])
+    flat = convergence.observed_order(steps, [5.84e-5 * (1 + 1e-3 * i) for i in range(4)])
+    assert seed["asymptotic"] is False and seed["pair_orders"][1] == pytest.approx(0.367, abs=1e-3)
+    assert clean["asymptotic"] is True and clean["pair_orders"] == pytest.approx([2, 2, 2])
+    assert flat["asymptotic"] is False  # an error that does not fall is no convergence
+    entry = {"histories": {"wall_force_max": clean}, "metrics": {"peak_contact_force_kN": {**seed, "gci": {}}}}
+    doc = {"steps": steps, "runs": {"reference": entry}, "contact_free": {"runs": {}}}
+    text = ConvergenceResult(doc, None, None, 0.0).order_table()
+    assert "| 0.845 (!) " in text and "| 2 " in text
+    assert "reference peak force 0.845, next 0.367" in text and "--steps 1e-05,2e-05,4e-05,8e-05" in text
 
 
 def test_converge_command_writes_the_study(tmp_path, capsys):

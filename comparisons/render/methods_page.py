@@ -15,7 +15,7 @@ from crashval import engines
 from crashval.reference import Model, Trajectory, energies
 
 from .. import forked
-from ..studies import restitution
+from ..studies import convergence, restitution
 from . import contact_laws, work_precision
 from .figures import DPI, fixed_layout, keep, legend_below, plain, plt
 from .html import Html, bullets, figure_html, html_table, page
@@ -33,6 +33,11 @@ def nominal_order(run_name: str) -> str:
 
 def _fmt(x: float | None, digits: int = 3) -> str:
     return number(x, digits, "-")
+
+
+def _order(entry: dict) -> str:
+    """An observed order, marked (!) where it is not in the asymptotic range."""
+    return _fmt(entry.get("order")) + (" (!)" if entry.get("asymptotic") is False else "")
 
 
 MARKERS = "osv^DPX*<>hdp8"
@@ -163,10 +168,10 @@ def build(model: Model, seed: dict[str, Any], smooth: dict[str, Any], stability:
     rows = []
     for name, entry in seed.items():
         free = smooth.get(name, {}).get("histories", {}).get("displacement_max", {})
-        rows.append([Html("<code>{}</code>").format(name), nominal_order(name), _fmt(free.get("order")),
-                     _fmt(entry["histories"]["displacement_max"]["order"]),
-                     _fmt(entry["histories"]["wall_force_max"]["order"]),
-                     _fmt(entry["metrics"]["peak_contact_force_kN"]["order"]),
+        rows.append([Html("<code>{}</code>").format(name), nominal_order(name), _order(free),
+                     _order(entry["histories"]["displacement_max"]),
+                     _order(entry["histories"]["wall_force_max"]),
+                     _order(entry["metrics"]["peak_contact_force_kN"]),
                      _fmt(entry["histories"]["wall_force_max"]["errors"][first]),
                      _fmt(entry["wall_time_s"][first])])
     order_table = _table(["run", "nominal order", "order, contact-free (displacement)",
@@ -258,8 +263,12 @@ def build(model: Model, seed: dict[str, Any], smooth: dict[str, Any], stability:
                  controlled.values()))) if controlled else ""))
     sections = [
         ("order", "Observed order", Html("<p>Steps: {} s (scenario); {} s (contact-free). The order is from the two "
-                                         "finest steps.</p>").format(", ".join(f"{h:g}" for h in steps),
-                                                                     ", ".join(f"{h:g}" for h in smooth_steps))
+                                         "finest steps; (!): not in the asymptotic range, the next coarser pair "
+                                         "giving an order more than {} away, or the error not falling. Finer steps "
+                                         "({} s) may reach it, unless a floor holds the error (rounding, an engine's "
+                                         "own contact model, the grid's sampling of a peak).</p>").format(
+            ", ".join(f"{h:g}" for h in steps), ", ".join(f"{h:g}" for h in smooth_steps),
+            f"{convergence.ASYMPTOTIC:g}", ", ".join(f"{h:g}" for h in convergence.finer_steps(steps)))
          + order_table + floor_html
          + figure_html(folder / "methods_convergence.png", f"Errors against {against}, log-log, with slopes 1, 2, 4.")),
         ("gci", "Grid Convergence Index of the peak wall force",

@@ -98,14 +98,30 @@ class ConvergenceResult:
 
         from ..render import methods_page  # matplotlib on use
 
-        def f(x: float | None) -> str:
-            return number(x, 3, "-")
+        flagged = []
+
+        def f(x: dict, what: str, name: str) -> str:
+            """An order, marked (!) where it is not in the asymptotic range (convergence.observed_order)."""
+            if x.get("asymptotic") is False:
+                flagged.append(f"{name} {what} {number(x['order'], 3)}, next {number(x['pair_orders'][1], 3)}")
+                return number(x["order"], 3, "-") + " (!)"
+            return number(x.get("order"), 3, "-")
         rows = [[name, methods_page.nominal_order(name),
-                 f(smooth.get(name, {}).get("histories", {}).get("displacement_max", {}).get("order")),
-                 f(e["histories"]["wall_force_max"]["order"]), f(e["metrics"]["peak_contact_force_kN"]["order"]),
-                 f(e["metrics"]["peak_contact_force_kN"]["gci"].get("gci_fine21"))] for name, e in self.runs.items()]
-        return table(["run", "nominal", "order contact-free", "order wall force", "order peak force",
+                 f(smooth.get(name, {}).get("histories", {}).get("displacement_max", {}), "contact-free", name),
+                 f(e["histories"]["wall_force_max"], "wall force", name),
+                 f(e["metrics"]["peak_contact_force_kN"], "peak force", name),
+                 number(e["metrics"]["peak_contact_force_kN"]["gci"].get("gci_fine21"), 3, "-")]
+                for name, e in self.runs.items()]
+        text = table(["run", "nominal", "order contact-free", "order wall force", "order peak force",
                       "GCI_fine peak force"], rows)
+        if flagged:
+            steps = ",".join(f"{h:g}" for h in convergence.finer_steps(self.document["steps"]))
+            text += (f"\n\n(!) not in the asymptotic range: the next coarser pair of steps gives an order more "
+                     f"than {convergence.ASYMPTOTIC:g} away, or the error does not fall (order <= "
+                     f"{convergence.ASYMPTOTIC:g}): {'; '.join(flagged)}. Finer "
+                     f"steps may reach it (crashval converge --steps {steps}), unless the error sits at a floor "
+                     "that no step removes: rounding, an engine's own contact model, the grid's sampling of a peak.")
+        return text
 
 
 def check_steps(model: Model, steps: list[float] | str | None) -> list[float]:

@@ -82,16 +82,34 @@ def history_errors(model: Model, traj: Trajectory, exact: Trajectory) -> dict[st
             "displacement_max": displacement["max_error"], "displacement_rms": displacement["rms_error"]}
 
 
-def observed_order(steps: list[float], errors: list[float]) -> dict[str, float | None]:
-    """Order from the two finest steps, and the least-squares slope over all; None where an
-    error is zero or not finite (no order to see)."""
+# An observed order is in the asymptotic range when the next coarser pair of steps gives the
+# same one within this (the leading error term dominates both: Roache, Verification and
+# Validation in Computational Science and Engineering, 1998, ch. 5); the verdict's Richardson
+# check asks the same of the reference (comparisons.verify.verdict.ASYMPTOTIC).
+ASYMPTOTIC = 0.25
+
+
+def observed_order(steps: list[float], errors: list[float]) -> dict[str, Any]:
+    """Order from the two finest steps, the least-squares slope over all, each consecutive
+    pair's order (finest first), and whether the finest is asymptotic: the next pair's within
+    ASYMPTOTIC, and the error falling (order > ASYMPTOTIC: a flat error is no convergence).
+    None where an error is zero or not finite (no order to see)."""
     e, h = np.asarray(errors, dtype=float), np.asarray(steps, dtype=float)
     good = np.isfinite(e) & (e > 0)
-    finest = None
-    if good[0] and good[1]:
-        finest = float(np.log(e[1] / e[0]) / np.log(h[1] / h[0]))
+    pairs = [float(np.log(e[i + 1] / e[i]) / np.log(h[i + 1] / h[i])) if good[i] and good[i + 1] else None
+             for i in range(len(e) - 1)]
+    finest = pairs[0] if pairs else None
     fit = float(np.polyfit(np.log(h[good]), np.log(e[good]), 1)[0]) if good.sum() >= 2 else None
-    return {"order": finest, "order_fit": fit}
+    asymptotic = (None if finest is None or len(pairs) < 2 or pairs[1] is None
+                  else bool(finest > ASYMPTOTIC and abs(finest - pairs[1]) <= ASYMPTOTIC))
+    return {"order": finest, "order_fit": fit, "pair_orders": pairs, "asymptotic": asymptotic}
+
+
+def finer_steps(steps: list[float], factor: int = 4) -> list[float]:
+    """The study's steps `factor` times finer (finest first): where an order that was not
+    asymptotic may become so, unless an error floor (rounding, a model difference, the
+    grid's sampling of a peak) holds it; the study says which it cannot tell."""
+    return [h / factor for h in steps]
 
 
 def error_floor(steps: list[float], errors: list[float | None]) -> float | None:
