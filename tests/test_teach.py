@@ -70,6 +70,25 @@ def test_bad_controls_are_one_line_naming_the_field(server, query, field):
     assert "allowed" in answer["message"] and "\n" not in answer["message"]
 
 
+def test_a_request_is_capped_by_its_work_not_held_for_it():
+    # Issue 39 case 9: the page's smallest step on a 2.4 s scenario took 28.6 s and 5.5 GB
+    # holding the page's lock. The cap is the run's sampled values: refused at once, with the
+    # steps this scenario allows; the seed keeps the slider's whole range.
+    from crashval.comparisons.teach import lesson
+    from crashval.reference import ModelError
+
+    seed = model("seed")
+    assert lesson.parse({"step": "1e-7"}, seed).step == 1e-7  # 1.5e6 steps x 47 values: 7.05e7
+    long = dataclasses.replace(seed, duration=2.4)
+    started = time.perf_counter()
+    with pytest.raises(ModelError) as refused:
+        lesson.parse({"step": "1e-7"}, long)
+    assert time.perf_counter() - started < 1.0
+    text = str(refused.value)
+    assert refused.value.field == "step" and "allowed 1.41e-06 to 0.1 s on this scenario" in text, text
+    assert lesson.parse({"step": "1.41e-6"}, long).step == 1.41e-6
+
+
 def test_only_the_page_its_api_and_bokehjs_are_served(server):
     with urllib.request.urlopen(server.url + "static/js/bokeh.min.js") as r:
         assert r.status == 200 and len(r.read()) > 100_000

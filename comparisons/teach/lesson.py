@@ -46,6 +46,10 @@ from .truth import Truth, truth
 
 STEP_RANGE = (1e-7, 1e-1)  # s: the slider's ends (a run over 0.15 s at 1e-7 s is 1.5e6 steps)
 ENGINE_STEPS = 150_000  # an engine's run at most (PyBullet: 9 s); the reference's take milliseconds
+# Any run's samples at most: steps x (t, x, v, a of each mass, the wall force) float64 values,
+# 640 MB. The seed at the slider's 1e-7 s holds 7.05e7 (1.5e6 steps x 47); a 2.4 s scenario
+# there took 28.6 s and 5.5 GB, holding the page's lock.
+MAX_VALUES = 8e7
 FACTOR_RANGE = (0.01, 100.0)  # on the scenario's stiffness and damping
 SPEED_RANGE = (0.5, 40.0)  # m/s
 EXPONENT = 1.5  # the non-linear laws' n on the page (Hertz's)
@@ -119,6 +123,11 @@ def parse(query: dict[str, str], model: Model) -> Controls:
     if law not in LAWS:
         raise ModelError("law", f"{law!r}: allowed {', '.join(LAWS)}")
     step = _number(query, "step", *STEP_RANGE, model.step)
+    per_step = 3 * model.n + 2
+    if model.duration / step * per_step > MAX_VALUES:
+        raise ModelError("step", f"{step:g} s is {model.duration / step:.3g} steps of {model.n} masses: allowed "
+                         f"{max(STEP_RANGE[0], model.duration * per_step / MAX_VALUES):.3g} to {STEP_RANGE[1]:g} s "
+                         f"on this scenario (at most {MAX_VALUES:.0e} sampled values a run)")
     if engine != "reference" and model.duration / step > ENGINE_STEPS:
         raise ModelError("step", f"{step:g} s is {model.duration / step:.0f} steps for {engine}: allowed "
                          f"{model.duration / ENGINE_STEPS:.3g} to {STEP_RANGE[1]:g} s with an engine "
