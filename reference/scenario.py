@@ -46,7 +46,6 @@ Unknown keys and wrong types are errors (`ModelError`, whose message names the f
 from __future__ import annotations
 
 import errno
-import json
 import sys
 from importlib import resources
 from pathlib import Path
@@ -331,6 +330,30 @@ def _stackup_table(model: Model) -> dict[str, Any]:
     return {"stackup": table} if table else {}
 
 
+# TOML's basic string (toml.io/en/v1.0.0#string): a quotation mark, a backslash and every
+# control character but tab must be escaped (DEL too); the rest is written as it is, in UTF-8.
+# json.dumps was not that: it wrote an emoji as a surrogate pair (\ud83d\ude97), which TOML
+# refuses, so calibrate and fit wrote files they could not read back.
+_TOML_ESCAPES = {'"': '\\"', "\\": "\\\\", "\b": "\\b", "\t": "\\t", "\n": "\\n", "\f": "\\f", "\r": "\\r"}
+
+
+def toml_string(text: str) -> str:
+    """`text` as a TOML basic string, quotes included; a lone surrogate (not a character,
+    so not in any file) becomes U+FFFD."""
+    out = []
+    for ch in text:
+        code = ord(ch)
+        if ch in _TOML_ESCAPES:
+            out.append(_TOML_ESCAPES[ch])
+        elif code < 0x20 or code == 0x7F:
+            out.append(f"\\u{code:04X}")
+        elif 0xD800 <= code <= 0xDFFF:
+            out.append("\ufffd")
+        else:
+            out.append(ch)
+    return '"' + "".join(out) + '"'
+
+
 def to_toml(model: Model) -> str:
     """The scenario file of a Model: `load_text(to_toml(m))` gives m back (floats by repr)."""
     table = to_dict(model)
@@ -344,8 +367,9 @@ def to_toml(model: Model) -> str:
             table["vehicle"][key] = values[0]
     if model.description:
         table["description"] = model.description
-    value = lambda v: json.dumps(v) if isinstance(v, str) or (isinstance(v, list) and v and isinstance(v[0], str)) \
-        else str(v) if isinstance(v, int) else (  # noqa: E731
+    value = lambda v: toml_string(v) if isinstance(v, str) else (  # noqa: E731
+        "[" + ", ".join(map(toml_string, v)) + "]") if isinstance(v, list) and v and isinstance(v[0], str) \
+        else str(v) if isinstance(v, int) else (
         "[" + ", ".join(repr(float(x)) for x in v) + "]" if isinstance(v, list) else repr(float(v)))
     pairs = lambda pts: "[" + ", ".join(f"[{d!r}, {f!r}]" for d, f in pts) + "]"  # noqa: E731
     lines = [f"{k} = {value(v)}" for k, v in table.items() if not isinstance(v, dict)]

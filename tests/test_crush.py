@@ -5,6 +5,8 @@ import dataclasses
 import numpy as np
 import pytest
 from conftest import model
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from crashval import reference
 from crashval.cli import main
@@ -145,3 +147,26 @@ def test_kamal_like_gives_the_figures_its_file_states():
               "olc_rear_g": 25.9, "coefficient_of_restitution": 0.19, "max_front_penetration_mm": 49}
     for key, value in stated.items():
         assert got[key] == pytest.approx(value, rel=0.03 if key == "coefficient_of_restitution" else 0.01), key
+
+
+@settings(max_examples=200, deadline=None)
+@given(name=st.text(min_size=1, max_size=40), description=st.text(max_size=40))
+def test_any_name_and_description_round_trip_through_toml(name, description):
+    # Issue 39 case 13: json.dumps wrote an emoji as a surrogate pair that TOML refuses, so
+    # calibrate and fit wrote scenario files they could not read back.
+    from crashval.reference.scenario import to_toml
+
+    m = dataclasses.replace(reference.load_preset("seed-plastic"), name=name, description=description)
+    try:
+        back = reference.load_text(to_toml(m))
+    except reference.ModelError as exc:  # a name the model itself refuses (not a writer's fault)
+        assert exc.field in ("name", "description"), exc
+        return
+    assert back == m
+
+
+def test_an_emoji_and_a_control_character_in_a_name_round_trip():
+    from crashval.reference.scenario import to_toml
+
+    m = dataclasses.replace(reference.load_preset("seed"), name="car 🚗 \"x\" \\ é", description="a\tb\x7f")
+    assert reference.load_text(to_toml(m)) == m
