@@ -15,12 +15,13 @@ import re
 # separators: each would end the line or the cell the text was put in.
 _BREAKS = re.compile("[\x00-\x1f\x7f-\x9f\u2028\u2029]+")
 # CommonMark's inline syntax, escaped with a backslash (any ASCII punctuation may be): a
-# backslash escape, code, emphasis, links and images ([ ] suffice, ! and ( ) then do
-# nothing), strikethrough, a table's cell separator; < only where it opens a tag or an
-# autolink (a letter, / ! ?); _ only where it can open or close emphasis, at a word's edge
+# backslash escape, code, emphasis, strikethrough, a table's cell separator; a link or an
+# image only where its ] meets ( (a reference link needs a definition, which no line of ours
+# is); < only where it opens a tag or an autolink (a letter, / ! ?); _ only at a word's edge
 # (CommonMark: intraword _ is literal). Received strings are put mid-line, so line-start
-# syntax (# - + > 1.) is inert. The terminal prints the same text: escape no more than this.
-_INLINE = re.compile(r"([\\`*\[\]~|]|<(?=[A-Za-z/!?])|(?<![A-Za-z0-9])_|_(?![A-Za-z0-9]))")
+# syntax (# - + > 1.) is inert. The terminal prints the same text (pip install
+# 'crashval[drake]' must read as itself): escape no more than this.
+_INLINE = re.compile(r"([\\`*~|]|\](?=\()|<(?=[A-Za-z/!?])|(?<![A-Za-z0-9])_|_(?![A-Za-z0-9]))")
 # XML 1.0's Char production excludes these (and lone surrogates).
 _NOT_XML = re.compile("[\x00-\x08\x0b\x0c\x0e-\x1f\ufffe\uffff\ud800-\udfff]")
 
