@@ -48,11 +48,38 @@ class _Printable(io.TextIOBase):
         return self._stream.fileno()
 
     def isatty(self) -> bool:
-        return self._stream.isatty()
+        try:
+            return self._stream.isatty()
+        except ValueError:  # closed: a library that kept this stream (colorama, at exit) asks after the command
+            return False
+
+    @property
+    def closed(self) -> bool:
+        return self._stream.closed
 
     @property
     def encoding(self):
         return getattr(self._stream, "encoding", "utf-8")
+
+
+def _standard_fds() -> None:
+    """Open os.devnull on each of fds 0, 1 and 2 that the process was started without
+    (`crashval run >&-`). Left closed, the next file opened takes the number: a fork's pipe
+    or a results file would receive what an engine's C code prints to "stdout"."""
+    for fd in (0, 1, 2):
+        try:
+            os.fstat(fd)
+        except OSError:
+            null = os.open(os.devnull, os.O_RDWR)
+            if null != fd:
+                os.dup2(null, fd)
+                os.close(null)
+
+
+def _text(stream, fd: int):
+    # Python sets sys.stdout (sys.stderr) to None when its fd was closed at start: what the
+    # command prints there is dropped, as a closed stream would.
+    return stream if stream is not None else open(fd, "w", closefd=False)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -60,8 +87,9 @@ def main(argv: list[str] | None = None) -> int:
     a Ctrl-C from the first import on is "crashval: interrupted" and 130."""
     last = argv is None  # the process's own command (not a call from Python): nothing follows it
     argv = sys.argv[1:] if argv is None else list(argv)
+    _standard_fds()
     streams = sys.stdout, sys.stderr
-    sys.stdout, sys.stderr = _Printable(sys.stdout), _Printable(sys.stderr)
+    sys.stdout, sys.stderr = _Printable(_text(sys.stdout, 1)), _Printable(_text(sys.stderr, 2))
     try:
         from crashval.comparisons import interrupts  # the standard library alone
 

@@ -71,6 +71,7 @@ from .base import (
     said,
 )
 from .grid import on_grid
+from .quiet import quiet
 
 EXTRA = "pip install 'crashval[drake]'"
 DEFAULT_ACCURACY = 1e-6
@@ -284,7 +285,8 @@ def build(model: Model, config: DrakeSettings, applied: bool = True) -> _System:
         builder.Connect(plant.get_state_output_port(), forcing.get_input_port(0))
         builder.Connect(forcing.get_output_port(0), plant.get_applied_generalized_force_input_port())
     diagram = builder.Build()
-    root = diagram.CreateDefaultContext()
+    with quiet():  # with the half-space wall, Drake warns that deformable bodies (there are none) cannot touch it
+        root = diagram.CreateDefaultContext()
     context = plant.GetMyMutableContextFromRoot(root)
     x0, v0 = initial_state(model)
     for joint, x, v in zip(joints, x0, v0):

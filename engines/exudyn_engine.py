@@ -56,6 +56,7 @@ from .base import (
     said,
 )
 from .grid import on_grid
+from .quiet import quiet
 
 # Exudyn solver names accepted as variants (lower case) -> exudyn.DynamicSolverType name.
 SOLVERS = {s.lower(): s for s in ("VelocityVerlet", "ExplicitEuler", "ExplicitMidpoint", "RK33", "RK44",
@@ -253,18 +254,24 @@ def run(model: Model, config: ExudynSettings) -> Trajectory:
 
     steps = model.n_steps
     s, solver_type = simulation_settings(model, config)
-    # Exudyn prints its warnings on stdout; keep them off the caller's output, and with the run.
+    # Exudyn prints through Python's sys.stdout ("WARNING: VelocityVerlet: still under
+    # development", every run): kept off the caller's output, and said only with a run that fails.
     printed = io.StringIO()
     solver = exu.MainSolverExplicit() if config.rtol is not None else None  # its counts are the run's
-    with contextlib.redirect_stdout(printed):
-        if solver is None:
-            finished = mbs.SolveDynamic(s, solverType=solver_type)
-        else:
-            s.timeIntegration.solverType = solver_type
-            finished = solver.SolveSystem(mbs, s)
-    sys.stderr.write(printed.getvalue())
+    try:
+        with quiet(), contextlib.redirect_stdout(printed):
+            if solver is None:
+                finished = mbs.SolveDynamic(s, solverType=solver_type)
+            else:
+                s.timeIntegration.solverType = solver_type
+                finished = solver.SolveSystem(mbs, s)
+    except Exception:
+        sys.stderr.write(printed.getvalue())
+        raise
     if not finished:
-        raise RuntimeError(f"Exudyn SolveDynamic ({config.solver}) did not finish")
+        words = " ".join(printed.getvalue().split())
+        raise RuntimeError(f"Exudyn SolveDynamic ({config.solver}) did not finish"
+                           + (f"; it printed: {words[-1000:]}" if words else ""))
 
     def stored(sensors):
         return np.column_stack([mbs.GetSensorStoredData(q)[:, 1] for q in sensors])

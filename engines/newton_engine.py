@@ -59,6 +59,7 @@ from crashval.reference.integrators.forces import (
 
 from . import newton_featherstone
 from .base import MECHANISM, Basis, Engine, Variant, applied_arguments, float32_said, plastic_segments
+from .quiet import quiet
 
 EXTRA = "pip install 'crashval[newton]'"
 CACHE = Path(sys.prefix) / "share" / "crashval" / "warp-cache"
@@ -131,6 +132,8 @@ def _import():
             import newton
     except ImportError:
         raise NotImplementedError(f"Newton is not installed: {EXTRA} installs it") from None
+    with quiet():  # without a GPU driver, Warp's init prints a CUDA warning from C (once a process)
+        warp.init()
     return warp, newton
 
 

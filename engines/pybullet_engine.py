@@ -64,6 +64,7 @@ from .base import (
     minus,
     said,
 )
+from .quiet import quiet
 
 CONTACTS = ("native", "exact")
 
@@ -143,10 +144,16 @@ def _urdf(model: Model, contact_damping: float) -> str:
 MAX_JOINTS = 127
 
 
+def _pybullet():
+    with quiet():  # its first import prints "pybullet build time: ..." from C
+        import pybullet
+    return pybullet
+
+
 def load(model: Model, config: PyBulletSettings, cid: int) -> tuple[int, int, list[int]]:
     """(car, wall, joints): the chain loaded into client `cid` with the run's settings, its
     joints' motors off and its initial joint velocities set."""
-    import pybullet as p
+    p = _pybullet()
 
     n = model.n
     p.setGravity(0, 0, 0, physicsClientId=cid)
@@ -179,7 +186,7 @@ def load(model: Model, config: PyBulletSettings, cid: int) -> tuple[int, int, li
 
 def run(model: Model, config: PyBulletSettings) -> Trajectory:
     """Simulate `model` with fixed steps of model.step s, every step recorded."""
-    import pybullet as p
+    p = _pybullet()
 
     dt, steps, n = model.step, model.n_steps, model.n
     links = n + (model.occupant is not None)
