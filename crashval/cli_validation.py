@@ -111,11 +111,10 @@ def cmd_fit(args: argparse.Namespace, command: str, model: crashval.Model, progr
     print(table(["key", "factor on the scenario's value"], [[k, f"x {f:.6g}"] for k, f in result.factors.items()]))
     print()
     if result.sensitivity is not None:
-        from crashval.comparisons.validation.fit_sensitivity import SPREAD
-
         s = result.sensitivity
-        print(f"What the fit rests on: Sobol' indices at the fitted car, each factor x/{SPREAD:g} to x{SPREAD:g}\n"
-              + table(s.headers(), s.table_rows(tuple(s.indices))) + "\n")
+        print(f"What the fit rests on: Sobol' indices at the fitted car, each factor x/{s.spread:g} to x{s.spread:g}\n"
+              + (table(s.headers(), s.table_rows(tuple(s.indices))) + "\n" if s.indices else "")
+              + "".join(f"{name}: none, {why}\n" for name, why in s.left_out.items()))
     _print(result.validation)
     out = args.out or default_out(model.name, suffix="-fitted.toml")
     print(f"Wrote {out} ({result.evaluations} reference runs)"

@@ -141,7 +141,7 @@ def test_the_fit_says_which_factor_its_rating_rests_on(fits):
     by_yield, by_wall = crush["vehicle.crush.yield_force"], crush["wall.stiffness"]
     assert by_yield["ST"] - by_yield["ST_conf"] > by_wall["ST"] + by_wall["ST_conf"]
     saved = json.loads(path.with_name(path.name + ".sensitivity.json").read_text())
-    assert saved["sensitivity"] == s.indices
+    assert saved["sensitivity"] == s.indices and saved["spread"] == s.spread == 1.1  # every car valid at once
     assert fits["left", "fit"][0].sensitivity is None  # --sensitivity 0
 
 
@@ -149,3 +149,24 @@ def test_the_fit_says_which_factor_its_rating_rests_on(fits):
 def test_a_sensitivity_that_is_not_a_power_of_2_up_to_4096_is_one_line_exit_2(tmp_path, refused, n):
     refused(["fit", "nhtsa-10146", "--preset", "kamal-like", "--vary", "wall.stiffness", "--sensitivity", n,
              "--out", str(tmp_path / "f.toml")], f"--sensitivity: {n}", tmp_path / "f.toml")
+
+
+def test_a_fitted_car_on_an_edge_of_the_model_says_why_it_has_no_indices(test10146):
+    # Issue 39 case 14: the documented fit printed an empty Sobol' table, its file saying
+    # "1051 of 1536 cars invalid or not finished" and nothing more. A car on an edge (here:
+    # the wall any stiffer builds no car, as the documented fit's crush curve any steeper)
+    # is narrowed while that halves the refusals, then the reason is said.
+    from crashval.comparisons.validation import fit, fit_sensitivity
+
+    model = reference.load_preset("kamal-like")
+
+    def edge(m, factors):
+        if factors["wall.stiffness"] > 1.0:
+            raise reference.ModelError("wall.stiffness", "past the edge")
+        return fit.apply(m, factors)
+    s = fit_sensitivity.indices(model, test10146, {"wall.stiffness": 1.0, "vehicle.crush.yield_force": 1.0},
+                                ("barrier",), edge, fit.at_test, model_histories, fit.CHANNELS, n=4)
+    assert not s.indices and s.spread == 1.05  # 1.1, then 1.05 refused as many: no narrower
+    why = s.left_out["rating:barrier"]
+    assert "refused as 'wall.stiffness: past the edge' within x/1.05 to x1.05, and as many at x1.1" in why, why
+    assert "the fitted car sits on that edge" in why

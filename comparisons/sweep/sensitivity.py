@@ -48,10 +48,12 @@ class Sensitivity:
     factors: list[str]
     indices: dict[str, dict[str, dict[str, float]]]
     left_out: dict[str, str] = field(default_factory=dict)
+    spread: float | None = None  # a fit's: each factor within x/spread to x spread of its fitted value
 
     def to_json(self) -> dict[str, Any]:
         return {"method": self.method, "N": self.n, "factors": self.factors, "confidence": CONFIDENCE,
-                "sensitivity": self.indices, "left_out": self.left_out}
+                "sensitivity": self.indices, "left_out": self.left_out,
+                **({} if self.spread is None else {"spread": self.spread})}
 
     def headers(self) -> list[str]:
         return headers(self)
