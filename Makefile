@@ -7,14 +7,18 @@ BIN := $(VENV)/bin
 
 .PHONY: run test check docs bench clean
 
+# pip's and setuptools' own lines (an editable install's notice) go to $(VENV)/install.log,
+# shown whole if the install fails: a first run prints crashval's lines only.
 $(BIN)/crashval: pyproject.toml
-	$(PYTHON) -m venv $(VENV)
-	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e '.[test,all]'
-	touch $@
+	@echo "crashval: setting up $(VENV) (about a minute; pip's output in $(VENV)/install.log)"
+	@$(PYTHON) -m venv $(VENV)
+	@{ $(BIN)/python -m pip install --quiet --upgrade pip && \
+	   $(BIN)/python -m pip install --quiet -e '.[test,all]'; } > $(VENV)/install.log 2>&1 \
+	   || { cat $(VENV)/install.log; exit 1; }
+	@touch $@
 
 run: $(BIN)/crashval
-	$(BIN)/crashval run --preset seed
+	@$(BIN)/crashval run --preset seed
 
 # ruff first (seconds), then every test, the slow ones too (what CI runs), in parallel
 # (pytest-xdist, one worker per core, a module per worker: pyproject's addopts). `make check`
