@@ -12,8 +12,10 @@ import fcntl
 import os
 import shutil
 import stat
+import sys
 import tempfile
 import threading
+import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
@@ -172,6 +174,7 @@ def publish(out: str | Path, parts: dict[str, Callable[[Path], object]], force: 
         out = Path(os.path.realpath(out))
     with held(out):
         old = verified(out)  # one reading of every file: the check, the mode and the kept entries use it
+        seen = _seen(out)  # what was there: a file saved into it from now on is the user's (_rescue)
         theirs = check_out(out, force, entries=old)
         in_place = out.is_dir() and (not whole or theirs is not None
                                      or Path.cwd().resolve().is_relative_to(out.resolve()))
@@ -200,6 +203,12 @@ def publish(out: str | Path, parts: dict[str, Callable[[Path], object]], force: 
                 if out.exists():
                     (out / MARKER).touch()  # the old folder, swapped into the staging name, is still known as ours
                     aside = _exchange(staging, out)
+                    swapped = staging if aside is None else aside / "old"
+                    if left := _rescue(swapped, out, seen):
+                        kept = out.with_name(f"{out.name}.kept-{os.getpid()}-{time.time_ns()}")
+                        os.rename(swapped, kept)
+                        print(f"crashval: kept {kept}: it holds {', '.join(left)}, saved into {out} while crashval "
+                              "wrote it, where crashval's new file has the same name", file=sys.stderr)
                 else:
                     os.rename(staging, out)
                 (out / MARKER).unlink(missing_ok=True)
@@ -210,6 +219,16 @@ def publish(out: str | Path, parts: dict[str, Callable[[Path], object]], force: 
     return out
 
 
+def _seen(out: Path) -> dict[str, tuple[int, int]]:
+    """Each file below `out` now: name -> (inode, mtime ns)."""
+    found = {}
+    for f in files_in(out) if out.is_dir() else ():
+        with contextlib.suppress(OSError):
+            st = os.lstat(out / f)
+            found[f] = (st.st_ino, st.st_mtime_ns)
+    return found
+
+
 def claim(out: Path, files: list[str], owner: str) -> None:
     """Enter `files` (relative to the folder `out`, written there by `owner` directly, such
     as a database: an owner of manifest.KINDS) in out's manifest."""
@@ -218,10 +237,40 @@ def claim(out: Path, files: list[str], owner: str) -> None:
         replace_file(Path(out) / MANIFEST, lambda f: f.write(document(entries)), "w", follow=False)
 
 
+_DIR = os.O_RDONLY | os.O_DIRECTORY | os.O_NOFOLLOW | getattr(os, "O_CLOEXEC", 0)
+
+
+@contextlib.contextmanager
+def _folder(root: int, parts: list[str], shown: Path, create: bool = False) -> Iterator[int]:
+    """A handle on the folder root/parts..., each step opened by name relative to the last
+    one's handle and never through a link (O_NOFOLLOW), made where `create`: a link someone
+    swaps in on the way, at any moment, is refused (ModelError), never followed out."""
+    fd = os.dup(root)
+    try:
+        for part in parts:
+            if create:
+                with contextlib.suppress(FileExistsError):
+                    os.mkdir(part, mode=0o777 & ~umask(), dir_fd=fd)
+            try:
+                step = os.open(part, _DIR, dir_fd=fd)
+            except OSError as exc:
+                raise ModelError("--out", f"{shown / part} is not a real folder (a link or a file: "
+                                 f"{os.strerror(exc.errno)}); crashval writes only into real folders") from None
+            os.close(fd)
+            fd = step
+            shown = shown / part
+        yield fd
+    finally:
+        os.close(fd)
+
+
 def _move_in(staging: Path, out: Path, dropped: list[str], new: list[str], replaceable: set[str]) -> None:
     """Rename the `new` files from `staging` into `out` and remove the `dropped` ones; each
     place checked before anything moves: real folders on the way, and nothing there but a
-    file of `replaceable` (crashval's own), the manifest, or nothing."""
+    file of `replaceable` (crashval's own), the manifest, or nothing. Every removal and
+    rename acts through handles on the folders (_folder, dir_fd=), so a folder swapped for a
+    link while it works cannot lead it outside `out` (issue 39: 45 of 200 files outside were
+    removed by name through such a swap)."""
     for f in new:
         here = out
         for part in f.split("/")[:-1]:
@@ -234,12 +283,54 @@ def _move_in(staging: Path, out: Path, dropped: list[str], new: list[str], repla
                                         (f not in replaceable and f != MANIFEST)):
             raise ModelError("--out", f"{target} is not crashval's, where it would write {f}; move it aside or give "
                              "another folder (--force keeps your files, it never replaces them)")
-    for f in dropped:
-        if (path := entry_path(out, f)) is not None:
-            path.unlink()
-    for f in new:  # the manifest last: until it is in place, the new files are not yet crashval's
-        (out / f).parent.mkdir(parents=True, exist_ok=True)
-        os.replace(staging / f, out / f)
+    root = os.open(out, _DIR)
+    source = os.open(staging, _DIR)
+    try:
+        for f in dropped:
+            *parts, name = f.split("/")
+            if entry_path(out, f) is None:
+                continue
+            with _folder(root, parts, out) as fd, contextlib.suppress(FileNotFoundError):
+                if stat.S_ISREG(os.lstat(name, dir_fd=fd).st_mode):  # the final name is never followed either
+                    os.unlink(name, dir_fd=fd)
+        for f in new:  # the manifest last: until it is in place, the new files are not yet crashval's
+            *parts, name = f.split("/")
+            with _folder(source, parts, staging) as src, _folder(root, parts, out, create=True) as dst:
+                os.replace(name, name, src_dir_fd=src, dst_dir_fd=dst)
+    finally:
+        os.close(source)
+        os.close(root)
+
+
+def _rescue(aside: Path, out: Path, seen: dict[str, tuple[int, int]]) -> list[str]:
+    """Files in the old folder `aside` (just swapped out of `out`) that were not there when
+    crashval read it, or changed since (`seen`: name -> (inode, mtime ns)): a file the user
+    saved while crashval was writing. Each is renamed back into `out` where its name is free;
+    returns those that could not be (the old folder is then kept)."""
+    left = []
+    old_fd, out_fd = os.open(aside, _DIR), os.open(out, _DIR)
+    try:
+        for f in sorted(files_in(aside)):
+            try:
+                st = os.lstat(aside / f)
+            except OSError:
+                continue
+            if f.endswith("/") or seen.get(f) == (st.st_ino, st.st_mtime_ns) or f in (MANIFEST, MARKER):
+                continue
+            *parts, name = f.split("/")
+            try:
+                with _folder(old_fd, parts, aside) as src, _folder(out_fd, parts, out, create=True) as dst:
+                    try:
+                        os.lstat(name, dir_fd=dst)
+                        left.append(f)  # crashval's new file has that name: both kept, the old folder too
+                    except FileNotFoundError:
+                        os.rename(name, name, src_dir_fd=src, dst_dir_fd=dst)
+            except (OSError, ModelError):
+                left.append(f)
+    finally:
+        os.close(old_fd)
+        os.close(out_fd)
+    return left
 
 
 def _link(source: Path, target: Path) -> None:

@@ -856,3 +856,75 @@ def test_odd_names_and_addresses_are_one_line_before_the_work(tmp_path, monkeypa
     assert main(argv) == 2
     assert words in _one_line(capsys.readouterr().err) and time.monotonic() - start < 3
     assert list(tmp_path.iterdir()) == []
+
+
+SWAP = ("import ctypes, os, sys\nlibc = ctypes.CDLL(None, use_errno=True)\na, b = map(os.fsencode, sys.argv[1:])\n"
+        "while True:\n    libc.renameat2(-100, a, -100, b, 2)\n")
+
+
+def _swapper(a: Path, b: Path) -> subprocess.Popen:
+    """Another process swapping the names `a` and `b` (renameat2 RENAME_EXCHANGE) in a loop, as
+    the issue's attacker did: a thread would wait for the GIL, which a burst of removals holds."""
+    return subprocess.Popen([sys.executable, "-c", SWAP, str(a), str(b)])
+
+
+def test_a_folder_swapped_for_a_link_while_publishing_never_leads_outside(tmp_path):
+    # Issue 39 cases 2 and 3: _move_in checked each path, then unlinked and replaced by name
+    # again; with sub/ and a link sub2 -> outside/ swapped in a loop, `report` removed 45 of
+    # 200 files outside, and `baseline --force` wrote into one. Now every step is a handle.
+    names = [f"f{i}.txt" for i in range(200)]  # the issue's 200: removals by name met the swap 45 times
+    victims = {name: f"outside {name}\n" for name in names}
+
+    def first(f):
+        (f / "sub").mkdir()
+        for name in names:
+            (f / "sub" / name).write_text("crashval's old\n")
+
+    def second(f):  # a page at the top, and every file of sub/ dropped: removed through sub/
+        (f / "index.html").write_text("crashval's new\n")
+
+    def third(f):  # files renamed into sub/ (baseline --force's histories/)
+        (f / "sub").mkdir()
+        for name in names:
+            (f / "sub" / name).write_text("crashval's new\n")
+    for attempt, fill in [(i, second) for i in range(20)] + [(i, third) for i in range(20, 40)]:
+        root = tmp_path / str(attempt)
+        out, outside = root / "r", root / "outside"
+        outside.mkdir(parents=True)
+        for name, text in victims.items():
+            (outside / name).write_text(text)
+        publish(out, {"report": first})
+        (out / "notes.txt").write_text("the user's\n")  # a foreign file: --force writes in place
+        (out / "sub2").symlink_to(outside)
+        swapper = _swapper(out / "sub", out / "sub2")
+        time.sleep(0.05)  # under way
+        try:
+            publish(out, {"report": fill}, force=True)
+        except Exception as exc:  # refused where it met the link: said, nothing moved through it
+            assert type(exc).__name__ == "ModelError", exc
+        finally:
+            swapper.kill()
+            swapper.wait()
+        real = out / ("sub" if not (out / "sub").is_symlink() else "sub2")
+        assert {p.name: p.read_text() for p in outside.iterdir()} == victims, attempt
+        assert (out / "notes.txt").read_text() == "the user's\n" and real.is_dir()
+
+
+def test_a_file_saved_into_the_folder_while_it_is_published_is_kept(tmp_path, capsys):
+    # Issue 39 case 7: publish read the folder, rendered, swapped, then removed the old folder
+    # with whatever had arrived in it since.
+    out = tmp_path / "r"
+    publish(out, {"report": lambda f: (f / "index.html").write_text("1\n")})
+
+    def fill(f):
+        (f / "index.html").write_text("2\n")
+        (out / "notes.txt").write_text("saved meanwhile\n")  # the user, while crashval renders
+        (out / "mine").mkdir()
+        (out / "mine" / "n.txt").write_text("mine\n")
+        (out / "index.html").write_text("the user's edit\n")  # crashval's old page, edited meanwhile
+    publish(out, {"report": fill})
+    assert (out / "notes.txt").read_text() == "saved meanwhile\n" and (out / "mine" / "n.txt").read_text() == "mine\n"
+    assert (out / "index.html").read_text() == "2\n"
+    kept = [p for p in tmp_path.iterdir() if p.name.startswith("r.kept-")]
+    assert len(kept) == 1 and (kept[0] / "index.html").read_text() == "the user's edit\n"
+    assert f"crashval: kept {kept[0]}: it holds index.html" in capsys.readouterr().err
