@@ -81,6 +81,14 @@ def output_file(given: str | Path | None, option: str, special: bool = True) -> 
     return path
 
 
+def inside(path: str | Path, folder: str | Path) -> str | None:
+    """`path` relative to `folder` (posix) when it lies below it, links resolved; else None.
+    A file crashval writes there by an option (--db, --junit) is then entered in the
+    folder's manifest, or the next command would find a file crashval did not write."""
+    here, top = Path(os.path.realpath(path)), Path(os.path.realpath(folder))
+    return here.relative_to(top).as_posix() if here != top and here.is_relative_to(top) else None
+
+
 def _check_path(path: Path, option: str) -> None:
     """ModelError naming `option` for what would fail only after the work: a name too long
     for a staging name beside it, a link on the way that leads nowhere."""

@@ -211,3 +211,21 @@ def test_the_documented_fit_keys_still_apply():
     assert len(fit.expand(reference.load_preset("kamal-like"), keys)) == 22
     assert fit.expand(reference.load_preset("seed-plastic"), ["vehicle.crush.hardening@2:5", "vehicle.masses@0:7"]) \
         == ["vehicle.crush.hardening@2:5", "vehicle.masses@0:7"]
+
+
+def test_crashvals_own_outputs_below_out_are_its_own_on_the_next_run(small, tmp_path):
+    # Issue 39 case 11: --db OUT/db/x.sqlite ran the whole sweep, then exited 2 (a file
+    # crashval did not write), and every rerun was refused; check --junit o/j.xml passed
+    # once, then was refused.
+    out = tmp_path / "o"
+    quiet = contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO())
+    with quiet[0], quiet[1]:
+        for _ in range(2):
+            assert main(_sweep(small, out, "--db", str(out / "db" / "x.sqlite"))) == 0
+        baseline = tmp_path / "b"
+        assert main(["baseline", str(small), "--engines", "reference", "--out", str(baseline)]) == 0
+        (tmp_path / "c").mkdir()  # --junit's folder must be there (refused before the work otherwise)
+        for _ in range(2):
+            assert main(["check", str(baseline), "--out", str(tmp_path / "c"), "--junit", str(tmp_path / "c" / "j.xml"),
+                         "--summary", str(tmp_path / "c" / "s.md")]) == 0
+    assert (tmp_path / "c" / "j.xml").read_text().startswith("<?xml") and (out / "db" / "x.sqlite").stat().st_size

@@ -12,8 +12,8 @@ from typing import Any
 from crashval import engines
 from crashval.reference import Model, load_file
 
-from ..files import REPORTS, check_out, default_out, output_folder
-from ..publish import publish, write_text
+from ..files import REPORTS, check_out, default_out, inside, output_folder
+from ..publish import claim, publish, write_text
 from ..verify.results import Results
 from ..verify.runs import check_step, run_all
 from . import outputs
@@ -89,10 +89,11 @@ class CheckResult:
         out = Path(out) if out else default_out(self.results.scenario["name"], prefix="check-")
         text = self.markdown()
         index = self.results.write(out, summary_text=text, lead_html=self.html(), baseline=self.baseline, force=force)
-        if summary:
-            write_text(summary, text)
-        if junit:
-            write_text(junit, self.junit())
+        for path, content in ((summary, text), (junit, self.junit() if junit else "")):
+            if path:
+                write_text(path, content)
+                if (name := inside(path, out)) is not None:  # check --out o --junit o/j.xml, run again
+                    claim(out, [name], "check-file")
         return index
 
 

@@ -16,7 +16,7 @@ from crashval import engines
 from crashval.reference import Model, ModelError
 from crashval.reference.scenario import to_toml
 
-from ..files import check_out, default_out, output_file, output_folder
+from ..files import check_out, default_out, inside, output_file, output_folder
 from ..publish import claim, publish
 from . import chunk, cluster, page
 from .sensitivity import Sensitivity, analyse
@@ -103,8 +103,8 @@ def sweep(model: Model, vary: list[str], how: str = "grid", out: str | Path | No
     varies = _check(model, vary, how, out, db, csv, dask, chunk_size, count, requested, force, meta)
     runs = [n for n in dict.fromkeys(engines.canonical(n) for n in requested) if n != "reference"]
     db.parent.mkdir(parents=True, exist_ok=True)
-    if db.resolve().parent == out.resolve():  # claimed first: a kill once SQLite has made its files leaves them ours
-        claim(out, [db.name], "sweep-db")
+    if (name := inside(db, out)) is not None:  # claimed first: a kill once SQLite has made its files leaves them ours
+        claim(out, [name], "sweep-db")  # below --out too (OUT/db/x.sqlite): refused by every rerun, unclaimed
     try:
         store = Store(db, [v.name for v in varies], meta)
     except (ValueError, sqlite3.Error) as exc:
