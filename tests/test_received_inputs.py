@@ -355,3 +355,21 @@ def test_a_header_only_pulse_is_its_error_alone(capsys, tmp_path):
         warnings.simplefilter("error")
         _one_line(capsys, ["validate", str(tmp_path / "p.csv"), "--preset", "kamal-like", "--mass-kg", "1719",
                            "--speed-kmh", "57", "--out", str(tmp_path / "o")], "p.csv: 0 rows: expected 10 or more")
+
+
+@pytest.mark.parametrize("field, column, value", [("VEHNO", 0, "nan"), ("CURNO", 1, "inf"), ("NFP", 14, "nan"),
+                                                  ("NLP", 15, "2999.5")])
+def test_an_ev5_count_that_is_nan_inf_or_a_fraction_is_its_error_alone(capsys, tmp_path, field, column, value):
+    # Issue 39 case 12: int(nan) was a traceback (testdata._from_files).
+    with tarfile.open(testdata.SHIPPED["nhtsa-10146"]) as archive:
+        archive.extractall(tmp_path, filter="data")
+    ev5 = tmp_path / "nhtsa-10146" / "v10146.EV5"
+    lines = ev5.read_text(encoding="latin-1").split("\n")
+    shipped = min(int(p.suffix[1:]) for p in ev5.parent.iterdir() if p.suffix[1:].isdigit())  # its file is read
+    i = next(i for i, line in enumerate(lines) if line.startswith(f"1|{shipped}|"))
+    cells = lines[i].split("|")
+    cells[column] = value
+    lines[i] = "|".join(cells)
+    ev5.write_text("\n".join(lines), encoding="latin-1")
+    _one_line(capsys, ["validate", str(tmp_path / "nhtsa-10146"), "--preset", "kamal-like", "--out", str(tmp_path / "o")],
+              f"INSTRUMENTATION.{field} is {value!r}: allowed a whole number")

@@ -16,6 +16,7 @@ with one line.
 
 from __future__ import annotations
 
+import math
 import re
 import warnings
 from dataclasses import dataclass
@@ -71,6 +72,16 @@ class Record:
             return float(text)
         except ValueError:
             raise ModelError(self.source, f"line {self.line}: {self.section}.{name} is {text!r}, not a number") from None
+
+    def integer(self, name: str, low: int = 0, top: int = 10**9) -> int:
+        """The field `name` as a whole number in [low, top] (a channel's number; a sample's
+        index, negative before time zero); ModelError naming the file, line and field for
+        nan, inf or a fraction (was a traceback: int(nan))."""
+        x = self.number(name)
+        if not (math.isfinite(x) and x == int(x) and low <= x <= top):
+            raise ModelError(self.source, f"line {self.line}: {self.section}.{name} is {self.field(name)!r}: "
+                             f"allowed a whole number {low} to {top}")
+        return int(x)
 
 
 def read_ev5(path: Path) -> dict[str, list[Record]]:

@@ -94,7 +94,7 @@ class CrashTest:
                                             f"file {file} is missing")
 
     def _unit(self, number: int) -> str:
-        record = next(r for r in self.records["INSTRUMENTATION"] if int(r.number("CURNO")) == number)
+        record = next(r for r in self.records["INSTRUMENTATION"] if r.integer("CURNO") == number)
         return nhtsa.UNITS.get(record.field("YUNITS"), record.field("YUNITS"))
 
     def find(self, attachment: str | tuple[str, ...] | None = None, axis: str | None = None, status: str | None = None,
@@ -176,21 +176,21 @@ def _from_files(files: dict[str, str], where: str, name: str | None) -> CrashTes
     test_record, vehicle = records["TEST"][0], records["VEHICLE"][0]
     channels, unread = {}, {}
     for record in records["INSTRUMENTATION"]:
-        number = int(record.number("CURNO"))
+        number = record.integer("CURNO")
         file = f"{stem}.{number:03d}"
         if file not in files:  # not shipped: processing says so if it needs it (CrashTest.require)
-            unread[number] = (int(record.number("VEHNO")), record.field("SENATT"), record.field("AXIS"),
+            unread[number] = (record.integer("VEHNO"), record.field("SENATT"), record.field("AXIS"),
                               record.field("CHSTAT"), record.field("INSCOM"), file)
             continue
-        first, last = int(record.number("NFP")), int(record.number("NLP"))
+        first, last = record.integer("NFP", -10**9), record.integer("NLP", -10**9)
         t, y = nhtsa.parse_channel(files[file], file, first, last, record.number("DELT"))
         unit = record.field("YUNITS")
         channels[number] = Channel(
-            number=number, vehicle=int(record.number("VEHNO")), sensor=record.field("SENTYP"),
+            number=number, vehicle=record.integer("VEHNO"), sensor=record.field("SENTYP"),
             location=record.field("SENLOC"), attachment=record.field("SENATT"), axis=record.field("AXIS"),
             unit=nhtsa.UNITS.get(unit, unit), prefilter_hz=record.number("PREFIL"), status=record.field("CHSTAT"),
             data_status=record.field("DASTAT"), comment=record.field("INSCOM"), t=t, values=y)
-    listed = {int(r.number("CURNO")) for r in records["INSTRUMENTATION"]}
+    listed = {r.integer("CURNO") for r in records["INSTRUMENTATION"]}
     return CrashTest(
         name=name or stem, title=test_record.field("TITLE"), mass_kg=vehicle.number("VEHTWT"),
         speed_mps=test_record.number("CLSSPD") / 3.6, channels=channels,
