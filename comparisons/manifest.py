@@ -180,13 +180,22 @@ def files_in(folder: Path) -> set[str]:
     """Every file below `folder` (links included, not followed) and every empty folder
     ("NAME/"), as paths relative to it, less crashval's staging folders."""
     found: set[str] = set()
-    for root, dirs, names in os.walk(folder):
-        dirs[:] = [d for d in dirs if not is_staging(Path(root) / d)]
-        base = Path(root).relative_to(folder)
+    stack = [Path(folder)]
+    while stack:  # os.walk recursed in Python 3.11: 1100 nested folders were a RecursionError
+        root = stack.pop()
+        dirs, names = [], []
+        try:
+            with os.scandir(root) as entries:
+                for entry in entries:
+                    (dirs if entry.is_dir(follow_symlinks=False) else names).append(entry.name)
+        except OSError:  # unreadable, or gone meanwhile: as os.walk, nothing to list there
+            continue
+        dirs = [d for d in dirs if not is_staging(root / d)]
+        base = root.relative_to(folder)
         found.update((base / n).as_posix() for n in names)
-        found.update((base / d).as_posix() for d in dirs if os.path.islink(Path(root) / d))
         if not dirs and not names and base != Path("."):
             found.add(base.as_posix() + "/")  # a user's empty folder is theirs too
+        stack.extend(root / d for d in dirs)
     return found
 
 

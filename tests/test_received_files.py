@@ -31,7 +31,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from crashval.cli import main
-from crashval.comparisons.manifest import MANIFEST, digest, document, foreign, manifest, verified
+from crashval.comparisons.manifest import MANIFEST, digest, document, files_in, foreign, manifest, verified
 from crashval.comparisons.publish import publish
 
 CRASHVAL = [sys.executable, "-m", "crashval"]
@@ -928,3 +928,21 @@ def test_a_file_saved_into_the_folder_while_it_is_published_is_kept(tmp_path, ca
     kept = [p for p in tmp_path.iterdir() if p.name.startswith("r.kept-")]
     assert len(kept) == 1 and (kept[0] / "index.html").read_text() == "the user's edit\n"
     assert f"crashval: kept {kept[0]}: it holds index.html" in capsys.readouterr().err
+
+
+def test_a_folder_1100_folders_deep_is_listed_not_a_recursion_error(tmp_path, capsys):
+    # Issue 39 case 12: os.walk recursed (Python 3.11): a received folder this deep was a
+    # RecursionError traceback in every command that lists it.
+    scenario = tmp_path / "small.toml"
+    scenario.write_text(SMALL_TEXT)
+    out = tmp_path / "r"
+    assert main(["run", str(scenario), "--engines", "reference", "--out", str(out)]) == 0
+    deep = out
+    for _ in range(1100):  # os.makedirs recurses too
+        deep = deep / "a"
+        deep.mkdir()
+    (deep / "mine.txt").write_text("mine\n")
+    assert "/".join(["a"] * 1100) + "/mine.txt" in files_in(out)
+    capsys.readouterr()
+    assert main(["report", str(out)]) == 0
+    assert (deep / "mine.txt").read_text() == "mine\n"
