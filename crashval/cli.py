@@ -38,7 +38,12 @@ class _Printable(io.TextIOBase):
         self._stream = stream
 
     def write(self, text: str) -> int:
-        self._stream.write(_CONTROLS.sub("", text))
+        shown = _CONTROLS.sub("", text)
+        try:
+            self._stream.write(shown)
+        except UnicodeEncodeError:  # PYTHONIOENCODING=ascii, a C locale: what it cannot encode, escaped
+            encoding = getattr(self._stream, "encoding", None) or "ascii"
+            self._stream.write(shown.encode(encoding, "backslashreplace").decode(encoding))
         return len(text)
 
     def flush(self) -> None:

@@ -222,7 +222,10 @@ def dispatch(argv: list[str]) -> int:
     forget_external()
     try:
         args = _parser().parse_args(argv)
-        return COMMANDS[args.command](args, "crashval " + shlex.join(argv))
+        # A file name's byte that is not UTF-8 reaches argv as a lone surrogate, which no
+        # UTF-8 file (summary.md, the report) can hold: the recorded command escapes it.
+        command = ("crashval " + shlex.join(argv)).encode("utf-8", "backslashreplace").decode("utf-8")
+        return COMMANDS[args.command](args, command)
     except (BadInput, ModelError, BaselineError) as exc:
         print(f"crashval: error: {_one_line(str(exc))}", file=sys.stderr)
         return 2

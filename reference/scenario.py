@@ -122,7 +122,10 @@ def load_file(path: str | Path) -> Model:
         text = read_text(path, str(path), MAX_SCENARIO_BYTES, "a scenario file")
     except Unreadable as exc:  # the field is the path already: the reason alone
         raise ModelError(str(path), "no such scenario file" if exc.errno == errno.ENOENT else exc.reason) from None
-    return load_text(text, default_name=path.stem, source=str(path))
+    # A file name's byte that is not UTF-8 is a lone surrogate here (os.fsdecode), which no
+    # UTF-8 output can hold: the default name shows it escaped (s\xff.toml -> "s\udcff").
+    stem = path.stem.encode("utf-8", "backslashreplace").decode("utf-8")
+    return load_text(text, default_name=stem, source=str(path))
 
 
 def load_text(text: str, default_name: str = "scenario", source: str = "scenario") -> Model:

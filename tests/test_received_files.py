@@ -943,6 +943,12 @@ def test_a_folder_1100_folders_deep_is_listed_not_a_recursion_error(tmp_path, ca
         deep.mkdir()
     (deep / "mine.txt").write_text("mine\n")
     assert "/".join(["a"] * 1100) + "/mine.txt" in files_in(out)
-    capsys.readouterr()
-    assert main(["report", str(out)]) == 0
-    assert (deep / "mine.txt").read_text() == "mine\n"
+    try:
+        capsys.readouterr()
+        assert main(["report", str(out)]) == 0
+        assert (deep / "mine.txt").read_text() == "mine\n"
+    finally:  # taken down here: pytest's own clean-up (shutil.rmtree) recurses in Python 3.11
+        (deep / "mine.txt").unlink()
+        while deep != out:
+            deep.rmdir()
+            deep = deep.parent

@@ -94,3 +94,24 @@ def test_quiet_holds_what_c_and_python_print_and_says_it_when_the_block_fails(ca
         os.write(2, b"the engine's reason\n")
         raise RuntimeError("failed")
     assert capfd.readouterr() == ("", "the engine's reason\n")
+
+
+@pytest.mark.slow
+def test_text_a_terminal_cannot_encode_is_escaped_not_a_traceback(tmp_path):
+    # Issue 39 case 12: PYTHONIOENCODING=ascii with a scenario named "café 🚗", and a scenario
+    # file whose name holds a byte that is not UTF-8, were UnicodeEncodeError tracebacks.
+    text = SMALL_TEXT.replace('name = "small"', 'name = "café 🚗"') if 'name = "small"' in SMALL_TEXT \
+        else 'name = "café 🚗"\n' + SMALL_TEXT
+    (tmp_path / "cafe.toml").write_text(text, encoding="utf-8")
+    odd = os.fsencode(tmp_path) + b"/s\xff.toml"
+    with open(odd, "w", encoding="utf-8") as f:
+        f.write(SMALL_TEXT)
+    for argv, env in ((["run", "cafe.toml", "--engines", "reference", "--out", "a"], {"PYTHONIOENCODING": "ascii"}),
+                      ([os.fsdecode(odd), "--engines", "reference", "--out", "b"], {})):
+        if argv[0] != "run":
+            argv = ["run", *argv]
+        proc = subprocess.run([str(EXE), *argv], capture_output=True, cwd=tmp_path, timeout=600,
+                              env={**os.environ, **env})
+        assert proc.returncode == 0 and b"Traceback" not in proc.stderr, proc.stderr[-2000:]
+        if env:  # the name as ASCII can show it
+            assert b"# crashval: caf\\xe9 \\U0001f697" in proc.stdout
