@@ -373,3 +373,13 @@ def test_an_ev5_count_that_is_nan_inf_or_a_fraction_is_its_error_alone(capsys, t
     ev5.write_text("\n".join(lines), encoding="latin-1")
     _one_line(capsys, ["validate", str(tmp_path / "nhtsa-10146"), "--preset", "kamal-like", "--out", str(tmp_path / "o")],
               f"INSTRUMENTATION.{field} is {value!r}: allowed a whole number")
+
+
+@pytest.mark.parametrize("value, words", [("1e308", "row 7: 1e+308 g: allowed -10000 to 10000 g"),
+                                          ("-1e308", "row 7: -1e+308 g: allowed -10000 to 10000 g")])
+def test_a_pulse_of_1e308_g_is_its_error_alone(capsys, tmp_path, value, words):
+    # Issue 39 case 12: finite, so it passed, and overflowed the filter and integrals: a traceback.
+    rows = [f"{i * 1e-4!r},{value if i == 5 else '-20.0'}" for i in range(20)]
+    (tmp_path / "p.csv").write_text("t_s,accel_g\n" + "\n".join(rows) + "\n")
+    _one_line(capsys, ["validate", str(tmp_path / "p.csv"), "--preset", "kamal-like", "--mass-kg", "1719",
+                       "--speed-kmh", "57", "--out", str(tmp_path / "o")], f"p.csv: {words}")

@@ -31,6 +31,11 @@ DATA = Path(__file__).resolve().parent / "data"
 SHIPPED = {"nhtsa-10146": DATA / "nhtsa-10146.tar.xz"}
 STANDARD_GRAVITY = 9.80665  # m/s^2 per g
 PULSE_UNITS = {"accel_g": 1.0, "accel_mps2": 1.0 / STANDARD_GRAVITY}  # CSV column -> factor to g
+# A crash pulse's bounds, far beyond any test's (a compartment's peaks are tens of g, a bare
+# accelerometer's spikes hundreds; NHTSA's records span seconds): refused past them before
+# the filter and the integrals overflow.
+MAX_PULSE_G = 1e4
+MAX_PULSE_S = 1e3
 # The files of a test folder or archive that _from_files can use: the EV5 and the channels
 # <stem>.NNN. Nothing else is read (a folder may hold the test's report, its photographs).
 _TEST_FILE = re.compile(r"(?i)\.ev5$|\.\d{3,}$")
@@ -222,6 +227,12 @@ def read_pulse(path: Path, mass_kg: float, speed_kmh: float) -> CrashTest:
     t, a = data[:, 0], data[:, 1] * PULSE_UNITS[header[1]]
     if not np.all(np.isfinite(data)):
         raise ModelError(path.name, "a time or value that is not finite")
+    if np.any(np.abs(a) > MAX_PULSE_G):  # +-1e308 g overflowed the filter and the integrals: a traceback
+        row = int(np.argmax(np.abs(a) > MAX_PULSE_G)) + 2
+        raise ModelError(path.name, f"row {row}: {a[row - 2]:g} g: allowed -{MAX_PULSE_G:g} to {MAX_PULSE_G:g} g")
+    if np.any(np.abs(t) > MAX_PULSE_S):
+        row = int(np.argmax(np.abs(t) > MAX_PULSE_S)) + 2
+        raise ModelError(path.name, f"row {row}: t = {t[row - 2]:g} s: allowed -{MAX_PULSE_S:g} to {MAX_PULSE_S:g} s")
     if np.any(np.diff(t) <= 0):
         raise ModelError(path.name, f"time does not increase (row {int(np.argmax(np.diff(t) <= 0)) + 2})")
     dt = np.diff(t)
