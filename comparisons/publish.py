@@ -174,10 +174,12 @@ def publish(out: str | Path, parts: dict[str, Callable[[Path], object]], force: 
         out = Path(os.path.realpath(out))
     with held(out):
         old = verified(out)  # one reading of every file: the check, the mode and the kept entries use it
-        seen = _seen(out)  # what was there: a file saved into it from now on is the user's (_rescue)
         theirs = check_out(out, force, entries=old)
         in_place = out.is_dir() and (not whole or theirs is not None
                                      or Path.cwd().resolve().is_relative_to(out.resolve()))
+        # What is there now, for a folder swapped whole: a file saved into it from here on is
+        # the user's (_rescue). Written in place, nothing of it is removed but crashval's own.
+        seen = {} if in_place else _seen(out)
         parent = out.absolute().parent
         remove_stale(out if in_place else parent)
         staging = _staging(out if in_place else parent, out.name)

@@ -114,34 +114,27 @@ TAMPERED = {
 }
 
 
-@pytest.mark.parametrize("how, words", [
-    ("another sweep", "holds another sweep (its vary differ)"),
-    ("another sweep, rollback journal", "holds another sweep"),
-    ("truncated schema", "its table variants lacks the columns impact.speed, "),
-    ("text in a number column", "1 of its variants hold text where a number belongs"),
-])
-def test_a_refused_db_is_left_as_it_was(small, tmp_path, refused, how, words):
-    db = _damaged(how, small, tmp_path)
-    before = _state(db)
-    err = refused(_sweep(small, tmp_path / "o", "--db", str(db), vary="impact.speed=8:12:3"), "--db", tmp_path / "o")
-    assert words in err and str(db) in err, err
-    assert _state(db) == before
+OTHER_SWEEP = "impact.speed=8:12:3"  # another sweep than the file holds: each damage is found before that
+SAME_SWEEP = "impact.speed=8:12:2"  # the same sweep, resumed with one more variant: only the tampering refuses it
 
 
-@pytest.mark.parametrize("how, words", [
-    ("a trigger", "holds schema crashval does not write (trigger t)"),
-    ("a raising trigger", "holds schema crashval does not write (trigger t)"),
-    ("a view", "holds schema crashval does not write (view v)"),
-    ("an index of its own", "holds schema crashval does not write (index i)"),
-    ("a NULL status", "1 of its variants lack a key, an index, a parameter or a known status"),
-    ("an unknown status", "1 of its variants lack a key, an index, a parameter or a known status"),
-    ("a NULL parameter", "1 of its variants lack a key, an index, a parameter or a known status"),
+@pytest.mark.parametrize("how, words, vary", [
+    ("another sweep", "holds another sweep (its vary differ)", OTHER_SWEEP),
+    ("another sweep, rollback journal", "holds another sweep", OTHER_SWEEP),
+    ("truncated schema", "its table variants lacks the columns impact.speed, ", OTHER_SWEEP),
+    ("text in a number column", "1 of its variants hold text where a number belongs", OTHER_SWEEP),
+    ("a trigger", "holds schema crashval does not write (trigger t)", SAME_SWEEP),
+    ("a raising trigger", "holds schema crashval does not write (trigger t)", SAME_SWEEP),
+    ("a view", "holds schema crashval does not write (view v)", SAME_SWEEP),
+    ("an index of its own", "holds schema crashval does not write (index i)", SAME_SWEEP),
+    ("a NULL status", "1 of its variants lack a key, an index, a parameter or a known status", SAME_SWEEP),
+    ("an unknown status", "1 of its variants lack a key, an index, a parameter or a known status", SAME_SWEEP),
+    ("a NULL parameter", "1 of its variants lack a key, an index, a parameter or a known status", SAME_SWEEP),
 ])
-def test_a_tampered_db_of_the_same_sweep_is_refused_before_a_row_is_written(small, tmp_path, refused, how, words):
-    # The same sweep, resumed with one more variant: only the tampering refuses it.
+def test_a_refused_db_is_left_as_it_was(small, tmp_path, refused, how, words, vary):
     db = _damaged(how, small, tmp_path)
     before = _state(db)
-    err = refused(_sweep(small, tmp_path / "o", "--db", str(db)), "--db", tmp_path / "o")
+    err = refused(_sweep(small, tmp_path / "o", "--db", str(db), vary=vary), "--db", tmp_path / "o")
     assert words in err and str(db) in err, err
     assert _state(db) == before
 

@@ -31,6 +31,7 @@ from crashval.reference.model import natural_frequencies
 from .. import forked
 from ..gci import gci
 from ..verify import ratings
+from ..verify.verdict import ASYMPTOTIC
 
 HISTORIES = ("wall_force_max", "wall_force_rms", "displacement_max", "displacement_rms")
 # Default steps: in the fixed-step methods' asymptotic range, omega_max h from about 0.01 to
@@ -83,10 +84,9 @@ def history_errors(model: Model, traj: Trajectory, exact: Trajectory) -> dict[st
 
 
 # An observed order is in the asymptotic range when the next coarser pair of steps gives the
-# same one within this (the leading error term dominates both: Roache, Verification and
-# Validation in Computational Science and Engineering, 1998, ch. 5); the verdict's Richardson
-# check asks the same of the reference (comparisons.verify.verdict.ASYMPTOTIC).
-ASYMPTOTIC = 0.25
+# same one within ASYMPTOTIC (the leading error term dominates both: Roache, Verification and
+# Validation in Computational Science and Engineering, 1998, ch. 5): the verdict's own, which
+# asks the same of the reference's orders before its Richardson check.
 
 
 def observed_order(steps: list[float], errors: list[float]) -> dict[str, Any]:
